@@ -1,0 +1,120 @@
+"""What every controller shares: the ``step`` interface and its kinematic evaluation.
+
+Both the analytic law (:mod:`bfr_qp.law`) and the QP (:mod:`bfr_qp.qp`) map
+``(q, t, dt)`` to a joint velocity. They evaluate the same kinematics through this
+module: forward kinematics once per step, then the deviation of DESIGN section 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import mink
+import numpy as np
+
+from ._validation import as_finite_array, as_gain_vector, as_nonnegative_float, as_positive_float
+from .deviation import Deviation, Frame, compute_deviation
+from .exceptions import InvalidParameterError
+from .joint_limits import JointLimitPotential
+from .paths import NominalPath, NominalPose
+from .region import Region, RegionBounds
+from .robots import Robot
+
+
+@dataclass
+class ControlStep:
+    """Result of one controller step.
+
+    Attributes:
+        qdot: Joint velocity to apply over the step, shape (nv,).
+        deviation: Deviation (and its Jacobian) at the step's ``(q, t)``.
+        nominal: Nominal pose at ``t``.
+        bounds: Region bounds at ``t``.
+        info: Method-specific diagnostics (dead zone, saturation, solver status, ...).
+
+    """
+
+    qdot: np.ndarray
+    deviation: Deviation
+    nominal: NominalPose
+    bounds: RegionBounds
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class Controller(Protocol):
+    """Anything with a ``step(q, t, dt) -> ControlStep``, a ``robot`` and a ``path``."""
+
+    robot: Robot
+    path: NominalPath
+    region: Region
+
+    def step(self, q: np.ndarray, t: float, dt: float) -> ControlStep:
+        """Joint velocity for configuration ``q`` at time ``t`` over a step ``dt``."""
+        ...
+
+
+class DeviationController:
+    """Base of the controllers: validation, kinematics and the secondary velocity.
+
+    Args:
+        robot: Robot model and controlled frame.
+        path: Nominal path.
+        region: Region A around the path.
+        kp: Task gain ``Kp`` (eq. 6), scalar or one per deviation axis, 1/s.
+        kn: Gain ``k_n`` of the secondary velocity ``qdot_n = -k_n grad H``.
+
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        path: NominalPath,
+        region: Region,
+        kp: float | np.ndarray = 10.0,
+        kn: float = 5.0,
+    ):
+        if not isinstance(robot, Robot):
+            raise InvalidParameterError(f"robot must be a bfr_qp.Robot, got {type(robot)}")
+        if not isinstance(path, NominalPath):
+            raise InvalidParameterError(f"path must be a NominalPath, got {type(path)}")
+        if not isinstance(region, Region):
+            raise InvalidParameterError(f"region must be a Region, got {type(region)}")
+        self.robot = robot
+        self.path = path
+        self.region = region
+        self.kp = as_gain_vector(kp, "kp")
+        self.kn = as_nonnegative_float(kn, "kn")
+        self.frame = Frame(robot.model, robot.frame_name, robot.frame_type)
+        self.potential = JointLimitPotential(robot.model)
+        self.configuration = mink.Configuration(robot.model)
+
+    def check_step_arguments(self, q: np.ndarray, t: float, dt: float) -> np.ndarray:
+        """Validate ``(q, t, dt)`` and return ``q`` as a float array.
+
+        Raises:
+            InvalidConfigurationError: ``q`` of the wrong shape or not finite.
+            InvalidParameterError: ``dt <= 0`` or not finite, or ``Kp dt > 1``.
+            InvalidPathError: ``t`` outside the path's time range.
+
+        """
+        q = self.robot.check_configuration(q, "q")
+        dt = as_positive_float(dt, "dt")
+        if float(np.max(self.kp)) * dt > 1.0 + 1e-12:
+            raise InvalidParameterError(
+                f"kp * dt must be <= 1 for the discrete law to hold the bounds; "
+                f"got kp={float(np.max(self.kp))} and dt={dt}"
+            )
+        as_finite_array(t, "t")
+        return q
+
+    def evaluate(self, q: np.ndarray, t: float) -> tuple[NominalPose, Deviation, RegionBounds]:
+        """Forward kinematics at ``q`` (once), then nominal pose, deviation and bounds at ``t``."""
+        self.configuration.update(q)
+        nominal = self.path.sample(t)
+        deviation = compute_deviation(self.frame, self.configuration.data, nominal)
+        return nominal, deviation, self.region.bounds(t, nominal.s)
+
+    def secondary_velocity(self, q: np.ndarray) -> np.ndarray:
+        """``qdot_n = -k_n grad H(q)`` (DESIGN section 3)."""
+        return self.potential.secondary_velocity(q, self.kn)

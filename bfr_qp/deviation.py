@@ -1,0 +1,126 @@
+"""Deviation coordinates ``delta``, their Jacobian ``J_delta`` and time derivative.
+
+This is the one implementation (DESIGN section 1) that the analytic law, the QP and
+the metrics all call. For a frame with world pose ``(R, p)`` and a nominal pose
+``(R_d, p_d)`` moving with world velocities ``(v_d, w_d)``::
+
+    delta      = [ R_d^T (p - p_d) ; log(R_d^T R) ]
+    d(delta)/dt = J_delta qdot + d_t(delta)
+    J_delta    = [ R_d^T J_p ; Jr^{-1}(delta_r) R^T J_w ]
+    d_t(delta) = [ -R_d^T (v_d + w_d x (p - p_d)) ; -Jr^{-1}(delta_r) R^T w_d ]
+
+The paper's error (eq. 7) is ``e = -delta`` and its feedforward ``v_d`` is ``-d_t(delta)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from . import so3
+from .exceptions import InvalidModelError
+from .paths import NominalPose
+
+SUPPORTED_FRAME_TYPES: tuple[str, ...] = ("site", "body")
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """Deviation of a frame from its nominal pose at one instant.
+
+    Attributes:
+        delta: ``[delta_p; delta_r]`` (m, rad), shape (6,).
+        jacobian: ``J_delta``, shape (6, nv).
+        time_derivative: ``d_t(delta)``, the rate at fixed ``q``, shape (6,).
+        R: World rotation of the frame.
+        p: World position of the frame.
+
+    """
+
+    delta: np.ndarray
+    jacobian: np.ndarray
+    time_derivative: np.ndarray
+    R: np.ndarray
+    p: np.ndarray
+
+
+class Frame:
+    """A site or body of a MuJoCo model whose deviation is controlled.
+
+    Args:
+        model: MuJoCo model.
+        name: Name of the site or body.
+        frame_type: ``"site"`` or ``"body"``.
+
+    Raises:
+        InvalidModelError: Unknown frame type or name (the message lists valid ones).
+
+    """
+
+    def __init__(self, model: mujoco.MjModel, name: str, frame_type: str = "site"):
+        if frame_type not in SUPPORTED_FRAME_TYPES:
+            raise InvalidModelError(
+                f"frame_type must be one of {SUPPORTED_FRAME_TYPES}, got {frame_type!r}"
+            )
+        obj = mujoco.mjtObj.mjOBJ_SITE if frame_type == "site" else mujoco.mjtObj.mjOBJ_BODY
+        frame_id = mujoco.mj_name2id(model, obj, name) if isinstance(name, str) else -1
+        if frame_id < 0:
+            count = model.nsite if frame_type == "site" else model.nbody
+            names = [mujoco.mj_id2name(model, obj, i) for i in range(count)]
+            raise InvalidModelError(
+                f"frame_name {name!r} is not a {frame_type} of the model; "
+                f"available: {[n for n in names if n]}"
+            )
+        self.model = model
+        self.name = name
+        self.frame_type = frame_type
+        self.id = int(frame_id)
+        self._jac = np.zeros((6, model.nv))
+
+    def pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """World ``(R, p)`` of the frame; needs ``mj_kinematics`` on ``data``."""
+        if self.frame_type == "site":
+            return data.site_xmat[self.id].reshape(3, 3).copy(), data.site_xpos[self.id].copy()
+        return data.xmat[self.id].reshape(3, 3).copy(), data.xpos[self.id].copy()
+
+    def jacobian(self, data: mujoco.MjData) -> np.ndarray:
+        """World-aligned ``[J_p; J_w]`` (6, nv); needs ``mj_kinematics`` and ``mj_comPos``."""
+        jac = self._jac
+        if self.frame_type == "site":
+            mujoco.mj_jacSite(self.model, data, jac[:3], jac[3:], self.id)
+        else:
+            mujoco.mj_jacBody(self.model, data, jac[:3], jac[3:], self.id)
+        return jac.copy()
+
+
+def deviation_from_pose(R: np.ndarray, p: np.ndarray, nominal: NominalPose) -> np.ndarray:
+    """``delta = [R_d^T (p - p_d); log(R_d^T R)]`` from a world pose (no Jacobian)."""
+    return np.concatenate([nominal.R.T @ (p - nominal.p), so3.log(nominal.R.T @ R)])
+
+
+def compute_deviation(frame: Frame, data: mujoco.MjData, nominal: NominalPose) -> Deviation:
+    """Deviation, its Jacobian and its time derivative (DESIGN section 1).
+
+    Args:
+        frame: Controlled frame.
+        data: MuJoCo data with ``mj_kinematics`` and ``mj_comPos`` already run.
+        nominal: Nominal pose and velocities at the current time.
+
+    Returns:
+        The :class:`Deviation` at this state.
+
+    """
+    R, p = frame.pose(data)
+    jac = frame.jacobian(data)
+    Rd_T = nominal.R.T
+    dp = p - nominal.p
+    delta_r = so3.log(Rd_T @ R)
+    jr_inv_RT = so3.right_jacobian_inverse(delta_r) @ R.T
+    delta = np.concatenate([Rd_T @ dp, delta_r])
+    J = np.vstack([Rd_T @ jac[:3], jr_inv_RT @ jac[3:]])
+    dt_delta = np.concatenate(
+        [-Rd_T @ (nominal.v + np.cross(nominal.w, dp)), -jr_inv_RT @ nominal.w]
+    )
+    return Deviation(delta=delta, jacobian=J, time_derivative=dt_delta, R=R, p=p)

@@ -1,0 +1,72 @@
+"""Joint-limit proximity: the secondary objective ``H(q)`` and the normalised margins.
+
+``H(q) = sum_j ((q_j - m_j) / (q_max_j - q_min_j))^2`` with ``m = (q_max + q_min)/2``,
+summed over limited joints (DESIGN section 3). The law's secondary velocity is
+``qdot_n = -k_n grad H(q)`` (the ``qdot_n`` of the paper's eqs. 5 and 9).
+The margin ``mu_j = min(q_j - q_min_j, q_max_j - q_j) / (q_max_j - q_min_j)`` is in
+``[0, 0.5]`` inside the limits and negative beyond them (DESIGN section 5).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from .exceptions import InvalidModelError
+
+
+class JointLimitPotential:
+    """``H(q)``, its gradient and the joint margins for the limited joints of a model.
+
+    Only hinge and slide joints are supported (``qpos`` and ``qvel`` coincide), which
+    is what the controllers of this library assume.
+
+    Args:
+        model: MuJoCo model.
+
+    Raises:
+        InvalidModelError: If the model has free or ball joints.
+
+    """
+
+    def __init__(self, model: mujoco.MjModel):
+        if model.nq != model.nv or np.any(
+            (model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
+            | (model.jnt_type == mujoco.mjtJoint.mjJNT_BALL)
+        ):
+            raise InvalidModelError("only hinge and slide joints are supported (nq == nv)")
+        limited = model.jnt_limited.astype(bool)
+        self.indices = model.jnt_qposadr[limited].astype(int)
+        self.lower = model.jnt_range[limited, 0].astype(float)
+        self.upper = model.jnt_range[limited, 1].astype(float)
+        widths = self.upper - self.lower
+        if np.any(widths <= 0.0):
+            raise InvalidModelError("every limited joint needs range[0] < range[1]")
+        self.middle = 0.5 * (self.upper + self.lower)
+        self.width = widths
+        self.nv = model.nv
+
+    def value(self, q: np.ndarray) -> float:
+        """``H(q)``."""
+        z = (q[self.indices] - self.middle) / self.width
+        return float(z @ z)
+
+    def gradient(self, q: np.ndarray) -> np.ndarray:
+        """``grad H(q)``, shape (nv,); zero on unlimited joints."""
+        g = np.zeros(self.nv)
+        g[self.indices] = 2.0 * (q[self.indices] - self.middle) / self.width**2
+        return g
+
+    def secondary_velocity(self, q: np.ndarray, gain: float) -> np.ndarray:
+        """``qdot_n = -k_n grad H(q)``."""
+        return -gain * self.gradient(q)
+
+    def margins(self, q: np.ndarray) -> np.ndarray:
+        """Normalised margins ``mu_j`` of the limited joints (negative beyond a limit)."""
+        qj = q[self.indices]
+        return np.minimum(qj - self.lower, self.upper - qj) / self.width
+
+    def violation(self, q: np.ndarray) -> np.ndarray:
+        """How far each limited joint is beyond its limit (0 inside), in rad or m."""
+        qj = q[self.indices]
+        return np.maximum(np.maximum(self.lower - qj, qj - self.upper), 0.0)

@@ -1,0 +1,177 @@
+"""The paper's velocity-level law (eqs. 5, 8-12) in deviation coordinates.
+
+DESIGN section 3. With ``J = J_delta`` restricted to the task rows ``T`` (tracked and
+bounded axes) and ``J_A`` to the tracked rows ``T_A``::
+
+    qdot   = J^# (u - d_t(delta)) + (I - J^# J) qdot_n                     (eq. 5)
+    u_A    = -Kp delta_A                                                   (eq. 6)
+    u_xi   = -Kp dz(delta_xi) + sat(xdot_A, v_lo, v_hi)                    (eqs. 8, 10, 11)
+    xdot_A = J (I - J_A^# J_A) qdot_n                                      (eq. 9)
+
+with the dead zone ``dz`` of eq. 12. A region whose axes are all tracked reduces this
+to the classic law (eqs. 5-6); :func:`classic_controller` builds exactly that.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ._validation import as_nonnegative_float
+from .controller import ControlStep, DeviationController
+from .dead_zone import dead_zone, dead_zone_limits, saturate, saturation_limits
+from .exceptions import DeadZoneError, NumericalError
+from .paths import NominalPath
+from .pseudo_inverse import pseudo_inverse
+from .region import Region
+from .robots import Robot
+
+
+class AnalyticController(DeviationController):
+    """Bounded-functional-redundancy law of the paper (eqs. 5, 8-12).
+
+    Args:
+        robot: Robot model and controlled frame.
+        path: Nominal path.
+        region: Region A.
+        kp: Gain ``Kp`` (scalar or per axis), 1/s; ``Kp dt <= 1`` is enforced per step.
+        kn: Secondary gain ``k_n`` in ``qdot_n = -k_n grad H(q)``.
+        saturation: Saturation limits of eq. 10: a fraction ``a`` in ``(0, 1]`` giving
+            ``v_lo = a Kp lo`` and ``v_hi = a Kp hi`` (always compatible with eq. 12), or a
+            pair ``(v_lo, v_hi)`` of six-vectors (entries of non-bounded axes are ignored).
+        damping: Damping ``lambda`` of the pseudo-inverses (0: Moore-Penrose).
+        damping_threshold: Singular value below which the damping acts (0: always).
+        limit_speed: Scale ``qdot`` uniformly down to the robot's velocity limits.
+
+    Raises:
+        DeadZoneError: Saturation limits that eq. 12 cannot honour.
+
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        path: NominalPath,
+        region: Region,
+        kp: float | np.ndarray = 10.0,
+        kn: float = 5.0,
+        saturation: float | tuple[Sequence[float], Sequence[float]] = 0.5,
+        damping: float = 0.05,
+        damping_threshold: float = 0.05,
+        limit_speed: bool = True,
+    ):
+        super().__init__(robot, path, region, kp, kn)
+        self.damping = as_nonnegative_float(damping, "damping")
+        self.damping_threshold = as_nonnegative_float(damping_threshold, "damping_threshold")
+        self.limit_speed = bool(limit_speed)
+        if isinstance(saturation, (int, float, np.floating)) and not isinstance(saturation, bool):
+            self.saturation_fraction: float | None = float(saturation)
+            self.saturation_pair: tuple[np.ndarray, np.ndarray] | None = None
+            saturation_limits(np.zeros(1), np.zeros(1), np.ones(1), self.saturation_fraction)
+        else:
+            try:
+                v_lo, v_hi = saturation
+            except (TypeError, ValueError) as exc:
+                raise DeadZoneError(
+                    f"saturation must be a fraction or a (v_lo, v_hi) pair, got {saturation!r}"
+                ) from exc
+            v_lo_a, v_hi_a = np.asarray(v_lo, dtype=float), np.asarray(v_hi, dtype=float)
+            if v_lo_a.shape != (6,) or v_hi_a.shape != (6,):
+                raise DeadZoneError("saturation (v_lo, v_hi) must be two vectors of 6 entries")
+            self.saturation_fraction = None
+            self.saturation_pair = (v_lo_a, v_hi_a)
+        # Validate eq. 12 now for constant regions (time-varying ones are checked per step).
+        self._constant_limits = None
+        if not region.is_time_varying and region.bounded.size:
+            self._constant_limits = self._limits(region.bounds())
+        T = region.task
+        self._rows_tracked = np.searchsorted(T, region.tracked)
+        self._rows_bounded = np.searchsorted(T, region.bounded)
+
+    def _limits(self, bounds) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(v_lo, v_hi, e_lo, e_hi)`` of the bounded axes (eqs. 10 and 12)."""
+        X = self.region.bounded
+        lo, hi, kp = bounds.lo[X], bounds.hi[X], self.kp[X]
+        if self.saturation_fraction is not None:
+            v_lo, v_hi = saturation_limits(lo, hi, kp, self.saturation_fraction)
+        else:
+            assert self.saturation_pair is not None
+            v_lo, v_hi = self.saturation_pair[0][X], self.saturation_pair[1][X]
+        e_lo, e_hi = dead_zone_limits(lo, hi, v_lo, v_hi, kp, axes=X)
+        return v_lo, v_hi, e_lo, e_hi
+
+    def step(self, q: np.ndarray, t: float, dt: float) -> ControlStep:
+        """Joint velocity of eq. 5 with the task velocity of eq. 10.
+
+        Args:
+            q: Joint configuration, shape (nq,).
+            t: Time on the path, s.
+            dt: Step length, s (``Kp dt <= 1``).
+
+        Returns:
+            The joint velocity with diagnostics: ``dead_zone_active`` and ``saturated``
+            (per bounded axis), ``xdot_A`` (eq. 9, task rows), ``speed_scale``.
+
+        """
+        q = self.check_step_arguments(q, t, dt)
+        nominal, dev, bounds = self.evaluate(q, t)
+        T, A, X = self.region.task, self.region.tracked, self.region.bounded
+        J = dev.jacobian[T]
+        qn = self.secondary_velocity(q)
+        J_pinv = pseudo_inverse(J, self.damping, self.damping_threshold)
+        u = np.empty(T.size)
+        u[self._rows_tracked] = -self.kp[A] * dev.delta[A]
+        info: dict = {}
+        if X.size:
+            J_A = dev.jacobian[A]
+            qn_A = qn - pseudo_inverse(J_A, self.damping, self.damping_threshold) @ (J_A @ qn)
+            xdot_A = J @ qn_A
+            limits = self._constant_limits or self._limits(bounds)
+            v_lo, v_hi, e_lo, e_hi = limits
+            dz = dead_zone(dev.delta[X], e_lo, e_hi)
+            xdot_xi = xdot_A[self._rows_bounded]
+            sat = saturate(xdot_xi, v_lo, v_hi)
+            u[self._rows_bounded] = -self.kp[X] * dz + sat
+            info["xdot_A"] = xdot_A
+            info["dead_zone_active"] = dz != 0.0
+            info["saturated"] = sat != xdot_xi
+        qdot = J_pinv @ (u - dev.time_derivative[T]) + qn - J_pinv @ (J @ qn)
+        scale = 1.0
+        vmax = self.robot.velocity_limits
+        if self.limit_speed and vmax is not None:
+            peak = float(np.max(np.abs(qdot) / vmax))
+            if peak > 1.0:
+                scale = 1.0 / peak
+                qdot = qdot * scale
+        info["speed_scale"] = scale
+        if not np.all(np.isfinite(qdot)):
+            raise NumericalError(f"the law produced a non-finite joint velocity at t={t}")
+        return ControlStep(qdot=qdot, deviation=dev, nominal=nominal, bounds=bounds, info=info)
+
+
+def classic_controller(
+    robot: Robot,
+    path: NominalPath,
+    region: Region,
+    kp: float | np.ndarray = 10.0,
+    kn: float = 5.0,
+    damping: float = 0.05,
+    damping_threshold: float = 0.05,
+    limit_speed: bool = True,
+) -> AnalyticController:
+    """Classic law (eqs. 5-6): the bounded axes of ``region`` tracked, free axes left out.
+
+    The same :class:`AnalyticController` code on ``region.as_tracked()``: with no bounded
+    axis, eq. 10 reduces to eq. 6 and the secondary velocity acts only in the null space.
+    """
+    return AnalyticController(
+        robot,
+        path,
+        region.as_tracked(),
+        kp=kp,
+        kn=kn,
+        damping=damping,
+        damping_threshold=damping_threshold,
+        limit_speed=limit_speed,
+    )

@@ -1,0 +1,289 @@
+"""Nominal paths ``x_d(s)`` (the paper's eq. 3) with their timing ``s(t)``.
+
+A :class:`NominalPath` combines a position curve ``p_d(s)``, an orientation curve
+``R_d(s)`` and a time scaling ``s(t)`` on ``[0, duration]``. Sampling it at time ``t``
+gives a :class:`NominalPose`: pose, world linear velocity ``v_d`` and world angular
+velocity ``w_d``, the feedforward terms of the deviation rate (DESIGN section 1).
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import so3
+from ._validation import as_finite_array, as_positive_float, as_rotation_matrix
+from .exceptions import InvalidPathError
+
+_TIME_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class NominalPose:
+    """Nominal pose on the path at one instant.
+
+    Attributes:
+        t: Time in s.
+        s: Path parameter in [0, 1].
+        R: World rotation of the nominal frame, ``R_d``.
+        p: World position of the nominal frame, ``p_d`` (m).
+        v: World linear velocity ``v_d`` (m/s).
+        w: World angular velocity ``w_d`` (rad/s).
+
+    """
+
+    t: float
+    s: float
+    R: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+
+
+class TimeScaling(abc.ABC):
+    """Maps time ``t`` in ``[0, duration]`` to the path parameter ``s`` in ``[0, 1]``."""
+
+    def __init__(self, duration: float):
+        self.duration = as_positive_float(duration, "duration", InvalidPathError)
+
+    @abc.abstractmethod
+    def evaluate(self, t: float) -> tuple[float, float]:
+        """Return ``(s, ds/dt)`` at time ``t``."""
+
+
+class LinearTiming(TimeScaling):
+    """Constant speed: ``s = t / duration``."""
+
+    def evaluate(self, t: float) -> tuple[float, float]:
+        """Return ``(s, ds/dt)`` at time ``t``."""
+        return t / self.duration, 1.0 / self.duration
+
+
+class MinimumJerkTiming(TimeScaling):
+    """Quintic ``s = 10 u^3 - 15 u^4 + 6 u^5``, ``u = t / duration``: starts and ends at rest."""
+
+    def evaluate(self, t: float) -> tuple[float, float]:
+        """Return ``(s, ds/dt)`` at time ``t``."""
+        u = t / self.duration
+        s = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+        ds = 30.0 * u**2 * (1.0 - u) ** 2 / self.duration
+        return s, ds
+
+
+class PositionCurve(abc.ABC):
+    """Position ``p_d(s)`` of the nominal frame, ``s`` in ``[0, 1]``."""
+
+    @abc.abstractmethod
+    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(p_d(s), dp_d/ds)``."""
+
+
+class OrientationCurve(abc.ABC):
+    """Orientation ``R_d(s)`` of the nominal frame, ``s`` in ``[0, 1]``."""
+
+    @abc.abstractmethod
+    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(R_d(s), w_s)`` with ``w_s`` the world angular velocity per unit ``s``."""
+
+
+class FixedPoint(PositionCurve):
+    """A position that does not move."""
+
+    def __init__(self, point: Sequence[float] | np.ndarray):
+        self.point = as_finite_array(point, "point", (3,), InvalidPathError)
+
+    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(p_d(s), dp_d/ds)``."""
+        return self.point.copy(), np.zeros(3)
+
+
+class Line(PositionCurve):
+    """Straight segment from ``start`` to ``end``."""
+
+    def __init__(self, start: Sequence[float] | np.ndarray, end: Sequence[float] | np.ndarray):
+        self.start = as_finite_array(start, "start", (3,), InvalidPathError)
+        self.end = as_finite_array(end, "end", (3,), InvalidPathError)
+
+    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(p_d(s), dp_d/ds)``."""
+        d = self.end - self.start
+        return self.start + s * d, d
+
+
+class Circle(PositionCurve):
+    """Circle (or arc) of ``radius`` about ``center`` in the plane normal to ``normal``.
+
+    The point at angle ``a`` is ``center + radius (cos a e1 + sin a e2)`` where ``e1`` is
+    ``start_direction`` made orthogonal to ``normal`` and ``e2 = normal x e1``; ``a`` runs
+    from 0 to ``turns * 2 pi`` (counter-clockwise about ``normal``).
+    """
+
+    def __init__(
+        self,
+        center: Sequence[float] | np.ndarray,
+        radius: float,
+        normal: Sequence[float] | np.ndarray = (0.0, 0.0, 1.0),
+        start_direction: Sequence[float] | np.ndarray = (1.0, 0.0, 0.0),
+        turns: float = 1.0,
+    ):
+        self.center = as_finite_array(center, "center", (3,), InvalidPathError)
+        self.radius = as_positive_float(radius, "radius", InvalidPathError)
+        n = _unit(normal, "normal")
+        e1 = as_finite_array(start_direction, "start_direction", (3,), InvalidPathError)
+        e1 = e1 - (e1 @ n) * n
+        if np.linalg.norm(e1) < 1e-9:
+            raise InvalidPathError("start_direction must not be parallel to normal")
+        self.e1 = e1 / np.linalg.norm(e1)
+        self.e2 = np.cross(n, self.e1)
+        self.normal = n
+        if not np.isfinite(turns) or turns == 0.0:
+            raise InvalidPathError(f"turns must be finite and nonzero, got {turns!r}")
+        self.turns = float(turns)
+
+    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(p_d(s), dp_d/ds)``."""
+        span = 2.0 * np.pi * self.turns
+        a = span * s
+        c, si = np.cos(a), np.sin(a)
+        p = self.center + self.radius * (c * self.e1 + si * self.e2)
+        dp = self.radius * span * (-si * self.e1 + c * self.e2)
+        return p, dp
+
+
+class Waypoints(PositionCurve):
+    """Straight segments through waypoints, each traversed with minimum-jerk timing.
+
+    The parameter is split among segments in proportion to their lengths; within a
+    segment the blend ``10 u^3 - 15 u^4 + 6 u^5`` brings the frame to rest at every
+    waypoint, so the curve is continuous in position and velocity.
+    """
+
+    def __init__(self, points: Sequence[Sequence[float]] | np.ndarray):
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+            raise InvalidPathError(f"points must have shape (n >= 2, 3), got {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise InvalidPathError("points must be finite")
+        lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        if np.any(lengths <= 0.0):
+            raise InvalidPathError("points: consecutive waypoints must differ")
+        self.points = pts
+        self.knots = np.concatenate([[0.0], np.cumsum(lengths) / lengths.sum()])
+
+    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(p_d(s), dp_d/ds)``."""
+        k = int(np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, len(self.knots) - 2))
+        width = self.knots[k + 1] - self.knots[k]
+        u = (s - self.knots[k]) / width
+        blend = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+        dblend = 30.0 * u**2 * (1.0 - u) ** 2 / width
+        a, b = self.points[k], self.points[k + 1]
+        return a + blend * (b - a), dblend * (b - a)
+
+
+class FixedOrientation(OrientationCurve):
+    """An orientation that does not change."""
+
+    def __init__(self, rotation: np.ndarray):
+        self.rotation = as_rotation_matrix(rotation, "rotation", InvalidPathError)
+
+    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(R_d(s), w_s)``."""
+        return self.rotation.copy(), np.zeros(3)
+
+
+class RotationAboutAxis(OrientationCurve):
+    """Orientation turning by ``angle * s`` about a fixed axis.
+
+    With ``frame="local"`` the axis is expressed in the nominal frame (for instance
+    ``(0, 0, 1)``: spin about the tool axis), ``R_d(s) = R0 exp(angle s axis)``; with
+    ``frame="world"`` it is a world axis, ``R_d(s) = exp(angle s axis) R0``.
+    """
+
+    def __init__(
+        self,
+        rotation: np.ndarray,
+        axis: Sequence[float] | np.ndarray,
+        angle: float,
+        frame: str = "local",
+    ):
+        self.rotation = as_rotation_matrix(rotation, "rotation", InvalidPathError)
+        self.axis = _unit(axis, "axis")
+        if not np.isfinite(angle):
+            raise InvalidPathError(f"angle must be finite, got {angle!r}")
+        if frame not in ("local", "world"):
+            raise InvalidPathError(f"frame must be 'local' or 'world', got {frame!r}")
+        self.angle = float(angle)
+        self.frame = frame
+
+    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(R_d(s), w_s)``."""
+        turn = so3.exp(self.axis * (self.angle * s))
+        if self.frame == "local":
+            R = self.rotation @ turn
+            return R, R @ (self.axis * self.angle)
+        return turn @ self.rotation, self.axis * self.angle
+
+
+class NominalPath:
+    """Nominal pose ``x_d(t) = (R_d(s(t)), p_d(s(t)))`` over ``[0, duration]``.
+
+    Args:
+        position: Position curve ``p_d(s)``.
+        orientation: Orientation curve ``R_d(s)``.
+        timing: Time scaling ``s(t)``; its ``duration`` is the path's.
+
+    """
+
+    def __init__(self, position: PositionCurve, orientation: OrientationCurve, timing: TimeScaling):
+        if not isinstance(position, PositionCurve):
+            raise InvalidPathError(f"position must be a PositionCurve, got {type(position)}")
+        if not isinstance(orientation, OrientationCurve):
+            raise InvalidPathError(
+                f"orientation must be an OrientationCurve, got {type(orientation)}"
+            )
+        if not isinstance(timing, TimeScaling):
+            raise InvalidPathError(f"timing must be a TimeScaling, got {type(timing)}")
+        self.position = position
+        self.orientation = orientation
+        self.timing = timing
+
+    @property
+    def duration(self) -> float:
+        """Length of the path in time (s)."""
+        return self.timing.duration
+
+    @classmethod
+    def hold(cls, rotation: np.ndarray, point: Sequence[float], duration: float) -> NominalPath:
+        """A nominal pose that stays still for ``duration`` seconds."""
+        return cls(FixedPoint(point), FixedOrientation(rotation), LinearTiming(duration))
+
+    def parameter(self, t: float) -> tuple[float, float]:
+        """Return ``(s, ds/dt)`` at time ``t``, validating ``t``.
+
+        Raises:
+            InvalidPathError: If ``t`` is not finite or lies outside ``[0, duration]``.
+
+        """
+        if not np.isfinite(t) or t < -_TIME_TOLERANCE or t > self.duration + _TIME_TOLERANCE:
+            raise InvalidPathError(f"t={t!r} is outside the path's time range [0, {self.duration}]")
+        t = min(max(float(t), 0.0), self.duration)
+        return self.timing.evaluate(t)
+
+    def sample(self, t: float) -> NominalPose:
+        """Nominal pose and world velocities at time ``t`` (chain rule through ``s(t)``)."""
+        s, sdot = self.parameter(t)
+        p, dp = self.position.evaluate(s)
+        R, w_s = self.orientation.evaluate(s)
+        return NominalPose(t=float(t), s=s, R=R, p=p, v=dp * sdot, w=w_s * sdot)
+
+
+def _unit(v: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
+    arr = as_finite_array(v, name, (3,), InvalidPathError)
+    n = float(np.linalg.norm(arr))
+    if n < 1e-12:
+        raise InvalidPathError(f"{name} must be a nonzero vector, got {arr.tolist()}")
+    return arr / n

@@ -1,0 +1,118 @@
+"""Kinematic simulation: integrate a controller's joint velocity and record time series."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ._validation import as_positive_float
+from .controller import Controller
+from .exceptions import InvalidParameterError
+
+
+@dataclass
+class Trajectory:
+    """Time series of one closed-loop run (sample ``k`` is the state at ``t[k]``).
+
+    Attributes:
+        t: Times, shape (N+1,).
+        q: Configurations, shape (N+1, nq).
+        qdot: Joint velocities commanded at each sample, shape (N+1, nv) (the last one is
+            computed but not applied).
+        delta: Deviations at each sample, shape (N+1, 6).
+        lo: Region lower bounds at each sample, shape (N+1, 6).
+        hi: Region upper bounds at each sample, shape (N+1, 6).
+        nominal_p: Nominal positions, shape (N+1, 3).
+        nominal_R: Nominal rotations, shape (N+1, 3, 3).
+        p: Frame positions, shape (N+1, 3).
+        step_time: Wall-clock time of each controller step, s, shape (N+1,).
+        info: The controller's diagnostics at each sample.
+
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    delta: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    nominal_p: np.ndarray
+    nominal_R: np.ndarray
+    p: np.ndarray
+    step_time: np.ndarray
+    info: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def dt(self) -> float:
+        """Step length, s."""
+        return float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
+
+
+def simulate(
+    controller: Controller,
+    q0: np.ndarray,
+    dt: float,
+    duration: float | None = None,
+    keep_info: bool = True,
+) -> Trajectory:
+    """Run ``controller`` from ``q0`` with explicit Euler steps ``q += qdot dt``.
+
+    Args:
+        controller: Any object with ``step(q, t, dt) -> ControlStep`` and a ``path``.
+        q0: Start configuration.
+        dt: Step length, s.
+        duration: Length of the run, s (default: the path's duration).
+        keep_info: Keep each step's diagnostics dictionary.
+
+    Returns:
+        The recorded :class:`Trajectory` (``round(duration / dt) + 1`` samples).
+
+    """
+    dt = as_positive_float(dt, "dt")
+    if duration is None:
+        duration = controller.path.duration
+    duration = as_positive_float(duration, "duration")
+    if duration > controller.path.duration + 1e-9:
+        raise InvalidParameterError(
+            f"duration={duration} is longer than the path ({controller.path.duration} s)"
+        )
+    n = int(round(duration / dt))
+    if n < 1:
+        raise InvalidParameterError(f"duration={duration} is shorter than one step dt={dt}")
+    q = controller.robot.check_configuration(q0, "q0").copy()
+    nq, nv = q.size, controller.robot.model.nv
+    out = {
+        "t": np.empty(n + 1),
+        "q": np.empty((n + 1, nq)),
+        "qdot": np.empty((n + 1, nv)),
+        "delta": np.empty((n + 1, 6)),
+        "lo": np.empty((n + 1, 6)),
+        "hi": np.empty((n + 1, 6)),
+        "nominal_p": np.empty((n + 1, 3)),
+        "nominal_R": np.empty((n + 1, 3, 3)),
+        "p": np.empty((n + 1, 3)),
+        "step_time": np.empty(n + 1),
+    }
+    infos: list[dict[str, Any]] = []
+    for k in range(n + 1):
+        t = min(k * dt, controller.path.duration)
+        start = time.perf_counter()
+        result = controller.step(q, t, dt)
+        out["step_time"][k] = time.perf_counter() - start
+        out["t"][k] = t
+        out["q"][k] = q
+        out["qdot"][k] = result.qdot
+        out["delta"][k] = result.deviation.delta
+        out["lo"][k] = result.bounds.lo
+        out["hi"][k] = result.bounds.hi
+        out["nominal_p"][k] = result.nominal.p
+        out["nominal_R"][k] = result.nominal.R
+        out["p"][k] = result.deviation.p
+        if keep_info:
+            infos.append(result.info)
+        if k < n:
+            q = q + result.qdot * dt
+    return Trajectory(**out, info=infos)
