@@ -22,7 +22,7 @@ from .paths import (
     RotationAboutAxis,
     Waypoints,
 )
-from .pseudo_inverse import pseudo_inverse
+from .pseudo_inverse import DampedLeastSquares, pseudo_inverse
 from .region import AXIS_NAMES, AxisKind, Region, RegionBounds
 from .robots import Robot, available_robots, load_robot
 from .simulation import Trajectory, simulate
@@ -37,6 +37,7 @@ __all__ = [
     "ControlStep",
     "Controller",
     "Deviation",
+    "DampedLeastSquares",
     "DeviationController",
     "FixedOrientation",
     "FixedPoint",

@@ -7,6 +7,7 @@ module: forward kinematics once per step, then the deviation of DESIGN section 1
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -85,6 +86,8 @@ class DeviationController:
         self.region = region
         self.kp = as_gain_vector(kp, "kp")
         self.kn = as_nonnegative_float(kn, "kn")
+        self._kp_max = float(np.max(self.kp))
+        self._q_shape = (robot.nq,)
         self.frame = Frame(robot.model, robot.frame_name, robot.frame_type)
         self.potential = JointLimitPotential(robot.model)
         self.configuration = mink.Configuration(robot.model)
@@ -98,15 +101,19 @@ class DeviationController:
             InvalidPathError: ``t`` outside the path's time range.
 
         """
-        q = self.robot.check_configuration(q, "q")
-        dt = as_positive_float(dt, "dt")
-        if float(np.max(self.kp)) * dt > 1.0 + 1e-12:
+        q_arr = np.asarray(q, dtype=float) if isinstance(q, np.ndarray) else None
+        if q_arr is None or q_arr.shape != self._q_shape or not math.isfinite(q_arr.sum()):
+            q_arr = self.robot.check_configuration(q, "q")  # Raises with a clear message.
+        if not (isinstance(dt, float) and 0.0 < dt < math.inf):
+            dt = as_positive_float(dt, "dt")
+        if self._kp_max * dt > 1.0 + 1e-12:
             raise InvalidParameterError(
                 f"kp * dt must be <= 1 for the discrete law to hold the bounds; "
-                f"got kp={float(np.max(self.kp))} and dt={dt}"
+                f"got kp={self._kp_max} and dt={dt}"
             )
-        as_finite_array(t, "t")
-        return q
+        if not (isinstance(t, float) and math.isfinite(t)):
+            as_finite_array(t, "t")
+        return q_arr
 
     def evaluate(self, q: np.ndarray, t: float) -> tuple[NominalPose, Deviation, RegionBounds]:
         """Forward kinematics at ``q`` (once), then nominal pose, deviation and bounds at ``t``."""

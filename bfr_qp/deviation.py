@@ -14,7 +14,7 @@ The paper's error (eq. 7) is ``e = -delta`` and its feedforward ``v_d`` is ``-d_
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -26,8 +26,7 @@ from .paths import NominalPose
 SUPPORTED_FRAME_TYPES: tuple[str, ...] = ("site", "body")
 
 
-@dataclass(frozen=True)
-class Deviation:
+class Deviation(NamedTuple):
     """Deviation of a frame from its nominal pose at one instant.
 
     Attributes:
@@ -80,19 +79,26 @@ class Frame:
         self._jac = np.zeros((6, model.nv))
 
     def pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """World ``(R, p)`` of the frame; needs ``mj_kinematics`` on ``data``."""
+        """World ``(R, p)`` of the frame (copies); needs ``mj_kinematics`` on ``data``."""
+        R, p = self._pose_views(data)
+        return R.copy(), p.copy()
+
+    def _pose_views(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         if self.frame_type == "site":
-            return data.site_xmat[self.id].reshape(3, 3).copy(), data.site_xpos[self.id].copy()
-        return data.xmat[self.id].reshape(3, 3).copy(), data.xpos[self.id].copy()
+            return data.site_xmat[self.id].reshape(3, 3), data.site_xpos[self.id]
+        return data.xmat[self.id].reshape(3, 3), data.xpos[self.id]
 
     def jacobian(self, data: mujoco.MjData) -> np.ndarray:
         """World-aligned ``[J_p; J_w]`` (6, nv); needs ``mj_kinematics`` and ``mj_comPos``."""
+        return self._jacobian_buffer(data).copy()
+
+    def _jacobian_buffer(self, data: mujoco.MjData) -> np.ndarray:
         jac = self._jac
         if self.frame_type == "site":
             mujoco.mj_jacSite(self.model, data, jac[:3], jac[3:], self.id)
         else:
             mujoco.mj_jacBody(self.model, data, jac[:3], jac[3:], self.id)
-        return jac.copy()
+        return jac
 
 
 def deviation_from_pose(R: np.ndarray, p: np.ndarray, nominal: NominalPose) -> np.ndarray:
@@ -112,15 +118,19 @@ def compute_deviation(frame: Frame, data: mujoco.MjData, nominal: NominalPose) -
         The :class:`Deviation` at this state.
 
     """
-    R, p = frame.pose(data)
-    jac = frame.jacobian(data)
+    R, p = frame._pose_views(data)
+    jac = frame._jacobian_buffer(data)
     Rd_T = nominal.R.T
     dp = p - nominal.p
-    delta_r = so3.log(Rd_T @ R)
-    jr_inv_RT = so3.right_jacobian_inverse(delta_r) @ R.T
-    delta = np.concatenate([Rd_T @ dp, delta_r])
-    J = np.vstack([Rd_T @ jac[:3], jr_inv_RT @ jac[3:]])
-    dt_delta = np.concatenate(
-        [-Rd_T @ (nominal.v + np.cross(nominal.w, dp)), -jr_inv_RT @ nominal.w]
-    )
-    return Deviation(delta=delta, jacobian=J, time_derivative=dt_delta, R=R, p=p)
+    delta = np.empty(6)
+    delta[:3] = Rd_T @ dp
+    delta[3:] = so3.log(Rd_T @ R)
+    jr_inv_RT = so3.right_jacobian_inverse(delta[3:]) @ R.T
+    J = np.empty((6, jac.shape[1]))
+    np.matmul(Rd_T, jac[:3], out=J[:3])
+    np.matmul(jr_inv_RT, jac[3:], out=J[3:])
+    dt_delta = np.empty(6)
+    dt_delta[:3] = Rd_T @ (nominal.v + so3.cross(nominal.w, dp))
+    dt_delta[3:] = jr_inv_RT @ nominal.w
+    np.negative(dt_delta, out=dt_delta)
+    return Deviation(delta=delta, jacobian=J, time_derivative=dt_delta, R=R.copy(), p=p.copy())

@@ -14,6 +14,7 @@ to the classic law (eqs. 5-6); :func:`classic_controller` builds exactly that.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -23,7 +24,7 @@ from .controller import ControlStep, DeviationController
 from .dead_zone import dead_zone, dead_zone_limits, saturate, saturation_limits
 from .exceptions import DeadZoneError, NumericalError
 from .paths import NominalPath
-from .pseudo_inverse import pseudo_inverse
+from .pseudo_inverse import DampedLeastSquares
 from .region import Region
 from .robots import Robot
 
@@ -85,6 +86,8 @@ class AnalyticController(DeviationController):
         self._constant_limits = None
         if not region.is_time_varying and region.bounded.size:
             self._constant_limits = self._limits(region.bounds())
+        vmax = robot.velocity_limits
+        self._inv_vmax = None if vmax is None else 1.0 / np.asarray(vmax, dtype=float)
         T = region.task
         self._rows_tracked = np.searchsorted(T, region.tracked)
         self._rows_bounded = np.searchsorted(T, region.bounded)
@@ -119,33 +122,37 @@ class AnalyticController(DeviationController):
         T, A, X = self.region.task, self.region.tracked, self.region.bounded
         J = dev.jacobian[T]
         qn = self.secondary_velocity(q)
-        J_pinv = pseudo_inverse(J, self.damping, self.damping_threshold)
+        J_pinv = DampedLeastSquares(J, self.damping, self.damping_threshold)
         u = np.empty(T.size)
         u[self._rows_tracked] = -self.kp[A] * dev.delta[A]
-        info: dict = {}
+        info: dict = {"damping_squared": J_pinv.lambda_squared}
         if X.size:
-            J_A = dev.jacobian[A]
-            qn_A = qn - pseudo_inverse(J_A, self.damping, self.damping_threshold) @ (J_A @ qn)
-            xdot_A = J @ qn_A
-            limits = self._constant_limits or self._limits(bounds)
-            v_lo, v_hi, e_lo, e_hi = limits
-            dz = dead_zone(dev.delta[X], e_lo, e_hi)
+            J_A = J[self._rows_tracked]
+            # Cauchy interlacing: s_min(J_A) >= s_min(J), so J_A needs no damping
+            # (and no eigenvalue computation) whenever J needs none.
+            known = np.inf if J_pinv.lambda_squared == 0.0 else None
+            J_A_pinv = DampedLeastSquares(J_A, self.damping, self.damping_threshold, known)
+            qn_A = qn - J_A_pinv.apply(J_A @ qn)  # (I - J_A^# J_A) qdot_n
+            xdot_A = J @ qn_A  # eq. 9
+            v_lo, v_hi, e_lo, e_hi = self._constant_limits or self._limits(bounds)
+            dz = dead_zone(dev.delta[X], e_lo, e_hi)  # eqs. 8, 12
             xdot_xi = xdot_A[self._rows_bounded]
-            sat = saturate(xdot_xi, v_lo, v_hi)
-            u[self._rows_bounded] = -self.kp[X] * dz + sat
+            sat = saturate(xdot_xi, v_lo, v_hi)  # eq. 11
+            u[self._rows_bounded] = -self.kp[X] * dz + sat  # eq. 10
             info["xdot_A"] = xdot_A
             info["dead_zone_active"] = dz != 0.0
             info["saturated"] = sat != xdot_xi
-        qdot = J_pinv @ (u - dev.time_derivative[T]) + qn - J_pinv @ (J @ qn)
+        # eq. 5: J^# (u - d_t delta) + (I - J^# J) qdot_n, with one factorisation of J J^T.
+        qdot = qn + J_pinv.apply(u - dev.time_derivative[T] - J @ qn)
         scale = 1.0
         vmax = self.robot.velocity_limits
         if self.limit_speed and vmax is not None:
-            peak = float(np.max(np.abs(qdot) / vmax))
+            peak = float(np.max(np.abs(qdot) * self._inv_vmax))
             if peak > 1.0:
                 scale = 1.0 / peak
                 qdot = qdot * scale
         info["speed_scale"] = scale
-        if not np.all(np.isfinite(qdot)):
+        if not math.isfinite(float(qdot @ qdot)):
             raise NumericalError(f"the law produced a non-finite joint velocity at t={t}")
         return ControlStep(qdot=qdot, deviation=dev, nominal=nominal, bounds=bounds, info=info)
 

@@ -9,8 +9,9 @@ velocity ``w_d``, the feedforward terms of the deviation rate (DESIGN section 1)
 from __future__ import annotations
 
 import abc
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -21,8 +22,7 @@ from .exceptions import InvalidPathError
 _TIME_TOLERANCE = 1e-9
 
 
-@dataclass(frozen=True)
-class NominalPose:
+class NominalPose(NamedTuple):
     """Nominal pose on the path at one instant.
 
     Attributes:
@@ -137,7 +137,7 @@ class Circle(PositionCurve):
         if np.linalg.norm(e1) < 1e-9:
             raise InvalidPathError("start_direction must not be parallel to normal")
         self.e1 = e1 / np.linalg.norm(e1)
-        self.e2 = np.cross(n, self.e1)
+        self.e2 = so3.cross(n, self.e1)
         self.normal = n
         if not np.isfinite(turns) or turns == 0.0:
             raise InvalidPathError(f"turns must be finite and nonzero, got {turns!r}")
@@ -145,11 +145,12 @@ class Circle(PositionCurve):
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(p_d(s), dp_d/ds)``."""
-        span = 2.0 * np.pi * self.turns
+        span = 2.0 * math.pi * self.turns
         a = span * s
-        c, si = np.cos(a), np.sin(a)
-        p = self.center + self.radius * (c * self.e1 + si * self.e2)
-        dp = self.radius * span * (-si * self.e1 + c * self.e2)
+        c, si = math.cos(a), math.sin(a)
+        p = self.center + (self.radius * c) * self.e1 + (self.radius * si) * self.e2
+        k = self.radius * span
+        dp = (-k * si) * self.e1 + (k * c) * self.e2
         return p, dp
 
 
@@ -278,7 +279,7 @@ class NominalPath:
         s, sdot = self.parameter(t)
         p, dp = self.position.evaluate(s)
         R, w_s = self.orientation.evaluate(s)
-        return NominalPose(t=float(t), s=s, R=R, p=p, v=dp * sdot, w=w_s * sdot)
+        return NominalPose(float(t), s, R, p, dp * sdot, w_s * sdot)
 
 
 def _unit(v: Sequence[float] | np.ndarray, name: str) -> np.ndarray:

@@ -1,23 +1,84 @@
-"""Moore-Penrose and damped pseudo-inverses (the ``J^#`` of the paper's eq. 5)."""
+"""Moore-Penrose and damped pseudo-inverses (the ``J^#`` of the paper's eq. 5).
+
+``J^# = J^T (J J^T + lambda^2 I)^{-1}``: ``lambda = 0`` is the Moore-Penrose inverse of
+a full-row-rank ``J``. With a ``threshold > 0`` the damping is adaptive (Nakamura and
+Hanafusa): ``lambda^2 = damping^2 (1 - (s_min / threshold)^2)`` when the smallest
+singular value ``s_min`` of ``J`` falls below ``threshold``, zero otherwise, so the
+result is exact away from singularities. With ``threshold = 0`` it is constant.
+"""
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 
-def pseudo_inverse(J: np.ndarray, damping: float = 0.0, threshold: float = 0.0) -> np.ndarray:
-    """Return ``J^# = V diag(s / (s^2 + lambda^2)) U^T`` from the SVD of ``J``.
+def damping_squared(s_min_squared: float, damping: float, threshold: float) -> float:
+    """``lambda^2`` for the smallest squared singular value ``s_min^2`` of ``J``."""
+    if damping <= 0.0:
+        return 0.0
+    if threshold <= 0.0:
+        return damping**2
+    ratio = s_min_squared / threshold**2
+    return damping**2 * (1.0 - ratio) if ratio < 1.0 else 0.0
 
-    ``lambda = 0`` gives the Moore-Penrose pseudo-inverse (singular values below
-    ``1e-12 * max(s)`` are treated as zero). With ``threshold > 0`` the damping is
-    adaptive (Nakamura and Hanafusa): ``lambda^2 = damping^2 (1 - (s_min/threshold)^2)``
-    when the smallest singular value ``s_min`` falls below ``threshold``, and zero
-    otherwise, so the result is exact away from singularities. With ``threshold = 0``
-    the damping ``lambda = damping`` is constant.
+
+class DampedLeastSquares:
+    """Applies ``J^# y`` for a sequence of right-hand sides, factorising ``J J^T`` once.
+
+    Args:
+        J: Matrix of shape (m, n), ``m <= n`` expected.
+        damping: Damping factor ``lambda_max`` (0: Moore-Penrose).
+        threshold: Singular value below which damping starts (0: constant damping).
+        s_min_squared: Smallest eigenvalue of ``J J^T`` if already known (saves one
+            eigenvalue computation); computed when damping is adaptive and it is None.
+
+    """
+
+    def __init__(
+        self,
+        J: np.ndarray,
+        damping: float = 0.0,
+        threshold: float = 0.0,
+        s_min_squared: float | None = None,
+    ):
+        self.J = J
+        m = J.shape[0]
+        M = J @ J.T
+        if damping > 0.0 and threshold > 0.0 and s_min_squared is None and m:
+            s_min_squared = float(np.linalg.eigvalsh(M)[0])
+        self.lambda_squared = damping_squared(
+            s_min_squared if s_min_squared is not None else 0.0, damping, threshold
+        )
+        if self.lambda_squared > 0.0:
+            M.flat[:: m + 1] += self.lambda_squared
+        self._chol = M
+        mindiag = 1e-12 * float(M.diagonal().max()) if m else 0.0
+        self._rank = mujoco.mju_cholFactor(M, mindiag) if m else 0
+        self._pinv: np.ndarray | None = None
+        if self._rank < m:  # Rank deficient and undamped: use the SVD-based inverse.
+            self._pinv = pseudo_inverse(J, np.sqrt(self.lambda_squared))
+        self._x = np.empty(m)
+
+    def apply(self, y: np.ndarray) -> np.ndarray:
+        """``J^# y``, shape (n,)."""
+        if self._pinv is not None:
+            return self._pinv @ y
+        if y.size == 0:
+            return np.zeros(self.J.shape[1])
+        mujoco.mju_cholSolve(self._x, self._chol, np.ascontiguousarray(y, dtype=float))
+        return self.J.T @ self._x
+
+
+def pseudo_inverse(J: np.ndarray, damping: float = 0.0, threshold: float = 0.0) -> np.ndarray:
+    """Return the matrix ``J^# = V diag(s / (s^2 + lambda^2)) U^T`` from the SVD of ``J``.
+
+    Same damping rule as :class:`DampedLeastSquares` (module docstring); singular values
+    below ``1e-12 * max(s)`` are treated as zero when undamped.
 
     Args:
         J: Matrix of shape (m, n).
-        damping: Damping factor ``lambda_max`` (same unit as the singular values).
+        damping: Damping factor ``lambda_max``.
         threshold: Singular value below which damping starts (0: constant damping).
 
     Returns:
@@ -27,23 +88,10 @@ def pseudo_inverse(J: np.ndarray, damping: float = 0.0, threshold: float = 0.0) 
     if J.shape[0] == 0:
         return np.zeros((J.shape[1], 0))
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    lam2 = 0.0
-    if damping > 0.0:
-        if threshold > 0.0:
-            s_min = s[-1]
-            if s_min < threshold:
-                lam2 = damping**2 * (1.0 - (s_min / threshold) ** 2)
-        else:
-            lam2 = damping**2
+    lam2 = damping_squared(float(s[-1] ** 2), damping, threshold)
     if lam2 > 0.0:
         inv = s / (s**2 + lam2)
     else:
-        cutoff = 1e-12 * (s[0] if s.size else 0.0)
+        cutoff = 1e-12 * s[0]
         inv = np.where(s > cutoff, 1.0 / np.where(s > cutoff, s, 1.0), 0.0)
     return (Vt.T * inv) @ U.T
-
-
-def nullspace_projector(J: np.ndarray, J_pinv: np.ndarray) -> np.ndarray:
-    """``I - J^# J``: projector onto the null space of ``J`` (eq. 5)."""
-    n = J.shape[1]
-    return np.eye(n) - J_pinv @ J

@@ -6,6 +6,8 @@ These are the only rotation formulas in the library; the deviation coordinates o
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -14,23 +16,41 @@ _SMALL_ANGLE = 1e-4
 
 def skew(v: np.ndarray) -> np.ndarray:
     """Return the 3x3 matrix ``[v]x`` such that ``[v]x w = v x w``."""
-    return np.array(
-        [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]],
-    )
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` for 3-vectors (much cheaper than ``np.cross`` on single vectors)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def exp(phi: np.ndarray) -> np.ndarray:
     """Rotation matrix of the rotation vector ``phi`` (Rodrigues' formula)."""
-    phi = np.asarray(phi, dtype=float)
-    theta = float(np.sqrt(phi @ phi))
-    K = skew(phi)
-    if theta < _SMALL_ANGLE:
-        a = 1.0 - theta**2 / 6.0
-        b = 0.5 - theta**2 / 24.0
+    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
+    t2 = x * x + y * y + z * z
+    if t2 < _SMALL_ANGLE**2:
+        a = 1.0 - t2 / 6.0
+        b = 0.5 - t2 / 24.0
     else:
-        a = np.sin(theta) / theta
-        b = (1.0 - np.cos(theta)) / theta**2
-    return np.eye(3) + a * K + b * (K @ K)
+        theta = math.sqrt(t2)
+        a = math.sin(theta) / theta
+        b = (1.0 - math.cos(theta)) / t2
+    return _identity_plus(a, b, x, y, z)
+
+
+def _identity_plus(a: float, b: float, x: float, y: float, z: float) -> np.ndarray:
+    """``I + a [v]x + b [v]x^2`` for ``v = (x, y, z)``, in scalar arithmetic."""
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    return np.array(
+        [
+            [1.0 - b * (yy + zz), -a * z + b * xy, a * y + b * xz],
+            [a * z + b * xy, 1.0 - b * (xx + zz), -a * x + b * yz],
+            [-a * y + b * xz, a * x + b * yz, 1.0 - b * (xx + yy)],
+        ]
+    )
 
 
 def log(R: np.ndarray) -> np.ndarray:
@@ -40,7 +60,7 @@ def log(R: np.ndarray) -> np.ndarray:
     trace-based formula loses precision.
     """
     quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R, dtype=float).reshape(9))
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R).reshape(9))
     if quat[0] < 0.0:
         quat = -quat
     phi = np.empty(3)
@@ -59,13 +79,12 @@ def right_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
     it is finite (the coefficient is written with ``tan(|phi|/2)`` so that it stays
     accurate there) but the logarithm itself jumps at ``pi``.
     """
-    phi = np.asarray(phi, dtype=float)
-    t2 = float(phi @ phi)
-    K = skew(phi)
-    if t2 < _SMALL_ANGLE**2 * 100.0:  # |phi| < 1e-3
+    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-6:  # |phi| < 1e-3
         c = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
     else:
-        theta = np.sqrt(t2)
+        theta = math.sqrt(t2)
         # (1 + cos t) / sin t = 1 / tan(t/2): this form stays finite at t = pi.
-        c = 1.0 / t2 - 1.0 / (2.0 * theta * np.tan(0.5 * theta))
-    return np.eye(3) + 0.5 * K + c * (K @ K)
+        c = 1.0 / t2 - 1.0 / (2.0 * theta * math.tan(0.5 * theta))
+    return _identity_plus(0.5, c, x, y, z)

@@ -1,0 +1,351 @@
+"""Metrics of one closed-loop run (DESIGN section 5), computed from a :class:`Trajectory`.
+
+Every number is computed from the trajectory's recorded ``delta`` (the one deviation
+implementation of DESIGN section 1; nothing here recomputes it), its configurations
+``q`` (through :class:`~bfr_qp.joint_limits.JointLimitPotential` for ``H`` and the
+margins ``mu``), its joint velocities and its step times.
+
+* Bound use, per bounded axis ``i``: ``r_i(t) = delta_i / hi_i`` if ``delta_i >= 0``
+  else ``delta_i / lo_i`` (1.0 = on the bound); reported are ``max_t r_i``, the number
+  of samples with ``r_i > 1 + 1e-6`` and the worst excess ``max_t max(delta_i - hi_i,
+  lo_i - delta_i, 0)`` in the axis' units (m or rad).
+* Tracking, over the tracked axes: max and RMS over time of ``|delta_p|`` (m, norm of
+  the tracked position components) and ``|delta_r|`` (rad, tracked rotation components).
+* Joint-limit proximity: ``min_t min_j mu_j``, the time mean of ``H(q)``, the samples
+  with any joint beyond its limit, and, against a classic run, the reductions
+  ``1 - mean H / mean H_classic`` and ``1 - (0.5 - min mu) / (0.5 - min mu_classic)``.
+* Effort and cost: peak ``|qdot_j|`` and the step time's median and 95th percentile.
+
+Example:
+    >>> from bfr_qp import metrics  # doctest: +SKIP
+    >>> m = metrics.compute_metrics(trajectory, robot.model, region=region, path=path)
+    >>> m["bounds"]["worst_ratio"], m["joints"]["min_margin"]  # doctest: +SKIP
+
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from .joint_limits import JointLimitPotential
+from .paths import NominalPath
+from .region import AXIS_NAMES, AxisKind, Region
+from .simulation import Trajectory
+
+#: Relative tolerance above which a bound ratio counts as outside the region (DESIGN 5).
+BOUND_TOLERANCE = 1e-6
+
+__all__ = [
+    "BOUND_TOLERANCE",
+    "bound_ratios",
+    "bound_use",
+    "compute_metrics",
+    "effort",
+    "joint_proximity",
+    "mean_potential_reduction",
+    "margin_reduction",
+    "reductions",
+    "region_bounds_series",
+    "step_time_stats",
+    "tracking",
+]
+
+
+def region_bounds_series(
+    region: Region, t: np.ndarray, path: NominalPath | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds ``(lo, hi)`` of ``region`` at every time of ``t``, shape (N, 6) each.
+
+    Args:
+        region: Region A.
+        t: Sample times, s.
+        path: Path whose parameter ``s(t)`` feeds a time-varying region (else ``s = 0``).
+
+    Returns:
+        The lower and upper bounds at each sample.
+
+    """
+    if not region.is_time_varying:
+        b = region.bounds()
+        return np.tile(b.lo, (len(t), 1)), np.tile(b.hi, (len(t), 1))
+    lo = np.empty((len(t), 6))
+    hi = np.empty((len(t), 6))
+    for k, tk in enumerate(t):
+        s = path.parameter(float(tk))[0] if path is not None else 0.0
+        b = region.bounds(float(tk), s)
+        lo[k], hi[k] = b.lo, b.hi
+    return lo, hi
+
+
+def _axis_kinds(lo: np.ndarray, hi: np.ndarray) -> list[AxisKind]:
+    """Kind of each axis from bound series (kind taken from the first sample)."""
+    kinds = []
+    for i in range(6):
+        if lo[0, i] == 0.0 and hi[0, i] == 0.0:
+            kinds.append(AxisKind.TRACKED)
+        elif np.isneginf(lo[0, i]) and np.isposinf(hi[0, i]):
+            kinds.append(AxisKind.FREE)
+        else:
+            kinds.append(AxisKind.BOUNDED)
+    return kinds
+
+
+def bound_ratios(delta: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``r(t) = delta/hi`` where ``delta >= 0`` else ``delta/lo`` (DESIGN section 5).
+
+    Args:
+        delta: Deviation of one axis over time, shape (N,).
+        lo: Lower bound over time (< 0 or -inf), shape (N,) or scalar.
+        hi: Upper bound over time (> 0 or +inf), shape (N,) or scalar.
+
+    Returns:
+        The ratios, shape (N,): 1.0 on the bound, 0 at the nominal or against an
+        infinite bound, ``inf`` for a nonzero deviation towards a zero bound.
+
+    """
+    delta = np.asarray(delta, dtype=float)
+    lo = np.broadcast_to(np.asarray(lo, dtype=float), delta.shape)
+    hi = np.broadcast_to(np.asarray(hi, dtype=float), delta.shape)
+    bound = np.where(delta >= 0.0, hi, lo)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(delta == 0.0, 0.0, delta / bound)
+    return np.where(np.isnan(r), np.inf, r)
+
+
+def bound_use(
+    delta: np.ndarray, lo: np.ndarray, hi: np.ndarray, tolerance: float = BOUND_TOLERANCE
+) -> dict[str, Any]:
+    """Bound-use metrics of every bounded axis (DESIGN section 5, "Bound use").
+
+    Args:
+        delta: Deviations, shape (N, 6).
+        lo: Lower bounds, shape (N, 6).
+        hi: Upper bounds, shape (N, 6).
+        tolerance: A sample is outside when ``r > 1 + tolerance``.
+
+    Returns:
+        ``{"axes": {name: {"max_ratio", "steps_outside", "worst_excess"}},
+        "worst_ratio", "steps_outside", "worst_excess", "worst_axis"}``; ``steps_outside``
+        counts samples with any bounded axis outside; the totals are ``None`` when no
+        axis is bounded.
+
+    """
+    kinds = _axis_kinds(lo, hi)
+    axes: dict[str, dict[str, Any]] = {}
+    any_outside = np.zeros(len(delta), dtype=bool)
+    for i, kind in enumerate(kinds):
+        if kind is not AxisKind.BOUNDED:
+            continue
+        r = bound_ratios(delta[:, i], lo[:, i], hi[:, i])
+        outside = r > 1.0 + tolerance
+        any_outside |= outside
+        excess = np.maximum(np.maximum(delta[:, i] - hi[:, i], lo[:, i] - delta[:, i]), 0.0)
+        axes[AXIS_NAMES[i]] = {
+            "max_ratio": float(np.max(r)),
+            "steps_outside": int(np.count_nonzero(outside)),
+            "worst_excess": float(np.max(excess)),
+        }
+    if not axes:
+        return {
+            "axes": {},
+            "worst_ratio": None,
+            "steps_outside": 0,
+            "worst_excess": None,
+            "worst_axis": None,
+        }
+    worst_axis = max(axes, key=lambda a: axes[a]["max_ratio"])
+    return {
+        "axes": axes,
+        "worst_ratio": axes[worst_axis]["max_ratio"],
+        "steps_outside": int(np.count_nonzero(any_outside)),
+        "worst_excess": max(a["worst_excess"] for a in axes.values()),
+        "worst_axis": worst_axis,
+    }
+
+
+def tracking(delta: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> dict[str, Any]:
+    """Tracking error over the tracked axes (DESIGN section 5, "Tracking").
+
+    Args:
+        delta: Deviations, shape (N, 6).
+        lo: Lower bounds, shape (N, 6) (tracked axes have ``lo = hi = 0``).
+        hi: Upper bounds, shape (N, 6).
+
+    Returns:
+        ``{"position_max", "position_rms", "rotation_max", "rotation_rms",
+        "tracked_axes"}``: ``|delta_p|`` (m) is the norm of the tracked position
+        components, ``|delta_r|`` (rad) of the tracked rotation components, RMS is
+        ``sqrt(mean_t |.|^2)``; ``None`` for a group without tracked axes.
+
+    """
+    kinds = _axis_kinds(lo, hi)
+    tracked = [i for i, k in enumerate(kinds) if k is AxisKind.TRACKED]
+    out: dict[str, Any] = {"tracked_axes": [AXIS_NAMES[i] for i in tracked]}
+    for group, idx in (("position", [0, 1, 2]), ("rotation", [3, 4, 5])):
+        cols = [i for i in idx if i in tracked]
+        if not cols:
+            out[f"{group}_max"] = None
+            out[f"{group}_rms"] = None
+            continue
+        norm = np.linalg.norm(delta[:, cols], axis=1)
+        out[f"{group}_max"] = float(np.max(norm))
+        out[f"{group}_rms"] = float(np.sqrt(np.mean(norm**2)))
+    return out
+
+
+def joint_proximity(q: np.ndarray, potential: JointLimitPotential) -> dict[str, Any]:
+    """Joint-limit proximity (DESIGN section 5): margins ``mu``, ``H`` and violations.
+
+    Args:
+        q: Configurations, shape (N, nq).
+        potential: ``H`` and margins of the robot's limited joints.
+
+    Returns:
+        ``{"min_margin", "min_margin_joint", "min_margin_time_index", "mean_H",
+        "steps_beyond_limit", "max_violation"}``; joints are indexed in ``qpos`` order.
+        ``min_margin_joint`` is ``None`` (and ``min_margin`` 0.5) without limited joints.
+
+    """
+    if potential.indices.size == 0:
+        return {
+            "min_margin": 0.5,
+            "min_margin_joint": None,
+            "min_margin_time_index": None,
+            "mean_H": 0.0,
+            "steps_beyond_limit": 0,
+            "max_violation": 0.0,
+        }
+    margins = np.array([potential.margins(qk) for qk in q])
+    H = np.array([potential.value(qk) for qk in q])
+    violation = np.array([potential.violation(qk) for qk in q])
+    k, j = np.unravel_index(int(np.argmin(margins)), margins.shape)
+    return {
+        "min_margin": float(margins[k, j]),
+        "min_margin_joint": int(potential.indices[j]),
+        "min_margin_time_index": int(k),
+        "mean_H": float(np.mean(H)),
+        "steps_beyond_limit": int(np.count_nonzero(np.any(violation > 0.0, axis=1))),
+        "max_violation": float(np.max(violation)),
+    }
+
+
+def effort(qdot: np.ndarray, velocity_limits: np.ndarray | None = None) -> dict[str, Any]:
+    """Peak joint speed over the applied velocities (DESIGN section 5, "Effort").
+
+    The trajectory's last velocity is computed but never applied, so it is left out
+    (unless the run has a single sample).
+
+    Args:
+        qdot: Joint velocities, shape (N, nv).
+        velocity_limits: Optional speed limits, shape (nv,), for the ratio to the limit.
+
+    Returns:
+        ``{"peak_speed", "peak_speed_joint", "peak_speed_ratio"}``; the ratio is
+        ``max_t max_j |qdot_j| / vmax_j`` (``None`` without limits).
+
+    """
+    applied = qdot[:-1] if len(qdot) > 1 else qdot
+    speed = np.abs(applied)
+    k, j = np.unravel_index(int(np.argmax(speed)), speed.shape)
+    ratio = None
+    if velocity_limits is not None:
+        ratio = float(np.max(speed / np.asarray(velocity_limits)[None, :]))
+    return {
+        "peak_speed": float(speed[k, j]),
+        "peak_speed_joint": int(j),
+        "peak_speed_ratio": ratio,
+    }
+
+
+def step_time_stats(step_time: np.ndarray) -> dict[str, float]:
+    """Median and 95th percentile of the per-step compute time, s."""
+    st = np.asarray(step_time, dtype=float)
+    return {
+        "step_time_median": float(np.median(st)),
+        "step_time_p95": float(np.percentile(st, 95.0)),
+    }
+
+
+def compute_metrics(
+    trajectory: Trajectory,
+    model: mujoco.MjModel,
+    region: Region | None = None,
+    path: NominalPath | None = None,
+    velocity_limits: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """Every metric of DESIGN section 5 for one run (except the reductions vs classic).
+
+    Args:
+        trajectory: The run (its ``delta`` is used as recorded).
+        model: MuJoCo model of the robot (joint limits for ``H`` and ``mu``).
+        region: Region to judge the run against. Defaults to the trajectory's own
+            ``lo``/``hi``; pass the scenario's region for a classic run, whose
+            controller tracks the bounded axes (its recorded bounds are zero there).
+        path: Path for the parameter ``s(t)`` of a time-varying ``region``.
+        velocity_limits: Joint speed limits for ``peak_speed_ratio``.
+
+    Returns:
+        ``{"bounds": ..., "tracking": ..., "joints": ..., "effort": ..., "timing": ...,
+        "samples": N}``; see :func:`bound_use`, :func:`tracking`,
+        :func:`joint_proximity`, :func:`effort` and :func:`step_time_stats`.
+
+    """
+    if region is None:
+        lo, hi = trajectory.lo, trajectory.hi
+    else:
+        lo, hi = region_bounds_series(region, trajectory.t, path)
+    potential = JointLimitPotential(model)
+    return {
+        "samples": len(trajectory.t),
+        "bounds": bound_use(trajectory.delta, lo, hi),
+        "tracking": tracking(trajectory.delta, lo, hi),
+        "joints": joint_proximity(trajectory.q, potential),
+        "effort": effort(trajectory.qdot, velocity_limits),
+        "timing": step_time_stats(trajectory.step_time),
+    }
+
+
+def mean_potential_reduction(mean_H: float, mean_H_classic: float) -> float | None:
+    """``1 - mean H / mean H_classic`` (positive: further from the limits than classic)."""
+    if mean_H_classic == 0.0:
+        return None
+    return 1.0 - mean_H / mean_H_classic
+
+
+def margin_reduction(min_margin: float, min_margin_classic: float) -> float | None:
+    """``1 - (0.5 - min mu) / (0.5 - min mu_classic)``: reduction of the worst approach.
+
+    Positive when the method keeps every joint further from its limits than classic;
+    ``None`` if classic never leaves mid-range (``min mu_classic = 0.5``).
+    """
+    denom = 0.5 - min_margin_classic
+    if denom == 0.0:
+        return None
+    return 1.0 - (0.5 - min_margin) / denom
+
+
+def reductions(metrics: Mapping[str, Any], classic: Mapping[str, Any]) -> dict[str, Any]:
+    """Both reductions of DESIGN section 5 of a run against the classic run.
+
+    Args:
+        metrics: Result of :func:`compute_metrics` for the method.
+        classic: Result of :func:`compute_metrics` for the classic law, same scenario.
+
+    Returns:
+        ``{"mean_H_reduction", "margin_reduction"}`` (``None`` where undefined).
+
+    """
+    j, c = metrics["joints"], classic["joints"]
+    out = {
+        "mean_H_reduction": mean_potential_reduction(j["mean_H"], c["mean_H"]),
+        "margin_reduction": margin_reduction(j["min_margin"], c["min_margin"]),
+    }
+    for key, value in out.items():
+        if value is not None and not math.isfinite(value):
+            out[key] = None
+    return out

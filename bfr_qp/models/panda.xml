@@ -1,0 +1,134 @@
+<!--
+  Franka Emika Panda (7-DOF), kinematics-only model shipped with bfr_qp.
+
+  Sources of every number in this file
+  =====================================
+  [FCI]  Franka Control Interface documentation, page "Robot and interface
+         specifications" (frankaemika.github.io/docs/control_parameters.html),
+         section "Denavit-Hartenberg parameters" (modified DH, Craig's
+         convention) and section "Limits for Panda" (joint space limits).
+
+  Kinematics. [FCI] gives, per joint i, the modified DH row (a, d, alpha, theta):
+
+      joint   a [m]     d [m]    alpha [rad]   theta
+      1       0         0.333    0             q1
+      2       0         0        -pi/2         q2
+      3       0         0.316    pi/2          q3
+      4       0.0825    0        pi/2          q4
+      5       -0.0825   0.384    -pi/2         q5
+      6       0         0        pi/2          q6
+      7       0.088     0        pi/2          q7
+      flange  0         0.107    0             0
+
+  with the link transform  T(i-1, i) = RotX(alpha) * TransX(a) * RotZ(theta) * TransZ(d).
+  Because TransZ(d) commutes with RotZ(theta), each row is built as a MuJoCo body
+  whose frame relative to its parent is the constant part RotX(alpha) TransX(a) TransZ(d):
+      pos  = (a, -d sin(alpha), d cos(alpha))
+      quat = (cos(alpha/2), sin(alpha/2), 0, 0)        (w, x, y, z)
+  and whose hinge joint turns about the local z axis through the body origin, so
+  MuJoCo's forward kinematics equals the DH chain exactly. sin(pi/4) = cos(pi/4) is
+  written as 0.7071067811865476 (IEEE double nearest to 1/sqrt(2)).
+
+  Limits. From [FCI] "Limits for Panda", joint space:
+      q_max  [rad]    2.8973  1.7628  2.8973 -0.0698  2.8973  3.7525  2.8973
+      q_min  [rad]   -2.8973 -1.7628 -2.8973 -3.0718 -2.8973 -0.0175 -2.8973
+      dq_max [rad/s]  2.1750  2.1750  2.1750  2.1750  2.6100  2.6100  2.6100
+  The velocity limits are stored in <custom><numeric name="velocity_limits"/> and are
+  read by bfr_qp.robots (MuJoCo itself has no joint velocity limit attribute).
+
+  Home. The keyframe "home" is (0, -pi/4, 0, -3pi/4, 0, pi/2, pi/4) rounded to
+  (0, -0.785, 0, -2.356, 0, 1.571, 0.785): the "ready" pose used throughout Franka's
+  examples (e.g. the move-to-start pose of libfranka's example programs). It is well
+  inside the limits and away from singularities (checked in tests/test_robots.py).
+
+  Not from Franka: the capsule radii and the inertias below are nominal values chosen
+  only so that the model compiles and renders; they are NOT the Panda's dynamics.
+  Gravity is zero because bfr_qp uses the model for kinematics only.
+-->
+<mujoco model="panda">
+  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
+  <option timestep="0.001" gravity="0 0 0"/>
+
+  <default>
+    <!-- Nominal collision-free capsules (visual aid only, not Franka's geometry). -->
+    <geom type="capsule" size="0.05" contype="0" conaffinity="0" rgba="0.9 0.9 0.9 1"/>
+    <joint type="hinge" axis="0 0 1" limited="true"/>
+  </default>
+
+  <custom>
+    <!-- [FCI] "Limits for Panda", dq_max in rad/s, joints 1..7. -->
+    <numeric name="velocity_limits" size="7"
+             data="2.1750 2.1750 2.1750 2.1750 2.6100 2.6100 2.6100"/>
+  </custom>
+
+  <worldbody>
+    <!-- Base (DH frame 0), fixed to the world. -->
+    <body name="link0" pos="0 0 0">
+      <!-- Nominal inertia (not Franka's). -->
+      <inertial pos="0 0 0.1" mass="1" diaginertia="0.01 0.01 0.01"/>
+      <geom fromto="0 0 0 0 0 0.333" size="0.06"/>
+
+      <!-- Joint 1: a=0, d=0.333, alpha=0 -> pos (0, 0, 0.333), quat identity. -->
+      <body name="link1" pos="0 0 0.333" quat="1 0 0 0">
+        <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+        <joint name="joint1" limited="true" range="-2.8973 2.8973"/>
+        <geom pos="0 0 0" size="0.06 0.05"/>
+
+        <!-- Joint 2: a=0, d=0, alpha=-pi/2 -> pos (0, 0, 0), quat RotX(-pi/2). -->
+        <body name="link2" pos="0 0 0" quat="0.7071067811865476 -0.7071067811865476 0 0">
+          <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+          <joint name="joint2" limited="true" range="-1.7628 1.7628"/>
+          <geom fromto="0 0 0 0 -0.316 0"/>
+
+          <!-- Joint 3: a=0, d=0.316, alpha=pi/2 -> pos (0, -0.316, 0), quat RotX(pi/2). -->
+          <body name="link3" pos="0 -0.316 0" quat="0.7071067811865476 0.7071067811865476 0 0">
+            <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+            <joint name="joint3" limited="true" range="-2.8973 2.8973"/>
+            <geom fromto="0 0 0 0.0825 0 0"/>
+
+            <!-- Joint 4: a=0.0825, d=0, alpha=pi/2 -> pos (0.0825, 0, 0), quat RotX(pi/2). -->
+            <body name="link4" pos="0.0825 0 0" quat="0.7071067811865476 0.7071067811865476 0 0">
+              <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+              <joint name="joint4" limited="true" range="-3.0718 -0.0698"/>
+              <geom fromto="0 0 0 -0.0825 0.384 0"/>
+
+              <!-- Joint 5: a=-0.0825, d=0.384, alpha=-pi/2 -> pos (-0.0825, 0.384, 0),
+                   quat RotX(-pi/2). -->
+              <body name="link5" pos="-0.0825 0.384 0"
+                    quat="0.7071067811865476 -0.7071067811865476 0 0">
+                <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+                <joint name="joint5" limited="true" range="-2.8973 2.8973"/>
+                <geom pos="0 0 0" size="0.05 0.05"/>
+
+                <!-- Joint 6: a=0, d=0, alpha=pi/2 -> pos (0, 0, 0), quat RotX(pi/2). -->
+                <body name="link6" pos="0 0 0" quat="0.7071067811865476 0.7071067811865476 0 0">
+                  <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+                  <joint name="joint6" limited="true" range="-0.0175 3.7525"/>
+                  <geom fromto="0 0 0 0.088 0 0" size="0.045"/>
+
+                  <!-- Joint 7: a=0.088, d=0, alpha=pi/2 -> pos (0.088, 0, 0), quat RotX(pi/2). -->
+                  <body name="link7" pos="0.088 0 0"
+                        quat="0.7071067811865476 0.7071067811865476 0 0">
+                    <inertial pos="0 0 0.05" mass="1" diaginertia="0.01 0.01 0.01"/>
+                    <joint name="joint7" limited="true" range="-2.8973 2.8973"/>
+                    <geom fromto="0 0 0 0 0 0.107" size="0.04"/>
+
+                    <!-- Flange: a=0, d=0.107, alpha=0, theta=0 -> pos (0, 0, 0.107), quat
+                         identity. Site z axis = flange normal (tool axis). -->
+                    <site name="tool" pos="0 0 0.107" quat="1 0 0 0" size="0.01"
+                          rgba="1 0 0 1"/>
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <keyframe>
+    <!-- Franka "ready" pose, see the header. Radians. -->
+    <key name="home" qpos="0 -0.785 0 -2.356 0 1.571 0.785"/>
+  </keyframe>
+</mujoco>

@@ -1,0 +1,476 @@
+"""Robot models: the shipped arms and a loader for user MuJoCo models.
+
+A :class:`Robot` bundles a compiled :class:`mujoco.MjModel` with the frame that the
+controllers drive (a site or a body), a home configuration and optional joint velocity
+limits. The controllers of bfr_qp assume that configuration and velocity live in the
+same coordinates (``nq == nv``), so only hinge and slide joints are accepted.
+
+Three kinematics-only models ship with the package (``bfr_qp/models``):
+
+* ``"panda"``: Franka Emika Panda, modified DH table of Franka's FCI documentation.
+* ``"iiwa14"``: KUKA LBR iiwa 14 R820, standard DH table from KUKA's dimensions.
+* ``"planar3"``: a planar 3R teaching arm (link lengths 0.5, 0.4, 0.3 m).
+
+Each drives the site ``"tool"`` at the flange (z axis = tool axis) and defines the
+keyframe ``"home"`` and the custom numeric ``"velocity_limits"`` (rad/s).
+
+Example:
+    >>> from bfr_qp.robots import load_robot
+    >>> robot = load_robot("panda")
+    >>> robot.nq, robot.frame_name
+    (7, 'tool')
+
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from bfr_qp.exceptions import (
+    InvalidConfigurationError,
+    InvalidModelError,
+    InvalidParameterError,
+    UnknownNameError,
+)
+
+__all__ = [
+    "FRAME_TYPES",
+    "HOME_KEY",
+    "VELOCITY_LIMITS_NUMERIC",
+    "Robot",
+    "available_robots",
+    "load_robot",
+]
+
+#: Frame types a :class:`Robot` can drive.
+FRAME_TYPES: tuple[str, ...] = ("site", "body")
+
+#: Name of the keyframe used as the default home configuration.
+HOME_KEY = "home"
+
+#: Name of the MJCF ``<custom><numeric>`` element holding velocity limits (rad/s, nv).
+VELOCITY_LIMITS_NUMERIC = "velocity_limits"
+
+# Shipped robots: name -> (MJCF file in bfr_qp/models, frame name, frame type).
+_SHIPPED: dict[str, tuple[str, str, str]] = {
+    "panda": ("panda.xml", "tool", "site"),
+    "iiwa14": ("iiwa14.xml", "tool", "site"),
+    "planar3": ("planar3.xml", "tool", "site"),
+}
+
+_FRAME_OBJ = {"site": mujoco.mjtObj.mjOBJ_SITE, "body": mujoco.mjtObj.mjOBJ_BODY}
+_ALLOWED_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+_JOINT_TYPE_NAMES = {
+    int(mujoco.mjtJoint.mjJNT_FREE): "free",
+    int(mujoco.mjtJoint.mjJNT_BALL): "ball",
+    int(mujoco.mjtJoint.mjJNT_SLIDE): "slide",
+    int(mujoco.mjtJoint.mjJNT_HINGE): "hinge",
+}
+
+
+def _names(model: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> list[str]:
+    """Return the non-empty names of ``count`` objects of type ``obj``."""
+    out = []
+    for i in range(count):
+        name = mujoco.mj_id2name(model, obj, i)
+        if name:
+            out.append(name)
+    return out
+
+
+def _model_name(model: mujoco.MjModel) -> str:
+    """Return the ``<mujoco model="...">`` name of a compiled model ("" if unset)."""
+    raw = bytes(model.names).split(b"\x00", 1)[0]
+    return raw.decode("utf-8", errors="replace")
+
+
+def _as_float_vector(value: object, name: str, size: int, error: type[Exception]) -> np.ndarray:
+    """Convert ``value`` to a finite float vector of shape ``(size,)``.
+
+    Args:
+        value: Array-like input.
+        name: Argument name used in error messages.
+        size: Required length.
+        error: Exception class to raise.
+
+    Returns:
+        A new, contiguous float64 array.
+
+    Raises:
+        error: If ``value`` is not numeric, has the wrong shape or is not finite.
+
+    """
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise error(f"{name} must be a numeric array of shape ({size},), got {value!r}") from exc
+    if arr.shape != (size,):
+        raise error(f"{name} must have shape ({size},), got shape {arr.shape}: {arr!r}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        idx = np.flatnonzero(bad).tolist()
+        raise error(
+            f"{name} must be finite; non-finite entries at indices {idx}: {arr[bad].tolist()}"
+        )
+    return arr
+
+
+def _readonly(arr: np.ndarray) -> np.ndarray:
+    """Return ``arr`` with its write flag cleared."""
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """A MuJoCo model plus the frame, home and velocity limits a controller needs.
+
+    Instances are validated on construction (directly or through
+    :meth:`from_model`). ``home`` and ``velocity_limits`` are stored as read-only
+    float copies. The model itself is not copied: do not change its joints or frames
+    after building the robot. Equality is identity (``eq=False``) because the fields
+    hold arrays and a mutable model.
+
+    Attributes:
+        name: Human-readable robot name.
+        model: Compiled MuJoCo model with hinge/slide joints only (``nq == nv``).
+        frame_name: Name of the driven frame.
+        frame_type: ``"site"`` or ``"body"``.
+        home: Home configuration, shape ``(nq,)``. Not required to be within limits.
+        velocity_limits: Joint speed limits, shape ``(nv,)``, rad/s for hinges and
+            m/s for slides, or ``None`` if the robot has none.
+
+    """
+
+    name: str
+    model: mujoco.MjModel
+    frame_name: str
+    frame_type: str
+    home: np.ndarray
+    velocity_limits: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        """Validate every field; see :meth:`from_model` for the rules."""
+        if not isinstance(self.name, str):
+            raise InvalidParameterError(f"name must be a str, got {type(self.name).__name__}")
+        if not isinstance(self.model, mujoco.MjModel):
+            raise InvalidModelError(
+                f"model must be a mujoco.MjModel, got {type(self.model).__name__}"
+            )
+        _check_joints(self.model)
+        _check_frame(self.model, self.frame_name, self.frame_type)
+        home = _as_float_vector(self.home, "home", self.model.nq, InvalidConfigurationError)
+        object.__setattr__(self, "home", _readonly(home))
+        if self.velocity_limits is not None:
+            vel = _as_float_vector(
+                self.velocity_limits, "velocity_limits", self.model.nv, InvalidParameterError
+            )
+            if (vel <= 0.0).any():
+                idx = np.flatnonzero(vel <= 0.0).tolist()
+                raise InvalidParameterError(
+                    f"velocity_limits must be > 0; entries at indices {idx} are {vel[idx].tolist()}"
+                )
+            object.__setattr__(self, "velocity_limits", _readonly(vel))
+
+    # ------------------------------------------------------------------ builders
+    @classmethod
+    def from_model(
+        cls,
+        model: mujoco.MjModel | str | os.PathLike[str],
+        frame_name: str,
+        frame_type: str = "site",
+        home: np.ndarray | list[float] | tuple[float, ...] | None = None,
+        velocity_limits: np.ndarray | list[float] | tuple[float, ...] | None = None,
+        name: str | None = None,
+    ) -> Robot:
+        """Build a robot from a user model or an MJCF/URDF file.
+
+        Args:
+            model: A compiled :class:`mujoco.MjModel`, a path to an MJCF (or URDF)
+                file, or a string holding MJCF XML (detected by a leading ``<``).
+                The model must contain only hinge and slide joints, at least one.
+            frame_name: Name of the driven site or body. It must move with at least
+                one joint.
+            frame_type: ``"site"`` (default) or ``"body"``.
+            home: Home configuration, shape ``(nq,)``, finite. Defaults to the
+                keyframe ``"home"`` if the model has one, else ``model.qpos0``. It is
+                not checked against the joint limits.
+            velocity_limits: Joint speed limits, shape ``(nv,)``, finite and > 0.
+                Defaults to the model's ``<custom><numeric name="velocity_limits">``
+                if present, else ``None``.
+            name: Robot name. Defaults to the file stem for a path, else the model's
+                ``<mujoco model="...">`` name, else ``"robot"``.
+
+        Returns:
+            The validated robot.
+
+        Raises:
+            InvalidModelError: The file cannot be read or compiled, the model has a
+                free/ball joint or no joint, the frame type is not site/body, the frame
+                does not exist (the message lists the available names) or is fixed
+                to the world, or the model's velocity-limit numeric has the wrong size.
+            InvalidConfigurationError: ``home`` has the wrong shape or is not finite.
+            InvalidParameterError: ``velocity_limits`` has the wrong shape, is not
+                finite or is not positive.
+
+        """
+        default_name = "robot"
+        if isinstance(model, mujoco.MjModel):
+            mj_model = model
+        elif isinstance(model, (str, os.PathLike)):
+            text = os.fspath(model)
+            if isinstance(text, str) and text.lstrip().startswith("<"):
+                mj_model = _compile(text, from_string=True)
+            else:
+                path = Path(text)
+                if not path.is_file():
+                    raise InvalidModelError(f"model file not found: {str(path)!r}")
+                mj_model = _compile(str(path), from_string=False)
+                default_name = path.stem
+        else:
+            raise InvalidModelError(
+                "model must be a mujoco.MjModel, an MJCF file path or an MJCF string, "
+                f"got {type(model).__name__}"
+            )
+
+        _check_joints(mj_model)
+        _check_frame(mj_model, frame_name, frame_type)
+
+        if home is None:
+            key_id = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_KEY, HOME_KEY)
+            home = mj_model.key_qpos[key_id].copy() if key_id >= 0 else mj_model.qpos0.copy()
+
+        if velocity_limits is None:
+            velocity_limits = _numeric_velocity_limits(mj_model)
+
+        if name is None:
+            name = _model_name(mj_model) if default_name == "robot" else default_name
+            name = name or "robot"
+
+        return cls(
+            name=name,
+            model=mj_model,
+            frame_name=frame_name,
+            frame_type=frame_type,
+            home=home,
+            velocity_limits=velocity_limits,
+        )
+
+    # ---------------------------------------------------------------- properties
+    @property
+    def nq(self) -> int:
+        """Number of configuration coordinates (equals :attr:`nv`)."""
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Number of degrees of freedom."""
+        return int(self.model.nv)
+
+    @property
+    def limited(self) -> np.ndarray:
+        """Boolean mask, shape ``(nv,)``: ``True`` where the joint has a range."""
+        mask = np.zeros(self.nv, dtype=bool)
+        mask[self.model.jnt_dofadr] = self.model.jnt_limited.astype(bool)
+        return mask
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower joint bounds, shape ``(nq,)``; ``-inf`` for unlimited joints."""
+        lo = np.full(self.nq, -np.inf)
+        lim = self.model.jnt_limited.astype(bool)
+        lo[self.model.jnt_qposadr[lim]] = self.model.jnt_range[lim, 0]
+        return lo
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper joint bounds, shape ``(nq,)``; ``+inf`` for unlimited joints."""
+        hi = np.full(self.nq, np.inf)
+        lim = self.model.jnt_limited.astype(bool)
+        hi[self.model.jnt_qposadr[lim]] = self.model.jnt_range[lim, 1]
+        return hi
+
+    @property
+    def frame_id(self) -> int:
+        """MuJoCo id of the driven frame (site id or body id)."""
+        return int(mujoco.mj_name2id(self.model, _FRAME_OBJ[self.frame_type], self.frame_name))
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names in qpos order (``""`` for an unnamed joint)."""
+        order = np.argsort(self.model.jnt_qposadr, kind="stable")
+        return tuple(self.model.joint(int(j)).name for j in order)
+
+    # ------------------------------------------------------------------- methods
+    def velocity_limit_map(self) -> dict[str, float]:
+        """Return the velocity limits keyed by joint name, as ``mink.VelocityLimit`` wants.
+
+        Returns:
+            ``{joint_name: limit}`` for every joint, or ``{}`` if the robot has no
+            velocity limits.
+
+        Raises:
+            InvalidModelError: A joint has no name (it cannot be keyed).
+
+        """
+        if self.velocity_limits is None:
+            return {}
+        out: dict[str, float] = {}
+        for j in range(self.model.njnt):
+            jname = self.model.joint(j).name
+            if not jname:
+                raise InvalidModelError(
+                    f"joint {j} of robot {self.name!r} has no name; velocity_limit_map "
+                    "needs named joints"
+                )
+            out[jname] = float(self.velocity_limits[self.model.jnt_dofadr[j]])
+        return out
+
+    def check_configuration(self, q: object, name: str = "q") -> np.ndarray:
+        """Validate a configuration's shape and finiteness (not its limits).
+
+        Args:
+            q: Array-like configuration.
+            name: Argument name used in the error message.
+
+        Returns:
+            A new float64 array of shape ``(nq,)``.
+
+        Raises:
+            InvalidConfigurationError: ``q`` is not numeric, not of shape ``(nq,)``
+                or not finite. The message names ``name`` and shows the shape/values.
+
+        """
+        return _as_float_vector(q, name, self.nq, InvalidConfigurationError)
+
+    def is_within_limits(self, q: object, tol: float = 0.0) -> bool:
+        """Tell whether ``lower - tol <= q <= upper + tol`` for every coordinate.
+
+        Args:
+            q: Array-like configuration, shape ``(nq,)``.
+            tol: Non-negative slack added to both bounds.
+
+        Returns:
+            ``True`` if every coordinate is within its (slackened) bounds.
+
+        Raises:
+            InvalidConfigurationError: ``q`` is malformed (see
+                :meth:`check_configuration`).
+            InvalidParameterError: ``tol`` is negative or not finite.
+
+        """
+        tol_f = float(tol)
+        if not np.isfinite(tol_f) or tol_f < 0.0:
+            raise InvalidParameterError(f"tol must be finite and >= 0, got {tol!r}")
+        qv = self.check_configuration(q)
+        return bool(np.all(qv >= self.lower - tol_f) and np.all(qv <= self.upper + tol_f))
+
+
+# ---------------------------------------------------------------------- helpers
+def _compile(source: str, *, from_string: bool) -> mujoco.MjModel:
+    """Compile an MJCF string or file, mapping MuJoCo's errors to InvalidModelError."""
+    try:
+        if from_string:
+            return mujoco.MjModel.from_xml_string(source)
+        return mujoco.MjModel.from_xml_path(source)
+    except ValueError as exc:
+        where = "model string" if from_string else f"model file {source!r}"
+        raise InvalidModelError(f"could not compile {where}: {exc}") from exc
+
+
+def _check_joints(model: mujoco.MjModel) -> None:
+    """Require at least one joint and only hinge/slide joints (so ``nq == nv``)."""
+    if model.njnt == 0 or model.nv == 0:
+        raise InvalidModelError("model has no joints; a robot needs at least one hinge/slide")
+    bad = [
+        (model.joint(j).name or f"#{j}", _JOINT_TYPE_NAMES.get(int(t), str(int(t))))
+        for j, t in enumerate(model.jnt_type)
+        if int(t) not in _ALLOWED_JOINTS
+    ]
+    if bad:
+        listing = ", ".join(f"{n!r} ({t})" for n, t in bad)
+        raise InvalidModelError(
+            f"model has unsupported joints {listing}; only hinge and slide joints are "
+            "allowed because the controllers assume qpos and qvel share coordinates"
+        )
+    if model.nq != model.nv:  # pragma: no cover - implied by the joint check
+        raise InvalidModelError(f"model has nq={model.nq} != nv={model.nv}")
+
+
+def _check_frame(model: mujoco.MjModel, frame_name: object, frame_type: object) -> None:
+    """Validate ``frame_type`` and that ``frame_name`` exists and moves."""
+    if not isinstance(frame_type, str) or frame_type not in _FRAME_OBJ:
+        raise InvalidModelError(
+            f"frame_type must be one of {list(FRAME_TYPES)}, got {frame_type!r}"
+        )
+    obj = _FRAME_OBJ[frame_type]
+    count = model.nsite if frame_type == "site" else model.nbody
+    fid = mujoco.mj_name2id(model, obj, frame_name) if isinstance(frame_name, str) else -1
+    if fid < 0:
+        available = _names(model, obj, count)
+        raise InvalidModelError(
+            f"frame_name {frame_name!r} is not a {frame_type} of the model; available "
+            f"{frame_type} names: {available}"
+        )
+    body = int(model.site_bodyid[fid]) if frame_type == "site" else fid
+    if int(model.body_weldid[body]) == 0:
+        raise InvalidModelError(
+            f"frame_name {frame_name!r} ({frame_type}) is fixed to the world; no joint moves it"
+        )
+
+
+def _numeric_velocity_limits(model: mujoco.MjModel) -> np.ndarray | None:
+    """Read the ``velocity_limits`` custom numeric of a model, if any."""
+    nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, VELOCITY_LIMITS_NUMERIC)
+    if nid < 0:
+        return None
+    data = np.array(model.numeric(nid).data, dtype=np.float64)
+    if data.shape != (model.nv,):
+        raise InvalidModelError(
+            f"model numeric {VELOCITY_LIMITS_NUMERIC!r} has {data.size} entries, "
+            f"expected nv={model.nv}"
+        )
+    return data
+
+
+# ---------------------------------------------------------------- shipped robots
+def available_robots() -> tuple[str, ...]:
+    """Return the names accepted by :func:`load_robot`.
+
+    Returns:
+        ``("panda", "iiwa14", "planar3")``.
+
+    """
+    return tuple(_SHIPPED)
+
+
+def load_robot(name: str) -> Robot:
+    """Load one of the robots shipped in ``bfr_qp/models``.
+
+    Each call compiles a fresh model, so callers may modify it freely.
+
+    Args:
+        name: One of :func:`available_robots`.
+
+    Returns:
+        The robot, driving its ``"tool"`` site, with the ``"home"`` keyframe as home
+        and the published velocity limits.
+
+    Raises:
+        UnknownNameError: ``name`` is not a shipped robot; the message lists the valid
+            names.
+
+    """
+    if not isinstance(name, str) or name not in _SHIPPED:
+        valid = ", ".join(repr(n) for n in _SHIPPED)
+        raise UnknownNameError(f"unknown robot name {name!r}; valid names: {valid}")
+    filename, frame_name, frame_type = _SHIPPED[name]
+    xml = (resources.files("bfr_qp") / "models" / filename).read_text(encoding="utf-8")
+    model = _compile(xml, from_string=True)
+    return Robot.from_model(model, frame_name=frame_name, frame_type=frame_type, name=name)
