@@ -349,6 +349,25 @@ class Robot:
         """
         return _as_float_vector(q, name, self.nq, InvalidConfigurationError)
 
+    def frame_pose(self, q: object | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """World pose ``(R, p)`` of the controlled frame at ``q`` (default: home).
+
+        Args:
+            q: Configuration, shape ``(nq,)``; ``None`` for :attr:`home`.
+
+        Returns:
+            Rotation matrix (3, 3) and position (3,).
+        """
+        qv = self.home if q is None else self.check_configuration(q)
+        data = mujoco.MjData(self.model)
+        data.qpos[:] = qv
+        mujoco.mj_kinematics(self.model, data)
+        if self.frame_type == "site":
+            R, p = data.site_xmat[self.frame_id], data.site_xpos[self.frame_id]
+        else:
+            R, p = data.xmat[self.frame_id], data.xpos[self.frame_id]
+        return R.reshape(3, 3).copy(), p.copy()
+
     def is_within_limits(self, q: object, tol: float = 0.0) -> bool:
         """Tell whether ``lower - tol <= q <= upper + tol`` for every coordinate.
 
