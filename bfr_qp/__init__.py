@@ -6,7 +6,7 @@ differential IK, sharing one implementation of the deviation coordinates.
 
 from . import exceptions
 from .controller import Controller, ControlStep, DeviationController
-from .dead_zone import dead_zone, dead_zone_limits, saturate, saturation_limits
+from .dead_zone import dead_zone_limits, saturate, saturation_limits
 from .deviation import Deviation, Frame, compute_deviation, deviation_from_pose
 from .joint_limits import JointLimitPotential
 from .law import AnalyticController, classic_controller
@@ -22,7 +22,7 @@ from .paths import (
     RotationAboutAxis,
     Waypoints,
 )
-from .pseudo_inverse import DampedLeastSquares, pseudo_inverse
+from .pseudo_inverse import DampedLeastSquares
 from .region import AXIS_NAMES, AxisKind, Region, RegionBounds
 from .robots import Robot, available_robots, load_robot
 from .simulation import Trajectory, simulate
@@ -57,12 +57,10 @@ __all__ = [
     "available_robots",
     "classic_controller",
     "compute_deviation",
-    "dead_zone",
     "dead_zone_limits",
     "deviation_from_pose",
     "exceptions",
     "load_robot",
-    "pseudo_inverse",
     "saturate",
     "saturation_limits",
     "simulate",

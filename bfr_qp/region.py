@@ -124,6 +124,20 @@ def validate_bounds(
     return RegionBounds(lo=lo_a, hi=hi_a)
 
 
+def _call_bounds(
+    function: BoundsFunction, t: float, s: float, kinds: Sequence[AxisKind] | None = None
+) -> RegionBounds:
+    """Evaluate a ``bounds(t, s)`` function and validate what it returns."""
+    value = function(t, s)
+    try:
+        lo, hi = value
+    except (TypeError, ValueError) as exc:
+        raise InvalidRegionError(
+            f"bounds(t={t}, s={s}) must return a (lo, hi) pair, got {value!r}"
+        ) from exc
+    return validate_bounds(lo, hi, kinds=kinds)
+
+
 class Region:
     """Region A around the nominal path.
 
@@ -158,7 +172,7 @@ class Region:
                 )
             self._constant = None
             self._function = bounds
-            first = validate_bounds(*bounds(0.0, 0.0))
+            first = _call_bounds(bounds, 0.0, 0.0)
         self.kinds: tuple[AxisKind, ...] = _classify(first.lo, first.hi)
         self.tracked = np.array([i for i, k in enumerate(self.kinds) if k is AxisKind.TRACKED], int)
         self.bounded = np.array([i for i, k in enumerate(self.kinds) if k is AxisKind.BOUNDED], int)
@@ -213,7 +227,14 @@ class Region:
             raise InvalidRegionError(
                 f"axes {missing} are not given a kind (tracked, bounded or free)"
             )
-        return cls(lo, hi)
+        region = cls(lo, hi)
+        for i, how in named.items():
+            if how == "bounded" and region.kinds[i] is not AxisKind.BOUNDED:
+                raise InvalidRegionError(
+                    f"axis '{AXIS_NAMES[i]}': a bounded axis needs lo < hi and a finite side, "
+                    f"got [{lo[i]}, {hi[i]}]; name it tracked or free instead"
+                )
+        return region
 
     @classmethod
     def all_tracked(cls, free: Sequence[str | int] = ()) -> Region:
@@ -237,7 +258,7 @@ class Region:
         if self._constant is not None:
             return self._constant
         assert self._function is not None
-        return validate_bounds(*self._function(t, s), kinds=self.kinds)
+        return _call_bounds(self._function, t, s, self.kinds)
 
     def __repr__(self) -> str:
         b = self.bounds() if self._constant is not None else None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -68,7 +69,7 @@ def simulate(
         keep_info: Keep each step's diagnostics dictionary.
 
     Returns:
-        The recorded :class:`Trajectory` (``round(duration / dt) + 1`` samples).
+        The recorded :class:`Trajectory` (``floor(duration / dt) + 1`` samples).
 
     """
     dt = as_positive_float(dt, "dt")
@@ -79,7 +80,7 @@ def simulate(
         raise InvalidParameterError(
             f"duration={duration} is longer than the path ({controller.path.duration} s)"
         )
-    n = int(round(duration / dt))
+    n = int(math.floor(duration / dt + 1e-9))
     if n < 1:
         raise InvalidParameterError(f"duration={duration} is shorter than one step dt={dt}")
     q = controller.robot.check_configuration(q0, "q0").copy()

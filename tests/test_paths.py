@@ -1,0 +1,171 @@
+"""Tests of bfr_qp.paths: pose, velocities against finite differences, validation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bfr_qp import so3
+from bfr_qp.exceptions import InvalidPathError
+from bfr_qp.paths import (
+    Circle,
+    FixedOrientation,
+    FixedPoint,
+    Line,
+    LinearTiming,
+    MinimumJerkTiming,
+    NominalPath,
+    RotationAboutAxis,
+    Waypoints,
+)
+
+DURATION = 3.0
+H = 1e-6
+R0 = so3.exp(np.array([0.3, -0.5, 1.1]))
+
+POSITIONS = {
+    "fixed_point": lambda: FixedPoint([0.4, -0.1, 0.5]),
+    "line": lambda: Line([0.4, -0.1, 0.5], [0.1, 0.3, 0.2]),
+    "circle": lambda: Circle([0.5, 0.0, 0.4], 0.15, normal=[0.2, -0.3, 1.0]),
+    "circle_arc_cw": lambda: Circle(
+        [0.5, 0.0, 0.4], 0.1, normal=[1.0, 0.0, 0.0], start_direction=[0, 0, 1], turns=-0.75
+    ),
+    "waypoints": lambda: Waypoints([[0.4, 0.0, 0.5], [0.5, 0.1, 0.5], [0.5, 0.1, 0.3]]),
+}
+ORIENTATIONS = {
+    "fixed": lambda: FixedOrientation(R0),
+    "rot_local": lambda: RotationAboutAxis(R0, [0.0, 0.0, 1.0], np.pi),
+    "rot_local_oblique": lambda: RotationAboutAxis(R0, [1.0, 2.0, -0.5], -2.0),
+    "rot_world": lambda: RotationAboutAxis(R0, [0.3, 1.0, 0.2], 1.5, frame="world"),
+}
+TIMINGS = {"linear": LinearTiming, "minimum_jerk": MinimumJerkTiming}
+
+
+def fd_velocities(path: NominalPath, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """v = dp/dt and w = R(t) (log(R^T R(t+h)) - log(R^T R(t-h))) / 2h, central."""
+    a, m, b = path.sample(t - H), path.sample(t), path.sample(t + H)
+    v = (b.p - a.p) / (2.0 * H)
+    w_body = (so3.log(m.R.T @ b.R) - so3.log(m.R.T @ a.R)) / (2.0 * H)
+    return v, m.R @ w_body
+
+
+def sample_times(rng: np.random.Generator) -> np.ndarray:
+    return np.concatenate([[1e-3, DURATION / 2, DURATION - 1e-3], rng.uniform(0.01, 2.99, 10)])
+
+
+@pytest.mark.parametrize("timing", list(TIMINGS))
+@pytest.mark.parametrize("orientation", list(ORIENTATIONS))
+@pytest.mark.parametrize("position", list(POSITIONS))
+def test_velocities_match_finite_differences(position: str, orientation: str, timing: str) -> None:
+    path = NominalPath(
+        POSITIONS[position](), ORIENTATIONS[orientation](), TIMINGS[timing](DURATION)
+    )
+    rng = np.random.default_rng(5)
+    for t in sample_times(rng):
+        nominal = path.sample(t)
+        v_fd, w_fd = fd_velocities(path, t)
+        assert np.abs(nominal.v - v_fd).max() < 1e-7, (t, nominal.v, v_fd)
+        assert np.abs(nominal.w - w_fd).max() < 1e-7, (t, nominal.w, w_fd)
+        assert np.abs(nominal.R.T @ nominal.R - np.eye(3)).max() < 1e-12
+
+
+def test_poses_of_the_primitives() -> None:
+    line = NominalPath(Line([0, 0, 0], [1, 2, 3]), FixedOrientation(R0), LinearTiming(2.0))
+    assert np.allclose(line.sample(1.0).p, [0.5, 1.0, 1.5])
+    assert np.allclose(line.sample(2.0).p, [1, 2, 3])
+    assert np.allclose(line.sample(0.5).v, [0.5, 1.0, 1.5])
+    assert np.array_equal(line.sample(1.0).R, R0)
+    assert line.sample(1.0).s == pytest.approx(0.5)
+
+    circle = Circle([1.0, 0.0, 0.0], 0.2, normal=[0, 0, 1], start_direction=[0, 1, 0])
+    p, _ = circle.evaluate(0.0)
+    assert np.allclose(p, [1.0, 0.2, 0.0])
+    p, _ = circle.evaluate(0.25)  # a quarter turn counter-clockwise about +z
+    assert np.allclose(p, [0.8, 0.0, 0.0])
+    p, _ = circle.evaluate(1.0)
+    assert np.allclose(p, [1.0, 0.2, 0.0])
+
+    rot = RotationAboutAxis(R0, [0, 0, 2.0], np.pi)
+    R, _ = rot.evaluate(0.5)
+    assert np.allclose(R, R0 @ so3.exp([0, 0, np.pi / 2]))
+    rot_w = RotationAboutAxis(R0, [0, 0, 1.0], np.pi, frame="world")
+    R, _ = rot_w.evaluate(0.5)
+    assert np.allclose(R, so3.exp([0, 0, np.pi / 2]) @ R0)
+
+    wp = Waypoints([[0, 0, 0], [1, 0, 0], [1, 3, 0]])
+    assert np.allclose(wp.knots, [0.0, 0.25, 1.0])
+    for s, expected in ((0.0, [0, 0, 0]), (0.25, [1, 0, 0]), (1.0, [1, 3, 0])):
+        p, dp = wp.evaluate(s)
+        assert np.allclose(p, expected)
+        assert np.allclose(dp, 0.0)  # at rest at every waypoint
+
+
+def test_timings() -> None:
+    lin = LinearTiming(4.0)
+    assert lin.evaluate(1.0) == pytest.approx((0.25, 0.25))
+    mj = MinimumJerkTiming(4.0)
+    assert mj.evaluate(0.0) == pytest.approx((0.0, 0.0))
+    assert mj.evaluate(4.0) == pytest.approx((1.0, 0.0))
+    assert mj.evaluate(2.0)[0] == pytest.approx(0.5)
+    assert mj.evaluate(2.0)[1] == pytest.approx(1.875 / 4.0)
+
+
+def test_hold_is_still() -> None:
+    path = NominalPath.hold(R0, [0.1, 0.2, 0.3], 1.5)
+    assert path.duration == 1.5
+    for t in (0.0, 0.7, 1.5):
+        n = path.sample(t)
+        assert np.array_equal(n.p, [0.1, 0.2, 0.3]) and np.array_equal(n.R, R0)
+        assert not n.v.any() and not n.w.any()
+
+
+@pytest.mark.parametrize("t", [-1e-3, -1.0, DURATION + 1e-3, 100.0, np.nan, np.inf])
+def test_sampling_outside_the_time_range_raises(t: float) -> None:
+    path = NominalPath(POSITIONS["circle"](), ORIENTATIONS["rot_local"](), LinearTiming(DURATION))
+    with pytest.raises(InvalidPathError, match="outside"):
+        path.sample(t)
+
+
+def test_sampling_at_the_ends_is_allowed() -> None:
+    path = NominalPath(POSITIONS["line"](), ORIENTATIONS["fixed"](), LinearTiming(DURATION))
+    assert path.sample(0.0).s == 0.0
+    assert path.sample(DURATION).s == pytest.approx(1.0)
+    assert path.sample(DURATION + 1e-12).s == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: FixedPoint([0.0, 1.0]),
+        lambda: FixedPoint([0.0, np.nan, 1.0]),
+        lambda: Line([0, 0, 0], [1, 1]),
+        lambda: Line([0, 0, np.inf], [1, 1, 1]),
+        lambda: Circle([0, 0, 0], 0.0),
+        lambda: Circle([0, 0, 0], -0.1),
+        lambda: Circle([0, 0, 0], 0.1, normal=[0, 0, 0]),
+        lambda: Circle([0, 0, 0], 0.1, normal=[0, 0, 1], start_direction=[0, 0, 2]),
+        lambda: Circle([0, 0, 0], 0.1, turns=0.0),
+        lambda: Circle([0, 0, 0], 0.1, turns=np.nan),
+        lambda: Waypoints([[0, 0, 0]]),
+        lambda: Waypoints([[0, 0, 0], [0, 0, 0]]),
+        lambda: Waypoints([[0, 0], [1, 1]]),
+        lambda: Waypoints([[0, 0, 0], [np.nan, 0, 0]]),
+        lambda: FixedOrientation(np.eye(3) * 2.0),
+        lambda: FixedOrientation(np.diag([1.0, 1.0, -1.0])),
+        lambda: FixedOrientation(np.eye(2)),
+        lambda: RotationAboutAxis(np.eye(3), [0, 0, 0], 1.0),
+        lambda: RotationAboutAxis(np.eye(3), [0, 0, 1], np.inf),
+        lambda: RotationAboutAxis(np.eye(3), [0, 0, 1], 1.0, frame="body"),
+        lambda: LinearTiming(0.0),
+        lambda: LinearTiming(-1.0),
+        lambda: MinimumJerkTiming(np.nan),
+        lambda: NominalPath(
+            FixedOrientation(np.eye(3)), FixedOrientation(np.eye(3)), LinearTiming(1)
+        ),
+        lambda: NominalPath(FixedPoint([0, 0, 0]), FixedPoint([0, 0, 0]), LinearTiming(1)),
+        lambda: NominalPath(FixedPoint([0, 0, 0]), FixedOrientation(np.eye(3)), 1.0),
+    ],
+)
+def test_bad_constructor_inputs_raise(make) -> None:
+    with pytest.raises(InvalidPathError):
+        make()
