@@ -1,0 +1,124 @@
+"""One deviation evaluation per step, shared by the QP pieces (DESIGN sections 1 and 4).
+
+The region rows (:class:`~bfr_qp.qp.region_limit.RegionLimit`) and the tracked rows
+(:class:`~bfr_qp.qp.tracking_task.TrackingTask`) both need ``delta``, ``J_delta`` and
+``d_t(delta)`` at the same ``(q, t)``. A :class:`DeviationCache` computes them once with
+:func:`bfr_qp.deviation.compute_deviation` (the library's single implementation) and
+hands the same :class:`~bfr_qp.deviation.Deviation` to every piece that asks for the
+same configuration state and time.
+"""
+
+from __future__ import annotations
+
+import mink
+import numpy as np
+
+from ..deviation import Deviation, Frame, compute_deviation
+from ..exceptions import InvalidParameterError
+from ..paths import NominalPath, NominalPose
+
+
+class DeviationCache:
+    """Memo of the deviation of one frame from one nominal path.
+
+    The key is the configuration object, a copy of its ``qpos`` and the time ``t``:
+    any change of ``q`` or ``t`` recomputes, asking twice for the same state does not.
+    Like every mink task, it assumes ``configuration.update()`` has run for the current
+    ``qpos`` (it does not run forward kinematics itself).
+
+    Args:
+        frame: Controlled frame.
+        path: Nominal path ``x_d(t)`` (eq. 3).
+
+    Attributes:
+        evaluations: Number of times :func:`compute_deviation` actually ran (for tests
+            and profiling).
+
+    Raises:
+        InvalidParameterError: ``frame`` or ``path`` of the wrong type.
+
+    """
+
+    def __init__(self, frame: Frame, path: NominalPath):
+        if not isinstance(frame, Frame):
+            raise InvalidParameterError(f"frame must be a bfr_qp Frame, got {type(frame)}")
+        if not isinstance(path, NominalPath):
+            raise InvalidParameterError(f"path must be a NominalPath, got {type(path)}")
+        self.frame = frame
+        self.path = path
+        self.evaluations = 0
+        self._configuration: mink.Configuration | None = None
+        self._q: np.ndarray | None = None
+        self._t: float | None = None
+        self._nominal: NominalPose | None = None
+        self._deviation: Deviation | None = None
+
+    def store(
+        self,
+        configuration: mink.Configuration,
+        t: float,
+        nominal: NominalPose,
+        deviation: Deviation,
+    ) -> None:
+        """Record a deviation already computed for ``(configuration.q, t)``.
+
+        Controllers that evaluate the kinematics themselves (the base class's
+        :meth:`~bfr_qp.controller.DeviationController.evaluate`) prime the cache with it.
+        """
+        self._configuration = configuration
+        self._q = configuration.data.qpos.copy()
+        self._t = float(t)
+        self._nominal = nominal
+        self._deviation = deviation
+
+    def get(self, configuration: mink.Configuration, t: float) -> tuple[NominalPose, Deviation]:
+        """Nominal pose and deviation at ``(configuration.q, t)``, computed at most once.
+
+        Args:
+            configuration: mink configuration, forward kinematics up to date.
+            t: Time on the path, s.
+
+        Returns:
+            ``(nominal, deviation)``.
+
+        """
+        if (
+            configuration is self._configuration
+            and t == self._t
+            and self._deviation is not None
+            and (configuration.data.qpos == self._q).all()
+        ):
+            assert self._nominal is not None
+            return self._nominal, self._deviation
+        nominal = self.path.sample(t)
+        deviation = compute_deviation(self.frame, configuration.data, nominal)
+        self.evaluations += 1
+        self.store(configuration, t, nominal, deviation)
+        return nominal, deviation
+
+    def clear(self) -> None:
+        """Forget the stored deviation."""
+        self._configuration = None
+        self._q = None
+        self._t = None
+        self._nominal = None
+        self._deviation = None
+
+
+def resolve_cache(cache: DeviationCache | None, frame: Frame, path: NominalPath) -> DeviationCache:
+    """Return ``cache`` after checking it serves ``frame`` and ``path``, or a new one.
+
+    Raises:
+        InvalidParameterError: ``cache`` is not a :class:`DeviationCache` or belongs to
+            another frame or path.
+
+    """
+    if cache is None:
+        return DeviationCache(frame, path)
+    if not isinstance(cache, DeviationCache):
+        raise InvalidParameterError(f"cache must be a DeviationCache, got {type(cache)}")
+    if cache.frame is not frame or cache.path is not path:
+        raise InvalidParameterError(
+            "cache must be built for the same frame and path objects as this task or limit"
+        )
+    return cache

@@ -1,0 +1,105 @@
+"""The secondary objective of the QP: follow the law's joint-limit velocity (DESIGN 3-4).
+
+The paper projects ``qdot_n = -k_n grad H(q)`` into the null space of the task
+(eqs. 5 and 9). The QP obtains the same projection from the objective::
+
+    min 1/2 |dq - qdot_n dt|^2_W
+
+subject to the tracked rows: with ``W = I`` its minimiser is the Moore-Penrose
+projection ``(I - J_A^# J_A) qdot_n dt`` of the law when no inequality is active
+(DESIGN section 4). A user weight ``W`` (symmetric positive definite) changes the metric
+of that projection, like a weighted pseudo-inverse.
+"""
+
+from __future__ import annotations
+
+import mink
+import numpy as np
+
+from .._validation import as_finite_array, as_nonnegative_float, as_positive_float
+from ..exceptions import InvalidParameterError
+from ..joint_limits import JointLimitPotential
+
+
+class JointLimitObjective(mink.tasks.BaseTask):
+    """``1/2 |dq - qdot_n dt|^2_W`` with ``qdot_n = -k_n grad H(q)`` (DESIGN section 3).
+
+    ``H`` is :class:`~bfr_qp.joint_limits.JointLimitPotential` and ``k_n`` has the
+    same meaning as in the analytic law. Call :meth:`set_dt` before each solve when
+    ``dt`` changes.
+
+    Args:
+        potential: Joint-limit potential ``H`` of the model.
+        kn: Gain ``k_n`` (1/s), >= 0.
+        weight: ``W`` as an (nv, nv) symmetric positive definite matrix or a vector of
+            nv positive diagonal entries; ``None`` is the identity.
+        dt: Initial step length, s (optional).
+
+    Raises:
+        InvalidParameterError: Negative ``kn``, a weight of the wrong shape or not
+            positive definite, or ``dt <= 0``.
+
+    """
+
+    def __init__(
+        self,
+        potential: JointLimitPotential,
+        kn: float = 5.0,
+        weight: np.ndarray | None = None,
+        dt: float | None = None,
+    ):
+        if not isinstance(potential, JointLimitPotential):
+            raise InvalidParameterError(
+                f"potential must be a JointLimitPotential, got {type(potential)}"
+            )
+        self.potential = potential
+        self.kn = as_nonnegative_float(kn, "kn")
+        nv = potential.nv
+        if weight is None:
+            W = np.eye(nv)
+        else:
+            W = as_finite_array(weight, "weight")
+            if W.shape == (nv,):
+                W = np.diag(W)
+            if W.shape != (nv, nv) or not np.allclose(W, W.T, rtol=0.0, atol=1e-12):
+                raise InvalidParameterError(
+                    f"weight must be a symmetric ({nv}, {nv}) matrix or {nv} diagonal "
+                    f"entries, got shape {np.shape(weight)}"
+                )
+        try:
+            L = np.linalg.cholesky(W)
+        except np.linalg.LinAlgError as exc:
+            raise InvalidParameterError("weight must be positive definite") from exc
+        self.weight = W
+        self.is_identity = weight is None
+        self._LT = L.T.copy()
+        self.dt: float | None = None
+        if dt is not None:
+            self.set_dt(dt)
+
+    def set_dt(self, dt: float) -> None:
+        """Set the step length ``dt`` (s) of ``qdot_n dt``."""
+        self.dt = as_positive_float(dt, "dt")
+
+    def target_displacement(self, q: np.ndarray) -> np.ndarray:
+        """``qdot_n dt`` at ``q``.
+
+        Raises:
+            InvalidParameterError: :meth:`set_dt` was never called.
+
+        """
+        if self.dt is None:
+            raise InvalidParameterError("JointLimitObjective needs set_dt(dt) before it is used")
+        return self.potential.secondary_velocity(q, self.kn) * self.dt
+
+    def compute_qp_objective(self, configuration: mink.Configuration) -> mink.tasks.Objective:
+        """``H = W``, ``c = -W qdot_n dt`` (the constant term is dropped)."""
+        target = self.target_displacement(configuration.data.qpos)
+        return mink.tasks.Objective(self.weight.copy(), -(self.weight @ target))
+
+    def compute_qp_residual(
+        self, configuration: mink.Configuration
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """Residual ``L^T (dq - qdot_n dt)`` with ``W = L L^T`` (mink's fused form)."""
+        target = self.target_displacement(configuration.data.qpos)
+        return self._LT, self._LT @ target, 0.0

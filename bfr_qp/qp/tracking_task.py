@@ -1,0 +1,152 @@
+"""Tracked rows ``T_A`` of the task as a mink task (DESIGN sections 3 and 4, eq. 6).
+
+mink's first-order task dynamics are ``J dq = -alpha e`` with a scalar gain ``alpha``
+in ``[0, 1]`` (``b = -alpha e`` in ``constraints=``, or the cost
+``|cost (J dq + alpha e)|^2`` in ``tasks=``). The tracked rows of the QP must read::
+
+    J_A dq = (-Kp delta_A - d_t(delta_A)) dt                                  (eq. 6)
+
+i.e. the paper's ``xdot_c = v_d + Kp e`` in deviation coordinates (``e = -delta``,
+``v_d = -d_t(delta)``), with feedforward of the moving nominal pose. With
+``kp_ref = max(Kp_A)`` this task therefore uses::
+
+    alpha = kp_ref dt,   e_i = (Kp_i / kp_ref) delta_i + d_t(delta_i) / kp_ref,
+    J = J_delta[A]
+
+so that ``-alpha e = (-Kp delta_A - d_t(delta_A)) dt`` exactly. ``alpha`` depends on the
+step: call :meth:`TrackingTask.set_dt` whenever ``dt`` changes (``kp_ref dt <= 1`` is
+what mink requires, and what the discrete law needs too, DESIGN section 3). With one
+gain on all tracked axes ``e`` is ``delta_A + d_t(delta_A)/Kp`` and ``J`` is its
+Jacobian (at fixed ``t``).
+"""
+
+from __future__ import annotations
+
+import mink
+import numpy as np
+
+from .._validation import as_gain_vector, as_nonnegative_float, as_positive_float
+from ..deviation import Deviation, Frame
+from ..exceptions import InvalidParameterError
+from ..paths import NominalPath
+from ..region import Region
+from .kinematics import DeviationCache, resolve_cache
+
+
+class TrackingTask(mink.Task):
+    """Tracking of the nominal pose on the tracked axes of region A (eq. 6).
+
+    Usable in ``tasks=`` (a cost) or in ``constraints=`` (hard tracking) of
+    :func:`mink.solve_ik` / :func:`mink.build_ik`. Call :meth:`set_time` and
+    :meth:`set_dt` before each solve.
+
+    Args:
+        frame: Controlled frame.
+        path: Nominal path.
+        region: Region A; its tracked axes are this task's rows.
+        kp: Gain ``Kp`` (1/s), scalar or one per deviation axis.
+        cost: Weight on the squared residual (``1/2 cost |J_A dq - b|^2`` in the
+            objective); mink's per-row cost is its square root. Scalar or one per
+            tracked axis.
+        dt: Initial step length, s (optional; see :meth:`set_dt`).
+        cache: Deviation cache shared with a :class:`~bfr_qp.qp.RegionLimit`.
+
+    Raises:
+        InvalidParameterError: No tracked axis, ``kp <= 0``, ``cost < 0`` or ``dt``
+            with ``max(Kp_A) dt > 1``.
+
+    """
+
+    def __init__(
+        self,
+        frame: Frame,
+        path: NominalPath,
+        region: Region,
+        kp: float | np.ndarray = 10.0,
+        cost: float | np.ndarray = 1.0,
+        dt: float | None = None,
+        cache: DeviationCache | None = None,
+    ):
+        if not isinstance(region, Region):
+            raise InvalidParameterError(f"region must be a Region, got {type(region)}")
+        if region.tracked.size == 0:
+            raise InvalidParameterError("region has no tracked axis: TrackingTask has no rows")
+        self.cache = resolve_cache(cache, frame, path)
+        self.frame = frame
+        self.path = path
+        self.region = region
+        self.axes = region.tracked
+        self.k = int(self.axes.size)
+        kp_all = as_gain_vector(kp, "kp")
+        self.kp = kp_all[self.axes]
+        self.kp_ref = float(np.max(self.kp))
+        self._kp_ratio = self.kp / self.kp_ref
+        super().__init__(cost=np.zeros(self.k), gain=1.0, lm_damping=0.0)
+        self.set_cost(cost)
+        self.t = 0.0
+        self.dt: float | None = None
+        if dt is not None:
+            self.set_dt(dt)
+
+    def set_cost(self, cost: float | np.ndarray) -> None:
+        """Set the weight on the squared residual (scalar or one per tracked axis)."""
+        arr = np.asarray(cost, dtype=float)
+        if arr.ndim == 0:
+            arr = np.full(self.k, as_nonnegative_float(float(arr), "cost"))
+        if arr.shape != (self.k,) or not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
+            raise InvalidParameterError(
+                f"cost must be >= 0, scalar or {self.k} entries, got {cost!r}"
+            )
+        self.cost[:] = np.sqrt(arr)
+
+    def set_time(self, t: float) -> None:
+        """Set the time of the nominal pose."""
+        self.t = float(t)
+
+    def set_dt(self, dt: float) -> None:
+        """Set the step length: mink's gain becomes ``alpha = max(Kp_A) dt``.
+
+        Raises:
+            InvalidParameterError: ``dt <= 0`` or ``max(Kp_A) dt > 1``.
+
+        """
+        dt = as_positive_float(dt, "dt")
+        alpha = self.kp_ref * dt
+        if alpha > 1.0 + 1e-12:
+            raise InvalidParameterError(
+                f"kp * dt must be <= 1 (mink's task gain); got kp={self.kp_ref}, dt={dt}"
+            )
+        self.dt = dt
+        self.gain = min(alpha, 1.0)
+
+    def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
+        """``e = (Kp_A/kp_ref) delta_A + d_t(delta_A)/kp_ref`` (see the module docstring).
+
+        Raises:
+            InvalidParameterError: :meth:`set_dt` was never called.
+
+        """
+        if self.dt is None:
+            raise InvalidParameterError("TrackingTask needs set_dt(dt) before it is used")
+        _, dev = self.cache.get(configuration, self.t)
+        A = self.axes
+        return self._kp_ratio * dev.delta[A] + dev.time_derivative[A] / self.kp_ref
+
+    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        """``J_A = J_delta[A]``, the rate of the tracked deviation (DESIGN section 1)."""
+        _, dev = self.cache.get(configuration, self.t)
+        return dev.jacobian[self.axes]
+
+    def target_displacement(self, configuration: mink.Configuration) -> np.ndarray:
+        """Right-hand side ``b = (-Kp delta_A - d_t(delta_A)) dt`` of the tracked rows."""
+        return -self.gain * self.compute_error(configuration)
+
+    def rows(self, deviation: Deviation, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(J_A, b)`` of the tracked rows ``J_A dq = b`` from a computed deviation (eq. 6).
+
+        Same numbers as ``(compute_jacobian, -gain * compute_error)`` at ``dt``; used by
+        :class:`~bfr_qp.qp.QPController`, which evaluates the deviation itself.
+        """
+        A = self.axes
+        b = -(self.kp * deviation.delta[A] + deviation.time_derivative[A]) * dt
+        return deviation.jacobian[A], b

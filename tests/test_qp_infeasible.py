@@ -1,0 +1,167 @@
+"""Fallback chain of the QP controller and rejection of bad input (DESIGN section 4)."""
+
+from __future__ import annotations
+
+import mink
+import numpy as np
+import pytest
+import qpsolvers
+
+from bfr_qp import NominalPath, Region, load_robot
+from bfr_qp.deviation import Frame
+from bfr_qp.exceptions import InfeasibleError, InvalidParameterError, UnknownNameError
+from bfr_qp.qp import JointLimitObjective, QPController, RegionLimit, TrackingTask
+
+PLANAR_REGION = Region.from_axes(
+    tracked=["x", "y"], bounded={"rz": (-0.01, 0.01)}, free=["z", "rx", "ry"]
+)
+
+
+def _pose(robot, q):
+    conf = mink.Configuration(robot.model, np.asarray(q, dtype=float))
+    return Frame(robot.model, robot.frame_name, robot.frame_type).pose(conf.data)
+
+
+def test_nominal_needing_a_joint_beyond_its_limit_falls_back_to_soft_tracking():
+    # Planar 3R: x, y and the tool angle fix the configuration; the nominal one has
+    # joint3 at 2.7 rad, beyond its limit of 2.4 rad.
+    robot = load_robot("planar3")
+    R, p = _pose(robot, [0.0, 0.3, 2.7])
+    path = NominalPath.hold(R, p, 10.0)
+    qp = QPController(robot, path, PLANAR_REGION, kp=10.0, kn=1.0)
+    q = np.array([0.0, 0.61, 2.39])  # same tool angle (3.0 rad), joint3 near its limit
+    statuses = []
+    for k in range(1000):
+        step = qp.step(q, k * 1e-2, 1e-2)
+        statuses.append(step.info["status"])
+        q = q + step.qdot * 1e-2
+        assert np.all(q <= robot.upper + 1e-9) and np.all(q >= robot.lower - 1e-9)
+        assert abs(step.deviation.delta[5]) <= 0.01 + 1e-6  # region still hard
+    assert "soft_tracking" in statuses
+    assert step.info["status"] == "soft_tracking"
+    assert step.info["fallback"].startswith("optimal failed")
+    assert step.info["tried"][0][0] == "optimal"
+    assert "joint3" in step.info["active_constraints"]["joint_position"]
+    # The tracking error left is what the joint limit forces, not garbage.
+    assert 1e-3 < np.linalg.norm(step.deviation.delta[:2]) < 0.2
+
+
+def test_start_outside_region_with_velocity_limits_relaxes_then_recovers():
+    robot = load_robot("planar3")
+    q0 = np.array([0.3, 0.9, 0.8])
+    R, p = _pose(robot, q0)
+    # Nominal tool angle 0.5 rad away: the frame starts far outside rz in [-0.01, 0.01].
+    R_d = R @ np.array([[np.cos(0.5), -np.sin(0.5), 0], [np.sin(0.5), np.cos(0.5), 0], [0, 0, 1]])
+    path = NominalPath.hold(R_d, p, 10.0)
+    qp = QPController(robot, path, PLANAR_REGION, kp=100.0, kn=0.0)
+    dt = 1e-2  # kp dt = 1: the recovery rule asks for the whole excess in one step
+    q = q0.copy()
+    first = qp.step(q, 0.0, dt)
+    assert first.info["status"] == "relaxed_region"
+    assert first.info["fallback"].endswith("used relaxed_region")
+    assert first.info["slack"].max() > 0.0
+    assert np.abs(first.qdot).max() <= 2.0 + 1e-9  # velocity limits still hard
+    excess, statuses = [], []
+    for k in range(100):
+        step = qp.step(q, k * dt, dt)
+        excess.append(max(abs(step.deviation.delta[5]) - 0.01, 0.0))
+        statuses.append(step.info["status"])
+        q = q + step.qdot * dt
+    assert excess[0] > 0.4
+    assert excess[-1] <= 1e-6  # back inside the region
+    assert "relaxed_region" not in statuses[-50:]  # the region rows hold again
+
+
+def _panda_hold():
+    robot = load_robot("panda")
+    R, p = _pose(robot, robot.home)
+    region = Region.from_axes(
+        tracked=["x", "y", "z"], bounded={"rx": (-0.2, 0.2), "ry": (-0.2, 0.2), "rz": (-0.5, 0.5)}
+    )
+    return robot, NominalPath.hold(R, p, 10.0), region
+
+
+def test_solver_failure_once_is_reported_and_next_step_works(monkeypatch):
+    robot, path, region = _panda_hold()
+    qp = QPController(robot, path, region)
+    real = qpsolvers.solve_problem
+    calls = {"n": 0}
+
+    def fail_once(problem, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            result = qpsolvers.Solution(problem)
+            result.found = False
+            return result
+        return real(problem, **kwargs)
+
+    monkeypatch.setattr(qpsolvers, "solve_problem", fail_once)
+    first = qp.step(robot.home, 0.0, 1e-3)
+    assert first.info["status"] == "soft_tracking"
+    assert first.info["fallback"] == "optimal failed (daqp found no solution); used soft_tracking"
+    assert np.all(np.isfinite(first.qdot))
+    second = qp.step(robot.home + first.qdot * 1e-3, 1e-3, 1e-3)
+    assert second.info["status"] == "optimal" and second.info["fallback"] is None
+    reference = QPController(robot, path, region).step(robot.home + first.qdot * 1e-3, 1e-3, 1e-3)
+    assert np.allclose(second.qdot, reference.qdot, rtol=0, atol=1e-12)
+
+
+def test_solver_failing_at_every_stage_raises_and_controller_recovers(monkeypatch):
+    robot, path, region = _panda_hold()
+    qp = QPController(robot, path, region)
+
+    def broken(problem, **kwargs):
+        raise RuntimeError("solver crashed")
+
+    monkeypatch.setattr(qpsolvers, "solve_problem", broken)
+    with pytest.raises(InfeasibleError) as err:
+        qp.step(robot.home, 0.0, 1e-3)
+    message = str(err.value)
+    for stage in ("optimal", "soft_tracking", "relaxed_region", "solver crashed"):
+        assert stage in message
+    monkeypatch.undo()
+    step = qp.step(robot.home, 0.0, 1e-3)
+    assert step.info["status"] == "optimal"
+
+
+# ----------------------------------------------------------------------- bad input
+def test_negative_tracking_weight_is_rejected():
+    robot, path, region = _panda_hold()
+    with pytest.raises(InvalidParameterError, match="tracking_weight"):
+        QPController(robot, path, region, tracking_weight=-1.0)
+
+
+@pytest.mark.parametrize("gain", [0.0, -0.5, 1.5, float("nan")])
+def test_gains_outside_unit_interval_are_rejected(gain):
+    robot, path, region = _panda_hold()
+    frame = Frame(robot.model, robot.frame_name, robot.frame_type)
+    with pytest.raises(InvalidParameterError, match="gain"):
+        RegionLimit(frame, path, region, gain=gain)
+    with pytest.raises(InvalidParameterError, match="limit_gain"):
+        QPController(robot, path, region, limit_gain=gain)
+    with pytest.raises(InvalidParameterError, match="configuration_limit_gain"):
+        QPController(robot, path, region, configuration_limit_gain=gain)
+
+
+def test_unknown_solver_lists_available_ones():
+    robot, path, region = _panda_hold()
+    with pytest.raises(UnknownNameError, match="solver") as err:
+        QPController(robot, path, region, solver="no_such_solver")
+    for name in qpsolvers.available_solvers:
+        assert name in str(err.value)
+
+
+def test_tracking_gain_and_weight_checks():
+    robot, path, region = _panda_hold()
+    frame = Frame(robot.model, robot.frame_name, robot.frame_type)
+    task = TrackingTask(frame, path, region, kp=10.0)
+    with pytest.raises(InvalidParameterError, match="kp \\* dt"):
+        task.set_dt(0.2)
+    conf = mink.Configuration(robot.model, robot.home)
+    with pytest.raises(InvalidParameterError, match="set_dt"):
+        task.compute_error(conf)
+    with pytest.raises(InvalidParameterError, match="no tracked axis"):
+        TrackingTask(frame, path, Region.from_axes(free=["x", "y", "z", "rx", "ry", "rz"]))
+    qp = QPController(robot, path, region)
+    with pytest.raises(InvalidParameterError, match="positive definite"):
+        JointLimitObjective(qp.potential, 1.0, weight=-np.ones(robot.nv))
