@@ -32,7 +32,9 @@ at most as fast as its velocity limit allows (the box is clipped to stay non-emp
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from ctypes import c_int
 from typing import Any
 
 import mink
@@ -50,7 +52,17 @@ from .region_limit import RegionLimit, check_gain
 from .secondary_task import JointLimitObjective
 from .tracking_task import TrackingTask
 
+try:  # Called directly for solver="daqp" (same call as qpsolvers' interface, less overhead).
+    import daqp as _daqp
+except ImportError:  # pragma: no cover - daqp is optional
+    _daqp = None
+# The direct DAQP call stands in for this function only; if it is replaced (a wrapper,
+# a test double), every solve goes through qpsolvers.solve_problem again.
+_QPSOLVERS_SOLVE_PROBLEM = qpsolvers.solve_problem
+
 _UNBOUNDED = 1e7  # Box entry standing for "no bound" (finite for every solver).
+_DAQP_INF = 1e30  # DAQP's "no lower bound" (as in qpsolvers' DAQP interface).
+_SENSE_DTYPE = np.dtype(c_int)  # DAQP's constraint-type array (0: inequality, 5: equality)
 
 STATUSES: tuple[str, ...] = ("optimal", "soft_tracking", "relaxed_region")
 """Values of ``info["status"]``, in the order of the fallback chain."""
@@ -179,6 +191,14 @@ class QPController(DeviationController):
         self._H0 = self.objective.weight + self.damping * np.eye(nv)
         self.curvature_correction = bool(curvature_correction)
         self._last: tuple[np.ndarray, float, np.ndarray] | None = None
+        self._dt_set = -1.0  # dt last passed to the objective's and tracking's set_dt
+        self._region_names: tuple[list, list[str]] | None = None  # (row list, names)
+        # DAQP directly, unless options only qpsolvers understands are given.
+        self._direct_daqp = (
+            solver == "daqp"
+            and _daqp is not None
+            and not {"initvals", "verbose"} & set(self.solver_options)
+        )
 
     # ---------------------------------------------------------------- QP pieces
     def joint_box(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -224,17 +244,70 @@ class QPController(DeviationController):
                 c = c - We @ Wj
         return H, c
 
-    def _solve(self, problem: qpsolvers.Problem) -> tuple[np.ndarray | None, str]:
+    def _solve(
+        self,
+        H: np.ndarray,
+        c: np.ndarray,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        A: np.ndarray | None,
+        b: np.ndarray | None,
+        lb: np.ndarray,
+        ub: np.ndarray,
+    ) -> tuple[np.ndarray | None, str]:
+        """Solve ``min 1/2 x'Hx + c'x`` s.t. ``Gx <= h``, ``Ax = b``, ``lb <= x <= ub``."""
         try:
-            result = qpsolvers.solve_problem(problem, solver=self.solver, **self.solver_options)
+            if self._direct_daqp and qpsolvers.solve_problem is _QPSOLVERS_SOLVE_PROBLEM:
+                x = self._solve_daqp(H, c, G, h, A, b, lb, ub)
+            else:
+                problem = qpsolvers.Problem(H, c, G, h, A, b, lb, ub)
+                result = qpsolvers.solve_problem(problem, solver=self.solver, **self.solver_options)
+                x = result.x if result.found else None
         except Exception as exc:  # noqa: BLE001 - any solver failure goes to the fallback
             return None, f"{self.solver} raised {type(exc).__name__}: {exc}"
-        x = result.x
-        if not result.found or x is None:
+        if x is None:
             return None, f"{self.solver} found no solution"
-        if not np.all(np.isfinite(x)):
+        if not math.isfinite(x.sum()) and not np.all(np.isfinite(x)):
             return None, f"{self.solver} returned a non-finite solution"
         return x, "solved"
+
+    def _solve_daqp(
+        self,
+        H: np.ndarray,
+        c: np.ndarray,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        A: np.ndarray | None,
+        b: np.ndarray | None,
+        lb: np.ndarray,
+        ub: np.ndarray,
+    ) -> np.ndarray | None:
+        """The call qpsolvers' DAQP interface makes, for a problem with a box."""
+        if (G is None) != (h is None) or (A is None) != (b is None):
+            raise ValueError("incomplete constraint pair (G, h) or (A, b)")
+        ms = ub.size
+        mineq = 0 if G is None else G.shape[0]
+        meq = 0 if A is None else A.shape[0]
+        n = ms + mineq + meq
+        blower = np.empty(n)
+        blower[:ms] = lb
+        blower[ms:] = -_DAQP_INF
+        sense = np.zeros(n, dtype=_SENSE_DTYPE)
+        if mineq and meq:
+            Atot = np.concatenate((G, A))
+            bupper = np.concatenate((ub, h, b))
+            sense[ms + mineq :] = 5
+        elif mineq:
+            Atot, bupper = G, np.concatenate((ub, h))
+        elif meq:
+            Atot, bupper = A, np.concatenate((ub, b))
+            sense[ms:] = 5
+        else:
+            Atot, bupper = np.zeros((0, c.size)), ub.copy()
+        x, _, exitflag, _ = _daqp.solve(
+            H, c, Atot, bupper, blower, sense, primal_start=None, **self.solver_options
+        )
+        return x if exitflag > 0 else None
 
     # --------------------------------------------------------------------- step
     def step(self, q: np.ndarray, t: float, dt: float) -> ControlStep:
@@ -263,7 +336,12 @@ class QPController(DeviationController):
         self.region_limit.set_time(t)
         self.region_limit.set_prediction_error(self._prediction_error(q, t, dev.delta))
         self._last = None
-        self.objective.set_dt(dt)
+        tracking = self.tracking_task
+        if dt != self._dt_set or self.objective.dt != dt:
+            self.objective.set_dt(dt)
+            if tracking is not None:
+                tracking.set_dt(dt)
+            self._dt_set = dt
 
         # Objective: 1/2 |dq - qdot_n dt|^2_W (+ damping, + extra tasks).
         target = self.objective.target_displacement(q)
@@ -285,15 +363,16 @@ class QPController(DeviationController):
             if not ineq.inactive:
                 G_parts.append(ineq.G)
                 h_parts.append(ineq.h)
-        G = np.vstack(G_parts) if G_parts else None
-        h = np.concatenate(h_parts) if h_parts else None
+        G = h = None
+        if len(G_parts) == 1:
+            G, h = G_parts[0], h_parts[0]
+        elif G_parts:
+            G, h = np.vstack(G_parts), np.concatenate(h_parts)
         lb, ub, box = self.joint_box(q, dt)
 
-        tracking = self.tracking_task
         A = b = None
         if tracking is not None:
             tracking.set_time(t)
-            tracking.set_dt(dt)
             A, b = tracking.rows(dev, dt)
 
         # The solver works in velocity units (v = dq / dt; objective divided by dt^2) so
@@ -308,7 +387,7 @@ class QPController(DeviationController):
         # Stage 1: the configured problem.
         if tracking is not None and self.hard_tracking:
             assert A is not None and b is not None
-            v, outcome = self._solve(qpsolvers.Problem(H, c_v, G, h_v, A, b * inv, lb_v, ub_v))
+            v, outcome = self._solve(H, c_v, G, h_v, A, b * inv, lb_v, ub_v)
             tried.append(("optimal", outcome))
             status = "optimal"
         H_soft, c_soft = H, c_v
@@ -320,8 +399,7 @@ class QPController(DeviationController):
         if v is None:
             # Stage 2 (or stage 1 with soft tracking or no tracked axis).
             status = "soft_tracking" if tried else "optimal"
-            problem = qpsolvers.Problem(H_soft, c_soft, G, h_v, None, None, lb_v, ub_v)
-            v, outcome = self._solve(problem)
+            v, outcome = self._solve(H_soft, c_soft, G, h_v, None, None, lb_v, ub_v)
             tried.append((status, outcome))
         slack = None
         if v is None and n_region:
@@ -338,7 +416,7 @@ class QPController(DeviationController):
             G3[:m, nv:] = -np.eye(m)
             lb3 = np.concatenate((lb_v, np.zeros(m)))
             ub3 = np.concatenate((ub_v, np.full(m, _UNBOUNDED * inv)))
-            v3, outcome = self._solve(qpsolvers.Problem(H3, c3, G3, h_v, None, None, lb3, ub3))
+            v3, outcome = self._solve(H3, c3, G3, h_v, None, None, lb3, ub3)
             tried.append((status, outcome))
             if v3 is not None:
                 v, slack = v3[:nv], v3[nv:] * dt
@@ -354,7 +432,7 @@ class QPController(DeviationController):
             "fallback": None if len(tried) == 1 else _describe_fallback(tried),
             "tried": tried,
             "solver": self.solver,
-            "active_constraints": self._active(x, region_rows, n_region, slack, box),
+            "active_constraints": self._active(x, region_rows, n_region, slack, box, lb, ub),
         }
         if slack is not None:
             info["slack"] = slack
@@ -370,7 +448,8 @@ class QPController(DeviationController):
         if last is None:
             return None
         q_next, t_next, predicted = last
-        if abs(t - t_next) > 1e-9 or not np.allclose(q, q_next, rtol=0.0, atol=1e-12):
+        # Same test as np.allclose(q, q_next, rtol=0, atol=1e-12) for finite q.
+        if abs(t - t_next) > 1e-9 or not np.abs(q - q_next).max() <= 1e-12:
             return None
         return delta - predicted
 
@@ -381,6 +460,8 @@ class QPController(DeviationController):
         n_region: int,
         slack: np.ndarray | None,
         box: dict,
+        lb: np.ndarray,
+        ub: np.ndarray,
     ) -> dict[str, list[str]]:
         """Names of the region rows and joint limits active at ``dq``."""
         tol = self.active_tolerance
@@ -389,12 +470,14 @@ class QPController(DeviationController):
             gap = region_rows.h - region_rows.G @ dq
             if slack is not None:
                 gap = gap + slack
-            if gap.min() <= tol:
-                rows = self.region_limit.last_rows
-                out["region"] = [
-                    f"{AXIS_NAMES[rows[k][0]]}{'<=hi' if rows[k][1] > 0 else '>=lo'}"
-                    for k in np.flatnonzero(gap <= tol)
-                ]
+            active = np.flatnonzero(gap <= tol).tolist()
+            if active:
+                names = self._row_names(self.region_limit.last_rows)
+                out["region"] = [names[k] for k in active]
+        # Strictly inside the solver's box by tol: no joint limit is active (the box is
+        # the intersection of the position and velocity boxes, clipped to be non-empty).
+        if ((dq > lb + tol) & (dq < ub - tol)).all():
+            return out
         pos = (dq >= box["pos_ub"] - tol) | (dq <= box["pos_lb"] + tol)
         if pos.any():
             out["joint_position"] = [self._joint_names[j] for j in np.flatnonzero(pos)]
@@ -402,6 +485,15 @@ class QPController(DeviationController):
         if vel.any():
             out["joint_velocity"] = [self._joint_names[j] for j in np.flatnonzero(vel)]
         return out
+
+    def _row_names(self, rows: list[tuple[int, int]]) -> list[str]:
+        """Names such as ``"z<=hi"`` of the region rows (cached per row list)."""
+        cached = self._region_names
+        if cached is not None and cached[0] is rows:
+            return cached[1]
+        names = [f"{AXIS_NAMES[axis]}{'<=hi' if sign > 0 else '>=lo'}" for axis, sign in rows]
+        self._region_names = (rows, names)
+        return names
 
 
 def _describe_fallback(tried: list[tuple[str, str]]) -> str:

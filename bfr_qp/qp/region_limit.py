@@ -191,7 +191,7 @@ class RegionLimit(mink.Limit):
             ff = ff + self.prediction_error[idx]
         d = sign * (bound - deviation.delta[idx])  # signed distance to the bound (< 0 outside)
         h = self.gain * d
-        if self.recovery_rate is not None and (d < 0.0).any():
+        if self.recovery_rate is not None and d.min() < 0.0:
             r = np.minimum(self.gain, self.recovery_rate[idx] * dt)
             h = np.where(d < 0.0, np.maximum(d, np.minimum(r * d, -band)), h)
         G = deviation.jacobian[idx] * sign[:, None]
