@@ -139,9 +139,10 @@ class Circle(PositionCurve):
         self.e1 = e1 / np.linalg.norm(e1)
         self.e2 = so3.cross(n, self.e1)
         self.normal = n
-        if not np.isfinite(turns) or turns == 0.0:
+        turns_f = _as_float(turns, "turns")
+        if turns_f == 0.0:
             raise InvalidPathError(f"turns must be finite and nonzero, got {turns!r}")
-        self.turns = float(turns)
+        self.turns = turns_f
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(p_d(s), dp_d/ds)``."""
@@ -213,8 +214,7 @@ class RotationAboutAxis(OrientationCurve):
     ):
         self.rotation = as_rotation_matrix(rotation, "rotation", InvalidPathError)
         self.axis = _unit(axis, "axis")
-        if not np.isfinite(angle):
-            raise InvalidPathError(f"angle must be finite, got {angle!r}")
+        angle = _as_float(angle, "angle")
         if frame not in ("local", "world"):
             raise InvalidPathError(f"frame must be 'local' or 'world', got {frame!r}")
         self.angle = float(angle)
@@ -288,3 +288,13 @@ def _unit(v: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
     if n < 1e-12:
         raise InvalidPathError(f"{name} must be a nonzero vector, got {arr.tolist()}")
     return arr / n
+
+
+def _as_float(value: float, name: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidPathError(f"{name} must be a number, got {value!r}") from exc
+    if not math.isfinite(x):
+        raise InvalidPathError(f"{name} must be finite, got {value!r}")
+    return x
