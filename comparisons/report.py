@@ -1,0 +1,452 @@
+"""Report writer: ``report.md``, ``results.json``, ``results.csv`` and the plots.
+
+The Markdown report has, per scenario, the summary table of DESIGN section 5 and one
+sentence wherever a method does worse than another, saying why. The sentences are
+generated from the measured numbers (a rule per method and metric), never written by
+hand, so they follow the results when these change.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import platform
+import sys
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from bfr_qp.region import AXIS_NAMES
+
+__all__ = ["explain", "flatten", "versions", "write_report"]
+
+_PACKAGES = ("bfr_qp", "mink", "mujoco", "qpsolvers", "numpy", "matplotlib")
+_SOLVER_PACKAGES = {
+    "daqp": "daqp",
+    "quadprog": "quadprog",
+    "proxqp": "proxsuite",
+    "osqp": "osqp",
+    "clarabel": "clarabel",
+    "highs": "highspy",
+}
+
+
+def versions(solver: str) -> dict[str, str | None]:
+    """Versions of Python, the packages that produce the numbers, and the QP solver."""
+    out: dict[str, str | None] = {"python": platform.python_version()}
+    for pkg in _PACKAGES:
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    dist = _SOLVER_PACKAGES.get(solver, solver)
+    try:
+        out[f"solver ({solver})"] = metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        out[f"solver ({solver})"] = None
+    return out
+
+
+def _clean(value: Any) -> Any:
+    """JSON-safe copy: non-finite floats become ``None``, tuples lists."""
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        return _clean(value.item())
+    return value
+
+
+def flatten(entry: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Flatten nested metric dictionaries into ``a.b.c`` keys (for the CSV)."""
+    out: dict[str, Any] = {}
+    for key, value in entry.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(flatten(value, f"{name}."))
+        elif isinstance(value, list):
+            out[name] = " ".join(str(v) for v in value)
+        else:
+            out[name] = value
+    return out
+
+
+def _fmt(value: Any, spec: str = ".3g", scale: float = 1.0, none: str = "-") -> str:
+    if value is None:
+        return none
+    if isinstance(value, float) and not math.isfinite(value):
+        return "inf"
+    return format(value * scale, spec)
+
+
+def _joint(j: int | None) -> str:
+    return "-" if j is None else f"j{j + 1}"
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100.0 * x:+.0f}%"
+
+
+def explain(scenario_result: dict[str, Any]) -> list[str]:
+    """Sentences saying where a method does worse than another, and why.
+
+    Generated from the numbers of one scenario (see the module docstring). Each sentence
+    names the method, the metric, the figures compared and the mechanism responsible.
+
+    Args:
+        scenario_result: One entry of ``run_comparison(...)["scenarios"]``.
+
+    Returns:
+        The sentences, in method order.
+
+    """
+    methods: dict[str, Any] = scenario_result["methods"]
+    sc = scenario_result["scenario"]
+    kp = sc["gains"]["kp"]
+    kp_max = max(kp) if isinstance(kp, list) else kp
+    v_track = scenario_result.get("max_tracked_speed", 0.0)
+    classic = methods.get("classic")
+    lines: list[str] = []
+    best_track = min(
+        (
+            e["tracking"]["position_max"]
+            for e in methods.values()
+            if e["tracking"]["position_max"] is not None
+        ),
+        default=None,
+    )
+    for m, e in methods.items():
+        b, j, tr, info = e["bounds"], e["joints"], e["tracking"], e["info"]
+        if not e["completed"]:
+            lines.append(
+                f"**{m}** stopped early ({e['error']}); its figures cover "
+                f"{e['duration']:.2f} s only."
+            )
+        # Bounds.
+        if m != "classic" and b["steps_outside"]:
+            axis = b["worst_axis"]
+            unit = "mm" if AXIS_NAMES.index(axis) < 3 else "mrad"
+            excess = f"{b['worst_excess'] * 1e3:.3g} {unit}"
+            head = (
+                f"**{m}** leaves region A in {b['steps_outside']} of {e['samples']} samples "
+                f"(worst r_{axis} = {b['worst_ratio']:.6g}, {excess} beyond the bound)"
+            )
+            if m == "mink-soft":
+                why = (
+                    "its FrameTask puts zero cost on the bounded axes, so nothing holds "
+                    "them and the posture task pushes them as far as it likes"
+                )
+            elif m == "mink-clamp":
+                rot = any(
+                    AXIS_NAMES.index(a) >= 3 and v["steps_outside"] for a, v in b["axes"].items()
+                )
+                why = (
+                    "its clamped target pulls a coordinate back only after it has left A, "
+                    "at the task rate Kp, while the posture task keeps pushing"
+                )
+                if rot:
+                    why += (
+                        "; on rotation axes it also clamps mink's roll-pitch-yaw angles, "
+                        "not the rotation-vector coordinates that define A"
+                    )
+            elif m == "bfr-analytic":
+                why = (
+                    "with the saturation term at its limit the eq.-12 dead zone puts the "
+                    "equilibrium exactly on the bound, so the per-step bias of the explicit "
+                    "Euler step (first-order feedforward of an accelerating path and the "
+                    "curvature of delta(q)) accumulates into a steady offset beyond it"
+                )
+                if info.get("speed_scaled_steps"):
+                    why += (
+                        f"; in {info['speed_scaled_steps']} steps the velocity was also "
+                        "scaled down to the joint speed limits, which slows the pull-back"
+                    )
+            elif m == "bfr-qp":
+                why = (
+                    "its bound rows are linearised over one step (J dq <= hi - delta - "
+                    "d_t(delta) dt), so only the curvature of delta(q) within a step is left"
+                )
+                if info.get("fallback_steps"):
+                    why += (
+                        f"; in {info['fallback_steps']} steps the QP fell back to a relaxed problem"
+                    )
+            else:
+                why = "the method has no hard bound"
+            gain = e["reductions"]["margin_reduction"]
+            if m.startswith("mink") and gain is not None and gain > 0.05:
+                why += (
+                    f"; its joint-margin reduction ({100 * gain:.0f}%) is bought with "
+                    "deviations that A forbids, so it is not comparable with the others'"
+                )
+            lines.append(f"{head}: {why}.")
+        # Joint margins versus classic.
+        if classic is not None and m != "classic":
+            c = classic["joints"]
+            if j["min_margin"] < c["min_margin"] - 1e-3 or (
+                e["reductions"]["mean_H_reduction"] is not None
+                and e["reductions"]["mean_H_reduction"] < -0.01
+            ):
+                head = (
+                    f"**{m}** does worse than classic on joint-limit proximity (min margin "
+                    f"{j['min_margin']:.3f} on {_joint(j['min_margin_joint'])} vs "
+                    f"{c['min_margin']:.3f}; mean H {j['mean_H']:.4f} vs {c['mean_H']:.4f})"
+                )
+                if m == "bfr-analytic":
+                    frac = info.get("saturated_steps", 0) / max(1, e["samples"])
+                    why = (
+                        f"eq. 11 saturates xdot_A axis by axis (active in {100 * frac:.0f}% "
+                        "of the samples); clipping some components and not others changes "
+                        "the direction of the projected secondary motion, which can then "
+                        "climb H instead of descending it"
+                    )
+                elif m == "mink-clamp":
+                    why = (
+                        "its FrameTask keeps a cost on the bounded axes with a target at the "
+                        "current pose, so it resists any motion along them and the small "
+                        "posture task cannot use the region"
+                    )
+                elif m == "mink-soft":
+                    why = (
+                        "its posture task is a soft cost traded against the FrameTask, not a "
+                        "null-space motion, and its gain matches the law's only for a joint "
+                        "of median range"
+                    )
+                elif m == "bfr-qp":
+                    why = (
+                        "the QP follows the weighted secondary objective only as far as the "
+                        "bound rows and the joint limits allow"
+                    )
+                else:
+                    why = "its secondary motion is weaker here"
+                lines.append(f"{head}: {why}.")
+        # Tracking.
+        pm = tr["position_max"]
+        if best_track is not None and pm is not None and pm > max(10 * best_track, 1e-3):
+            head = (
+                f"**{m}** tracks worse (max |delta_p| = {pm * 1e3:.3g} mm on the tracked "
+                f"axes vs {best_track * 1e3:.3g} mm for the best method)"
+            )
+            if m.startswith("mink"):
+                lag = v_track / kp_max
+                parts = []
+                if lag >= 0.3 * pm:
+                    parts.append(
+                        "mink's FrameTask has no feedforward of the path velocity, so tracked "
+                        f"axes lag by about |v_d|/Kp = {lag * 1e3:.3g} mm at the peak path speed "
+                        f"along them ({v_track:.3g} m/s)"
+                    )
+                if lag < 0.8 * pm:
+                    parts.append(
+                        "its costs act on the current frame's axes, not the nominal frame's; "
+                        "once the frame has turned or moved within (or beyond) A, part of the "
+                        "untracked motion lands on tracked axes"
+                    )
+                why = "; ".join(parts)
+            else:
+                why = "the task is near a singularity or out of reach"
+            lines.append(f"{head}: {why}.")
+        # Joint limits.
+        if j["steps_beyond_limit"]:
+            if m in ("classic", "bfr-analytic"):
+                why = (
+                    "the law treats joint limits only through the gradient of H; nothing in "
+                    "it stops a joint at its limit (DESIGN section 3)"
+                )
+            else:
+                why = "the joint-limit rows are linearised and can be overrun by a step"
+            lines.append(
+                f"**{m}** drives {_joint(j['min_margin_joint'])} beyond its limit in "
+                f"{j['steps_beyond_limit']} samples (worst {j['max_violation']:.3g} rad): {why}."
+            )
+        # Compute time.
+        if classic is not None and m != "classic":
+            ratio = e["timing"]["step_time_median"] / max(
+                1e-12, classic["timing"]["step_time_median"]
+            )
+            if ratio > 2.0:
+                lines.append(
+                    f"**{m}** costs {ratio:.1f}x classic's median step time: it builds and "
+                    "solves a QP every step (the law is two pseudo-inverses)."
+                )
+    return lines
+
+
+def _table(scenario_result: dict[str, Any]) -> list[str]:
+    rows = [
+        "| method | worst bound ratio (axis) | samples outside | max \\|δp\\| [mm] | RMS \\|δp\\| [mm] "
+        "| max \\|δr\\| [mrad] | min margin μ (joint) | mean H | mean-H reduction | margin "
+        "reduction | samples beyond limit | peak \\|q̇\\| [rad/s] | step median [µs] | step p95 [µs] |",
+        "|" + "---|" * 14,
+    ]
+    for m, e in scenario_result["methods"].items():
+        b, tr, j, ef, ti, red = (
+            e["bounds"],
+            e["tracking"],
+            e["joints"],
+            e["effort"],
+            e["timing"],
+            e["reductions"],
+        )
+        ratio = "-" if b["worst_ratio"] is None else f"{b['worst_ratio']:.6g} ({b['worst_axis']})"
+        name = m if e["completed"] else f"{m} (stopped at {e['duration']:.2f} s)"
+        rows.append(
+            f"| {name} | {ratio} | {b['steps_outside']} | {_fmt(tr['position_max'], '.3g', 1e3)} "
+            f"| {_fmt(tr['position_rms'], '.3g', 1e3)} | {_fmt(tr['rotation_max'], '.3g', 1e3)} "
+            f"| {j['min_margin']:.4f} ({_joint(j['min_margin_joint'])}) | {j['mean_H']:.4f} "
+            f"| {_pct(red['mean_H_reduction'])} | {_pct(red['margin_reduction'])} "
+            f"| {j['steps_beyond_limit']} | {ef['peak_speed']:.3g} "
+            f"| {ti['step_time_median'] * 1e6:.0f} | {ti['step_time_p95'] * 1e6:.0f} |"
+        )
+    return rows
+
+
+def _region_text(region: dict[str, Any]) -> str:
+    parts = []
+    if region.get("tracked"):
+        parts.append("tracked " + ", ".join(region["tracked"]))
+    for axis, (lo, hi) in region.get("bounded", {}).items():
+        unit = "m" if axis in ("x", "y", "z") else "rad"
+        parts.append(f"{axis} in [{lo:g}, {hi:g}] {unit}")
+    if region.get("free"):
+        parts.append("free " + ", ".join(region["free"]))
+    return "; ".join(parts)
+
+
+def write_report(results: dict[str, Any], output: Path, command: str) -> dict[str, Path]:
+    """Write ``report.md``, ``results.json``, ``results.csv`` and ``summary.png``.
+
+    Args:
+        results: Result of :func:`comparisons.runner.run_comparison` (plots of the
+            scenarios already drawn into ``output``).
+        output: Report folder.
+        command: The command line that produced the results (recorded verbatim).
+
+    Returns:
+        Paths of the files written.
+
+    """
+    from .plots import plot_summary
+
+    output = Path(output)
+    output.mkdir(parents=True, exist_ok=True)
+    ver = versions(results["solver"])
+    summary_png = plot_summary(results, output)
+    doc = {
+        "command": command,
+        "versions": ver,
+        "platform": platform.platform(),
+        "solver": results["solver"],
+        "methods": results["methods"],
+        "duration_override": results["duration_override"],
+        "jobs": results["jobs"],
+        "wall_time_s": results["wall_time"],
+        "scenarios": {},
+    }
+    csv_rows = []
+    md = [
+        "# bfr_qp comparison report",
+        "",
+        f"Command: `{command}`  ",
+        "Versions: " + ", ".join(f"{k} {v}" for k, v in ver.items()) + "  ",
+        f"QP solver (bfr-qp, mink-soft, mink-clamp): {results['solver']}; wall time "
+        f"{results['wall_time']:.1f} s with {results['jobs']} job(s).",
+        "",
+        "Metrics are those of DESIGN section 5 (`bfr_qp.metrics`); reductions are against the "
+        "classic law on the same scenario (positive = further from the joint limits). "
+        "Step times come from the simulation runs, the methods of a scenario interleaved "
+        "step by step in one process; see `benchmark.md` for the dedicated benchmark.",
+        "",
+        f"![summary]({summary_png})",
+        "",
+    ]
+    for name, res in results["scenarios"].items():
+        sc = res["scenario"]
+        doc["scenarios"][name] = {
+            "scenario": sc,
+            "run_duration": res["run_duration"],
+            "max_nominal_speed": res["max_nominal_speed"],
+            "max_tracked_speed": res["max_tracked_speed"],
+            "skipped": res["skipped"],
+            "plots": res["plots"],
+            "methods": res["methods"],
+            "explanations": explain(res),
+            "wall_time_s": res["wall_time"],
+        }
+        for m, e in res["methods"].items():
+            row = {"scenario": name, "method": m}
+            row.update(flatten({k: v for k, v in e.items() if k != "info"}))
+            row["info.fallback_steps"] = e["info"].get("fallback_steps")
+            row["info.speed_scaled_steps"] = e["info"].get("speed_scaled_steps")
+            row["info.saturated_steps"] = e["info"].get("saturated_steps")
+            csv_rows.append(row)
+        md += [
+            f"## {name}: {sc['title']}",
+            "",
+            f"Task: {sc['task']}. Robot `{sc['robot']}`, frame `{sc['frame']}`, "
+            f"{res['run_duration']:g} s at dt = {sc['dt']:g} s, Kp = {sc['gains']['kp']}, "
+            f"kn = {sc['gains']['kn']}; peak path speed {res['max_nominal_speed']:.3g} m/s.  ",
+            f"Region A: {_region_text(sc['region'])}.  ",
+            f"Scenario note: {sc['note']}",
+            "",
+        ]
+        classic = res["methods"].get("classic")
+        if classic is not None:
+            cj = classic["joints"]
+            check = (
+                f"Measured here: classic's minimum margin is {cj['min_margin']:.4f} on "
+                f"{_joint(cj['min_margin_joint'])}"
+            )
+            if sc.get("classic_min_margin") is not None and res["run_duration"] == sc["duration"]:
+                stated = sc["classic_min_margin"]
+                agree = abs(stated - cj["min_margin"]) <= 0.002 and (
+                    sc.get("classic_joint") in (None, cj["min_margin_joint"])
+                )
+                check += (
+                    f" (the scenario states {stated:.4f} on "
+                    f"{_joint(sc.get('classic_joint'))}: "
+                    f"{'agrees' if agree else 'DIFFERS'})"
+                )
+            md += [check + ".", ""]
+        if res["skipped"]:
+            md += [f"Skipped: {', '.join(f'{k} ({v})' for k, v in res['skipped'].items())}.", ""]
+        md += _table(res) + [""]
+        sentences = doc["scenarios"][name]["explanations"]
+        if sentences:
+            md += ["Where a method does worse:", ""] + [f"- {s}" for s in sentences] + [""]
+        for key in ("bounds", "margin"):
+            if key in res["plots"]:
+                md += [f"![{name} {key}]({res['plots'][key]})", ""]
+    (output / "report.md").write_text("\n".join(md), encoding="utf-8")
+    bench = output / "benchmark.json"
+    if bench.is_file():
+        from .benchmark import attach_to_report
+
+        attach_to_report(json.loads(bench.read_text(encoding="utf-8")), output)
+    (output / "results.json").write_text(
+        json.dumps(_clean(doc), indent=1, sort_keys=False), encoding="utf-8"
+    )
+    keys: list[str] = []
+    for row in csv_rows:
+        for k in row:
+            if k not in keys:
+                keys.append(k)
+    with open(output / "results.csv", "w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=keys)
+        writer.writeheader()
+        for row in csv_rows:
+            writer.writerow({k: _clean(row.get(k)) for k in keys})
+    return {
+        "report": output / "report.md",
+        "json": output / "results.json",
+        "csv": output / "results.csv",
+        "summary": output / summary_png,
+    }
+
+
+def command_line() -> str:
+    """The current process's command line, for the report."""
+    return " ".join([Path(sys.argv[0]).name] + sys.argv[1:])

@@ -1,0 +1,421 @@
+"""Run scenarios x methods and collect the metrics of DESIGN section 5.
+
+Within one scenario every method runs in the same process, interleaved step by step
+(round robin, the starting method rotating each step), so that their per-step compute
+times are measured under the same conditions (DESIGN section 5: "in one process,
+interleaved between methods"). Scenarios run in parallel worker processes
+(``concurrent.futures.ProcessPoolExecutor``; the worker is a top-level function, so it
+works with the ``spawn`` start method). Nothing is random: the metrics are
+deterministic; only the timings vary between runs.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import queue as queue_module
+import sys
+import time
+import traceback
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bfr_qp import metrics as bmetrics
+from bfr_qp.simulation import Trajectory
+
+from .methods import available_methods, get_method, method_available
+from .scenarios import load_scenario
+
+__all__ = ["RunOptions", "run_comparison", "run_scenario", "simulate_interleaved"]
+
+_KEYS = ("t", "q", "qdot", "delta", "lo", "hi", "nominal_p", "nominal_R", "p", "step_time")
+
+
+@dataclass
+class RunOptions:
+    """What to run.
+
+    Attributes:
+        scenarios: Scenario names (file stems) or TOML paths.
+        methods: Method names; ``classic`` is added first if missing (it is the
+            reference of the reductions).
+        solver: QP solver of ``bfr-qp`` and the mink baselines.
+        duration: Run length override, s (at most the scenario's duration).
+        jobs: Worker processes (1: run in this process).
+        output: Report folder; plots are written there.
+        plots: Whether to draw the per-scenario plots.
+        progress: Whether to draw the stderr progress bar.
+
+    """
+
+    scenarios: list[str]
+    methods: list[str]
+    solver: str = "daqp"
+    duration: float | None = None
+    jobs: int = 1
+    output: Path | None = None
+    plots: bool = True
+    progress: bool = True
+
+
+class _Recorder:
+    """Growing time series of one method (mirrors :func:`bfr_qp.simulation.simulate`)."""
+
+    def __init__(self, n: int, nq: int, nv: int):
+        self.k = 0
+        self.out = {
+            "t": np.empty(n + 1),
+            "q": np.empty((n + 1, nq)),
+            "qdot": np.empty((n + 1, nv)),
+            "delta": np.empty((n + 1, 6)),
+            "lo": np.empty((n + 1, 6)),
+            "hi": np.empty((n + 1, 6)),
+            "nominal_p": np.empty((n + 1, 3)),
+            "nominal_R": np.empty((n + 1, 3, 3)),
+            "p": np.empty((n + 1, 3)),
+            "step_time": np.empty(n + 1),
+        }
+        self.info: list[dict[str, Any]] = []
+
+    def record(self, t: float, q: np.ndarray, result: Any, step_time: float) -> None:
+        k, out = self.k, self.out
+        out["t"][k] = t
+        out["q"][k] = q
+        out["qdot"][k] = result.qdot
+        out["delta"][k] = result.deviation.delta
+        out["lo"][k] = result.bounds.lo
+        out["hi"][k] = result.bounds.hi
+        out["nominal_p"][k] = result.nominal.p
+        out["nominal_R"][k] = result.nominal.R
+        out["p"][k] = result.deviation.p
+        out["step_time"][k] = step_time
+        info = result.info or {}
+        small = {key: info[key] for key in ("status", "fallback", "speed_scale") if key in info}
+        if "saturated" in info:
+            small["saturated"] = bool(np.any(info["saturated"]))
+        self.info.append(small)
+        self.k += 1
+
+    def trajectory(self) -> Trajectory:
+        n = self.k
+        return Trajectory(**{key: self.out[key][:n].copy() for key in _KEYS}, info=self.info)
+
+
+def simulate_interleaved(
+    controllers: dict[str, Any],
+    q0: np.ndarray,
+    dt: float,
+    duration: float,
+    progress: Any = None,
+) -> dict[str, tuple[Trajectory, str | None]]:
+    """Run several controllers from ``q0`` in lockstep, interleaving their steps.
+
+    Each controller follows exactly the explicit Euler loop of
+    :func:`bfr_qp.simulation.simulate` (``round(duration / dt) + 1`` samples,
+    ``q += qdot dt``, ``t = min(k dt, path duration)``); step ``k`` of every method runs
+    before step ``k + 1`` of any, the starting method rotating each step.
+
+    Args:
+        controllers: Method name -> controller (``step(q, t, dt)``).
+        q0: Start configuration.
+        dt: Step, s.
+        duration: Run length, s.
+        progress: Optional callable ``progress(k, n)``.
+
+    Returns:
+        Method name -> ``(trajectory, error)``: ``error`` is ``None``, or the message of
+        the exception that stopped the method (its trajectory then ends at the last
+        completed step).
+
+    """
+    names = list(controllers)
+    n = int(round(duration / dt))
+    first = controllers[names[0]]
+    nq, nv = first.robot.nq, first.robot.model.nv
+    rec = {m: _Recorder(n, nq, nv) for m in names}
+    q = {m: first.robot.check_configuration(q0, "q0").copy() for m in names}
+    errors: dict[str, str | None] = {m: None for m in names}
+    path_duration = first.path.duration
+    every = max(1, n // 50)
+    for k in range(n + 1):
+        t = min(k * dt, path_duration)
+        shift = k % len(names)
+        for m in names[shift:] + names[:shift]:
+            if errors[m] is not None:
+                continue
+            try:
+                start = time.perf_counter()
+                result = controllers[m].step(q[m], t, dt)
+                elapsed = time.perf_counter() - start
+            except Exception as exc:  # a failing method must not stop the others
+                errors[m] = f"{type(exc).__name__} at t={t:.4f} s: {exc}"
+                continue
+            rec[m].record(t, q[m], result, elapsed)
+            if k < n:
+                q[m] = q[m] + result.qdot * dt
+        if progress is not None and (k % every == 0 or k == n):
+            progress(k, n)
+    return {m: (rec[m].trajectory(), errors[m]) for m in names}
+
+
+def _info_summary(traj: Trajectory) -> dict[str, Any]:
+    fallbacks = sum(1 for i in traj.info if i.get("fallback"))
+    scaled = sum(1 for i in traj.info if i.get("speed_scale", 1.0) < 1.0)
+    saturated = sum(1 for i in traj.info if i.get("saturated"))
+    statuses: dict[str, int] = {}
+    for i in traj.info:
+        if "status" in i:
+            s = str(i["status"])
+            statuses[s] = statuses.get(s, 0) + 1
+    return {
+        "fallback_steps": fallbacks,
+        "speed_scaled_steps": scaled,
+        "saturated_steps": saturated,
+        "statuses": statuses,
+    }
+
+
+def run_scenario(
+    scenario_name: str,
+    methods: list[str],
+    solver: str = "daqp",
+    duration: float | None = None,
+    output: str | None = None,
+    plots: bool = True,
+    progress_queue: Any = None,
+) -> dict[str, Any]:
+    """Run every method on one scenario and compute its metrics (spawn-safe worker).
+
+    Args:
+        scenario_name: Scenario name or TOML path.
+        methods: Method names (``classic`` among them for the reductions).
+        solver: QP solver name for the methods that use one.
+        duration: Run length override, s.
+        output: Report folder for the plots (``None``: no plots).
+        plots: Whether to draw plots.
+        progress_queue: Queue receiving ``(scenario, k, n)`` progress messages.
+
+    Returns:
+        ``{"scenario": ..., "methods": {name: {...metrics...}}, "skipped": {...},
+        "max_nominal_speed": ..., "wall_time": ...}``.
+
+    """
+    began = time.perf_counter()
+    warnings.filterwarnings("ignore", message="Converted matrix")  # qpsolvers -> osqp
+    scenario = load_scenario(scenario_name)
+    robot, path, region = scenario.build()
+    run_duration = scenario.duration if duration is None else min(duration, scenario.duration)
+    controllers: dict[str, Any] = {}
+    skipped: dict[str, str] = {}
+    for m in methods:
+        ok, why = method_available(m)
+        if not ok:
+            skipped[m] = why
+            continue
+        try:
+            controllers[m] = get_method(m).factory(robot, path, region, scenario.gains, solver)
+        except Exception as exc:
+            skipped[m] = f"could not build: {type(exc).__name__}: {exc}"
+
+    def progress(k: int, n: int) -> None:
+        if progress_queue is not None:
+            progress_queue.put((scenario.name, k, n))
+
+    runs = simulate_interleaved(controllers, scenario.start, scenario.dt, run_duration, progress)
+    results: dict[str, Any] = {}
+    lo_hi = {}
+    for m, (traj, error) in runs.items():
+        if len(traj.t) == 0:
+            skipped[m] = f"failed at the first step: {error}"
+            continue
+        lo, hi = bmetrics.region_bounds_series(region, traj.t, path)
+        lo_hi[m] = (lo, hi)
+        entry = bmetrics.compute_metrics(
+            traj, robot.model, region=region, path=path, velocity_limits=robot.velocity_limits
+        )
+        entry["info"] = _info_summary(traj)
+        entry["error"] = error
+        entry["completed"] = error is None
+        entry["duration"] = float(traj.t[-1])
+        results[m] = entry
+    if "classic" in results:
+        for entry in results.values():
+            entry["reductions"] = bmetrics.reductions(entry, results["classic"])
+    else:
+        for entry in results.values():
+            entry["reductions"] = {"mean_H_reduction": None, "margin_reduction": None}
+    nominal_speed = tracked_speed = 0.0
+    any_traj = next(iter(runs.values()))[0] if runs else None
+    if any_traj is not None and len(any_traj.t) > 1:
+        v = np.diff(any_traj.nominal_p, axis=0) / np.diff(any_traj.t)[:, None]
+        nominal_speed = float(np.max(np.linalg.norm(v, axis=1)))
+        # nominal velocity in the nominal frame, along the tracked position axes
+        v_local = np.einsum("kji,kj->ki", any_traj.nominal_R[:-1], v)
+        cols = [i for i in region.tracked if i < 3]
+        if cols:
+            tracked_speed = float(np.max(np.linalg.norm(v_local[:, cols], axis=1)))
+    plot_files: dict[str, str] = {}
+    if plots and output is not None and runs:
+        from .plots import plot_scenario
+
+        plot_files = plot_scenario(
+            scenario, {m: runs[m][0] for m in results}, region, path, robot, Path(output)
+        )
+    return {
+        "scenario": scenario.describe(),
+        "run_duration": run_duration,
+        "methods": results,
+        "skipped": skipped,
+        "max_nominal_speed": nominal_speed,
+        "max_tracked_speed": tracked_speed,
+        "plots": plot_files,
+        "wall_time": time.perf_counter() - began,
+    }
+
+
+class _ProgressBar:
+    """A one-line text progress bar on stderr (no dependency)."""
+
+    def __init__(self, names: list[str], enabled: bool):
+        self.fraction = {n: 0.0 for n in names}
+        self.enabled = enabled
+        self.began = time.perf_counter()
+        self.last = ""
+        self.last_time = 0.0
+
+    def update(self, name: str, k: int, n: int) -> None:
+        self.fraction[name] = (k / n) if n else 1.0
+        self.draw()
+
+    def done(self, name: str) -> None:
+        self.fraction[name] = 1.0
+        self.last_time = 0.0
+        self.draw()
+
+    def draw(self, final: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if not final and now - self.last_time < 0.5:
+            return
+        self.last_time = now
+        total = sum(self.fraction.values()) / max(1, len(self.fraction))
+        width = 30
+        filled = int(round(total * width))
+        finished = sum(1 for f in self.fraction.values() if f >= 1.0)
+        line = (
+            f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * total:5.1f}% "
+            f"{finished}/{len(self.fraction)} scenarios, {time.perf_counter() - self.began:6.1f} s"
+        )
+        if line != self.last:
+            sys.stderr.write(line)
+            sys.stderr.flush()
+            self.last = line
+        if final:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _drain(q: Any, bar: _ProgressBar) -> None:
+    while True:
+        try:
+            name, k, n = q.get_nowait()
+        except queue_module.Empty:
+            return
+        except (EOFError, OSError):  # manager gone
+            return
+        bar.update(name, k, n)
+
+
+def run_comparison(options: RunOptions) -> dict[str, Any]:
+    """Run every requested scenario with every requested method.
+
+    Args:
+        options: What to run (:class:`RunOptions`).
+
+    Returns:
+        ``{"scenarios": {name: run_scenario(...)}, "methods": [...], "solver": ...,
+        "wall_time": ...}`` in the requested scenario order.
+
+    """
+    for m in options.methods:
+        get_method(m)  # raises UnknownNameError listing the valid ones
+    methods = list(options.methods)
+    if "classic" not in methods:
+        methods.insert(0, "classic")
+    order = {m: i for i, m in enumerate(available_methods())}
+    methods.sort(key=lambda m: order[m])
+    names = [load_scenario(s).name for s in options.scenarios]  # validate early
+    sources = dict(zip(names, options.scenarios))
+    output = str(options.output) if options.output is not None else None
+    if output is not None:
+        os.makedirs(output, exist_ok=True)
+    bar = _ProgressBar(names, options.progress)
+    began = time.perf_counter()
+    results: dict[str, Any] = {}
+    if options.jobs <= 1 or len(names) == 1:
+        for name in names:
+
+            class _Direct:
+                @staticmethod
+                def put(msg: tuple[str, int, int]) -> None:
+                    bar.update(*msg)
+
+            results[name] = run_scenario(
+                sources[name],
+                methods,
+                options.solver,
+                options.duration,
+                output,
+                options.plots,
+                _Direct,
+            )
+            bar.done(name)
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Manager() as manager:
+            q = manager.Queue()
+            with ProcessPoolExecutor(max_workers=options.jobs, mp_context=ctx) as pool:
+                futures = {
+                    name: pool.submit(
+                        run_scenario,
+                        sources[name],
+                        methods,
+                        options.solver,
+                        options.duration,
+                        output,
+                        options.plots,
+                        q,
+                    )
+                    for name in names
+                }
+                pending = set(futures)
+                while pending:
+                    time.sleep(0.2)
+                    _drain(q, bar)
+                    for name in list(pending):
+                        fut = futures[name]
+                        if fut.done():
+                            pending.discard(name)
+                            exc = fut.exception()
+                            if exc is not None:
+                                raise RuntimeError(
+                                    f"scenario {name!r} failed: "
+                                    + "".join(traceback.format_exception(exc))
+                                )
+                            results[name] = fut.result()
+                            bar.done(name)
+    bar.draw(final=True)
+    return {
+        "scenarios": {name: results[name] for name in names},
+        "methods": methods,
+        "solver": options.solver,
+        "duration_override": options.duration,
+        "jobs": options.jobs,
+        "wall_time": time.perf_counter() - began,
+    }

@@ -1,0 +1,175 @@
+"""The comparison harness end to end, checked against the metric definitions (DESIGN 5)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bfr_qp.simulation import simulate
+from comparisons.cli import main_compare
+from comparisons.methods import available_methods, get_method, method_available
+from comparisons.scenarios import available_scenarios, load_scenario
+
+SCENARIO = "panda_spray"
+DURATION = 0.2
+ROOT = Path(__file__).resolve().parents[1]
+
+METHODS = [
+    pytest.param(m, marks=pytest.mark.skipif(not method_available(m)[0], reason="no bfr_qp.qp"))
+    for m in available_methods()
+]
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    methods = [m for m in available_methods() if method_available(m)[0]]
+    rc = main_compare(
+        [
+            "--scenarios",
+            SCENARIO,
+            "--methods",
+            *methods,
+            "--duration",
+            str(DURATION),
+            "--output",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert rc == 0
+    return out, json.loads((out / "results.json").read_text())
+
+
+def reference_metrics(method: str) -> dict:
+    """The definitions of DESIGN section 5, recomputed here from a plain simulate() run."""
+    sc = load_scenario(SCENARIO)
+    robot, path, region = sc.build()
+    ctrl = get_method(method).factory(robot, path, region, sc.gains, "daqp")
+    traj = simulate(ctrl, sc.start, sc.dt, DURATION)
+    b = region.bounds()
+    out: dict = {"bounds": {}, "n": len(traj.t)}
+    for i in region.bounded:
+        d = traj.delta[:, i]
+        r = np.where(d >= 0, d / b.hi[i], d / b.lo[i])
+        out["bounds"][i] = (r.max(), int(np.sum(r > 1 + 1e-6)))
+    tracked_p = [i for i in region.tracked if i < 3]
+    norm = np.linalg.norm(traj.delta[:, tracked_p], axis=1)
+    out["pmax"], out["prms"] = norm.max(), np.sqrt(np.mean(norm**2))
+    lower, upper = robot.lower, robot.upper
+    width = upper - lower
+    mu = np.minimum(traj.q - lower, upper - traj.q) / width
+    out["min_mu"] = mu.min()
+    out["mean_H"] = np.mean(np.sum(((traj.q - (upper + lower) / 2) / width) ** 2, axis=1))
+    out["beyond"] = int(np.sum(np.any((traj.q < lower) | (traj.q > upper), axis=1)))
+    out["peak"] = np.abs(traj.qdot[:-1]).max()
+    return out
+
+
+def test_report_files(report):
+    out, doc = report
+    for name in (
+        "report.md",
+        "results.json",
+        "results.csv",
+        "summary.png",
+        f"{SCENARIO}_bounds.png",
+        f"{SCENARIO}_margin.png",
+    ):
+        assert (out / name).is_file(), name
+    for pkg in ("bfr_qp", "mink", "mujoco", "qpsolvers", "python"):
+        assert doc["versions"][pkg]
+    assert "solver (daqp)" in doc["versions"]
+    assert "--duration" in doc["command"]
+    text = (out / "report.md").read_text()
+    assert SCENARIO in text and "| classic |" in text
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_results_match_metric_definitions(report, method):
+    _, doc = report
+    entry = doc["scenarios"][SCENARIO]["methods"][method]
+    ref = reference_metrics(method)
+    assert entry["completed"] and entry["samples"] == ref["n"]
+    from bfr_qp.region import AXIS_NAMES
+
+    for i, (rmax, outside) in ref["bounds"].items():
+        axis = entry["bounds"]["axes"][AXIS_NAMES[i]]
+        assert axis["max_ratio"] == pytest.approx(rmax, rel=1e-9, abs=1e-12)
+        assert axis["steps_outside"] == outside
+    assert entry["tracking"]["position_max"] == pytest.approx(ref["pmax"], rel=1e-9, abs=1e-15)
+    assert entry["tracking"]["position_rms"] == pytest.approx(ref["prms"], rel=1e-9, abs=1e-15)
+    assert entry["joints"]["min_margin"] == pytest.approx(ref["min_mu"], rel=1e-9)
+    assert entry["joints"]["mean_H"] == pytest.approx(ref["mean_H"], rel=1e-9)
+    assert entry["joints"]["steps_beyond_limit"] == ref["beyond"]
+    assert entry["effort"]["peak_speed"] == pytest.approx(ref["peak"], rel=1e-9)
+    assert entry["timing"]["step_time_median"] > 0
+    classic = doc["scenarios"][SCENARIO]["methods"]["classic"]["joints"]
+    expect = 1 - entry["joints"]["mean_H"] / classic["mean_H"]
+    assert entry["reductions"]["mean_H_reduction"] == pytest.approx(expect, rel=1e-9, abs=1e-12)
+    expect = 1 - (0.5 - entry["joints"]["min_margin"]) / (0.5 - classic["min_margin"])
+    assert entry["reductions"]["margin_reduction"] == pytest.approx(expect, rel=1e-9, abs=1e-12)
+
+
+def test_parallel_run_is_deterministic(tmp_path, report):
+    _, doc = report
+    names = [SCENARIO, available_scenarios()[0]]
+    rc = main_compare(
+        [
+            "--scenarios",
+            *names,
+            "--methods",
+            "classic",
+            "bfr-analytic",
+            "--duration",
+            str(DURATION),
+            "--output",
+            str(tmp_path),
+            "--jobs",
+            "2",
+            "--quiet",
+            "--no-plots",
+        ]
+    )
+    assert rc == 0
+    par = json.loads((tmp_path / "results.json").read_text())
+    for m in ("classic", "bfr-analytic"):
+        a = par["scenarios"][SCENARIO]["methods"][m]
+        b = doc["scenarios"][SCENARIO]["methods"][m]
+        for key in ("bounds", "tracking", "joints", "effort"):
+            assert a[key] == b[key]
+
+
+def _run(*args):
+    env = dict(os.environ)
+    return subprocess.run(
+        [sys.executable, *args], capture_output=True, text=True, cwd=ROOT, env=env, timeout=120
+    )
+
+
+def test_unknown_scenario_exits_nonzero_listing_valid_ones():
+    proc = _run("-m", "comparisons", "--scenarios", "no_such_scenario", "--quiet")
+    assert proc.returncode != 0
+    assert "no_such_scenario" in proc.stderr
+    for name in available_scenarios():
+        assert name in proc.stderr
+
+
+def test_unknown_method_exits_nonzero_listing_valid_ones():
+    proc = _run("-m", "bfr_qp.cli", "compare", "--methods", "magic", "--quiet")
+    assert proc.returncode != 0
+    for name in available_methods():
+        assert name in proc.stderr
+
+
+def test_list():
+    proc = _run("-m", "comparisons", "--list")
+    assert proc.returncode == 0
+    for name in available_scenarios() + available_methods():
+        assert name in proc.stdout
