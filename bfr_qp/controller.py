@@ -87,6 +87,7 @@ class DeviationController:
         self.kp = as_gain_vector(kp, "kp")
         self.kn = as_nonnegative_float(kn, "kn")
         self._kp_max = float(np.max(self.kp))
+        self._last: tuple[np.ndarray, float, np.ndarray] | None = None
         self._q_shape = (robot.nq,)
         self.frame = Frame(robot.model, robot.frame_name, robot.frame_type)
         self.potential = JointLimitPotential(robot.model)
@@ -121,6 +122,31 @@ class DeviationController:
         nominal = self.path.sample(t)
         deviation = compute_deviation(self.frame, self.configuration.data, nominal)
         return nominal, deviation, self.region.bounds(t, nominal.s)
+
+    def remember_prediction(self, q_next: np.ndarray, t_next: float, predicted: np.ndarray) -> None:
+        """Store the deviation this step predicts for ``(q_next, t_next)`` (first order)."""
+        self._last = (q_next, t_next, predicted)
+
+    def forget_prediction(self) -> None:
+        """Drop the stored prediction (a step that failed or was not applied)."""
+        self._last = None
+
+    def prediction_error(self, q: np.ndarray, t: float, delta: np.ndarray) -> np.ndarray | None:
+        """Last step's prediction error ``delta - predicted``, if ``(q, t)`` follow from it.
+
+        The first-order prediction ``delta + J_delta dq + (rate of the nominal) dt`` misses
+        the curvature of ``delta(q, t)``, O(dt^2) per step; at a bound held by eq. 12 (or
+        by a QP row) those misses accumulate to an O(dt) offset. Feeding the error of the
+        previous step forward cancels the slowly varying part. ``None`` when ``q`` or
+        ``t`` do not follow from the last step (a jump, a new run).
+        """
+        last = self._last
+        if last is None:
+            return None
+        q_next, t_next, predicted = last
+        if abs(t - t_next) > 1e-9 or not np.abs(q - q_next).max() <= 1e-12:
+            return None
+        return delta - predicted
 
     def secondary_velocity(self, q: np.ndarray) -> np.ndarray:
         """``qdot_n = -k_n grad H(q)`` (DESIGN section 3)."""

@@ -22,11 +22,15 @@ import numpy as np
 from ._validation import as_nonnegative_float
 from .controller import ControlStep, DeviationController
 from .dead_zone import dead_zone, dead_zone_limits, saturate, saturation_limits
-from .exceptions import DeadZoneError, NumericalError
+from .deviation import Deviation, deviation_from_pose
+from .exceptions import DeadZoneError, InvalidParameterError, NumericalError
 from .paths import NominalPath
 from .pseudo_inverse import DampedLeastSquares
 from .region import Region
 from .robots import Robot
+
+FEEDFORWARDS: tuple[str, ...] = ("step", "derivative")
+"""Discrete feedforward forms of the law (see :class:`AnalyticController`)."""
 
 
 class AnalyticController(DeviationController):
@@ -44,6 +48,16 @@ class AnalyticController(DeviationController):
         damping: Damping ``lambda`` of the pseudo-inverses (0: Moore-Penrose).
         damping_threshold: Singular value below which the damping acts (0: always).
         limit_speed: Scale ``qdot`` uniformly down to the robot's velocity limits.
+        feedforward: ``"step"`` (default) uses the change of ``delta`` over the step at
+            fixed ``q``, ``(delta(q, t + dt) - delta(q, t)) / dt``, as the discrete
+            feedforward; ``"derivative"`` uses ``d_t(delta)`` (DESIGN section 1). Both are
+            the paper's ``v_d`` in continuous time; with Euler steps the derivative leaves
+            a bias of ``a dt / (2 Kp)`` on a bound held by eq. 12 while the path
+            accelerates (``a``: the nominal's acceleration), the step form does not.
+        drift_correction: Add the previous step's prediction error divided by ``dt`` to
+            the feedforward when ``(q, t)`` follow from that step
+            (:meth:`~bfr_qp.controller.DeviationController.prediction_error`): cancels the
+            O(dt) offset that the curvature of ``delta(q)`` leaves at a held bound.
 
     Raises:
         DeadZoneError: Saturation limits that eq. 12 cannot honour.
@@ -61,8 +75,16 @@ class AnalyticController(DeviationController):
         damping: float = 0.05,
         damping_threshold: float = 0.05,
         limit_speed: bool = True,
+        feedforward: str = "step",
+        drift_correction: bool = True,
     ):
         super().__init__(robot, path, region, kp, kn)
+        self.drift_correction = bool(drift_correction)
+        if feedforward not in FEEDFORWARDS:
+            raise InvalidParameterError(
+                f"feedforward must be one of {FEEDFORWARDS}, got {feedforward!r}"
+            )
+        self.feedforward = feedforward
         self.damping = as_nonnegative_float(damping, "damping")
         self.damping_threshold = as_nonnegative_float(damping_threshold, "damping_threshold")
         self.limit_speed = bool(limit_speed)
@@ -143,7 +165,13 @@ class AnalyticController(DeviationController):
             info["dead_zone_active"] = dz != 0.0
             info["saturated"] = sat != xdot_xi
         # eq. 5: J^# (u - d_t delta) + (I - J^# J) qdot_n, with one factorisation of J J^T.
-        qdot = qn + J_pinv.apply(u - dev.time_derivative[T] - J @ qn)
+        ff = self._feedforward(dev, t, dt)
+        if self.drift_correction:
+            error = self.prediction_error(q, t, dev.delta)
+            if error is not None:
+                ff = ff + error / dt
+            self.forget_prediction()
+        qdot = qn + J_pinv.apply(u - ff[T] - J @ qn)
         scale = 1.0
         vmax = self.robot.velocity_limits
         if self.limit_speed and vmax is not None:
@@ -154,7 +182,24 @@ class AnalyticController(DeviationController):
         info["speed_scale"] = scale
         if not math.isfinite(float(qdot @ qdot)):
             raise NumericalError(f"the law produced a non-finite joint velocity at t={t}")
+        if self.drift_correction:
+            # Prediction without the correction term: the next error measures the drift.
+            self.remember_prediction(
+                q + qdot * dt,
+                t + dt,
+                dev.delta
+                + (dev.jacobian @ qdot) * dt
+                + (ff - (error / dt if error is not None else 0.0)) * dt,
+            )
         return ControlStep(qdot=qdot, deviation=dev, nominal=nominal, bounds=bounds, info=info)
+
+    def _feedforward(self, dev: Deviation, t: float, dt: float) -> np.ndarray:
+        """Rate of ``delta`` due to the nominal's motion alone (``-v_d`` of eq. 6)."""
+        t_next = t + dt
+        if self.feedforward == "derivative" or t_next > self.path.duration:
+            return dev.time_derivative
+        nominal_next = self.path.sample(t_next)
+        return (deviation_from_pose(dev.R, dev.p, nominal_next) - dev.delta) / dt
 
 
 def classic_controller(
@@ -166,6 +211,7 @@ def classic_controller(
     damping: float = 0.05,
     damping_threshold: float = 0.05,
     limit_speed: bool = True,
+    feedforward: str = "step",
 ) -> AnalyticController:
     """Classic law (eqs. 5-6): the bounded axes of ``region`` tracked, free axes left out.
 
@@ -181,4 +227,5 @@ def classic_controller(
         damping=damping,
         damping_threshold=damping_threshold,
         limit_speed=limit_speed,
+        feedforward=feedforward,
     )

@@ -15,7 +15,15 @@ from bfr_qp.exceptions import (
 )
 from bfr_qp.joint_limits import JointLimitPotential
 from bfr_qp.law import AnalyticController, classic_controller
-from bfr_qp.paths import Circle, LinearTiming, NominalPath, RotationAboutAxis
+from bfr_qp.paths import (
+    Circle,
+    FixedOrientation,
+    Line,
+    LinearTiming,
+    MinimumJerkTiming,
+    NominalPath,
+    RotationAboutAxis,
+)
 from bfr_qp.region import Region
 from bfr_qp.robots import load_robot
 from bfr_qp.simulation import simulate
@@ -137,7 +145,8 @@ def test_xdot_A_is_eq9(panda) -> None:
 
 def test_all_tracked_region_is_the_classic_law(panda) -> None:
     path = circle_path(panda)
-    opts = {"damping": 0.0, "limit_speed": False}
+    # The paper's eqs. 5-6 literally: feedforward v_d = -d_t(delta).
+    opts = {"damping": 0.0, "limit_speed": False, "feedforward": "derivative"}
     law = AnalyticController(panda, path, Region.all_tracked(), **opts)
     classic = classic_controller(panda, path, scenario_region(), **opts)
     q = panda.home + np.array([0.05, 0.1, -0.1, 0.2, 0.1, -0.3, 0.2])
@@ -171,7 +180,16 @@ def test_classic_equals_the_law_on_the_tracked_region(panda) -> None:
 def test_free_axes_are_left_out(panda) -> None:
     path = circle_path(panda)
     region = Region.all_tracked(free=["rz"])
-    law = AnalyticController(panda, path, region, kp=4.0, kn=2.0, damping=0.0, limit_speed=False)
+    law = AnalyticController(
+        panda,
+        path,
+        region,
+        kp=4.0,
+        kn=2.0,
+        damping=0.0,
+        limit_speed=False,
+        feedforward="derivative",
+    )
     q = panda.home + np.array([0.05, 0.1, -0.1, 0.2, 0.1, -0.3, 0.2])
     step = law.step(q, 4.0, DT)
     dev = step.deviation
@@ -329,3 +347,47 @@ def test_deviation_is_the_shared_implementation(panda) -> None:
     assert np.array_equal(step.deviation.delta, ref.delta)
     assert np.array_equal(step.deviation.jacobian, ref.jacobian)
     assert np.array_equal(step.deviation.time_derivative, ref.time_derivative)
+
+
+def test_step_feedforward_is_the_change_of_delta_over_the_step(panda) -> None:
+    """Default feedforward: (delta(q, t + dt) - delta(q, t)) / dt, -> d_t(delta) as dt -> 0."""
+    path = circle_path(panda)
+    q = panda.home + np.array([0.05, 0.1, -0.1, 0.2, 0.1, -0.3, 0.2])
+    law = AnalyticController(panda, path, Region.all_tracked(), damping=0.0, limit_speed=False)
+    step = law.step(q, 3.0, DT)
+    nxt = law.evaluate(q, 3.0 + DT)[1]
+    expected = reference_law(
+        step.deviation.jacobian,
+        -10.0 * step.deviation.delta - (nxt.delta - step.deviation.delta) / DT,
+        law.secondary_velocity(q),
+    )
+    assert np.abs(step.qdot - expected).max() < 1e-9
+    for h in (1e-4, 1e-6):
+        ff = law._feedforward(step.deviation, 3.0, h)
+        assert np.abs(ff - step.deviation.time_derivative).max() < 50.0 * h
+
+
+def test_derivative_feedforward_biases_a_held_bound_on_an_accelerating_path() -> None:
+    """DESIGN section 3 says only O(dt^2) curvature remains. At a bound held by eq. 12
+    (saturation at its limit, dead zone edge) the per-step misses of the derivative
+    feedforward (a dt^2 / 2 for a nominal accelerating at a, plus the curvature of
+    delta(q)) accumulate to an O(dt) offset outside the bound. The default step
+    feedforward with drift correction holds the bound."""
+    robot = load_robot("planar3")
+    R0, p0 = robot.frame_pose()
+    path = NominalPath(
+        Line(p0, p0 + np.array([0.0, -0.25, 0.0])), FixedOrientation(R0), MinimumJerkTiming(2.0)
+    )
+    region = Region.from_axes(
+        tracked=["y"], bounded={"x": (-0.002, 0.002), "rz": (-0.3, 0.3)}, free=["z", "rx", "ry"]
+    )
+
+    def worst_ratio(**opts) -> float:
+        law = AnalyticController(robot, path, region, kp=10.0, kn=5.0, **opts)
+        x = simulate(law, robot.home, dt=0.01).delta[:, 0]
+        return float(np.max(np.maximum(x / 0.002, -x / 0.002)))
+
+    literal = worst_ratio(feedforward="derivative", drift_correction=False)
+    default = worst_ratio()
+    assert literal > 1.05  # 7.6 % of the half-width outside, measured
+    assert default < 1.0 + 1e-3  # 9.5e-5 measured

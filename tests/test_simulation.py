@@ -62,6 +62,9 @@ def test_q_integrates_qdot_exactly(controller: AnalyticController) -> None:
 
 
 def test_recorded_series_are_the_controller_outputs(controller: AnalyticController) -> None:
+    # Replaying single steps needs a memoryless controller: the drift correction
+    # (AnalyticController(drift_correction=True), the default) carries one step of state.
+    controller.drift_correction = False
     traj = simulate(controller, controller.robot.home, 0.01, duration=0.1)
     for k in (0, 5, 10):
         step = controller.step(traj.q[k], traj.t[k], 0.01)

@@ -43,6 +43,7 @@ import qpsolvers
 
 from .._validation import as_nonnegative_float, as_positive_float
 from ..controller import ControlStep, DeviationController
+from ..deviation import compute_deviation
 from ..exceptions import InfeasibleError, InvalidParameterError, UnknownNameError
 from ..paths import NominalPath
 from ..region import AXIS_NAMES, Region
@@ -190,7 +191,10 @@ class QPController(DeviationController):
         # Constant pieces of the QP.
         self._H0 = self.objective.weight + self.damping * np.eye(nv)
         self.curvature_correction = bool(curvature_correction)
-        self._last: tuple[np.ndarray, float, np.ndarray] | None = None
+        # Second kinematic state for checking where a step lands (contact steps only).
+        self._landing = mink.Configuration(robot.model)
+        X = region.bounded
+        self._bounded = X
         self._dt_set = -1.0  # dt last passed to the objective's and tracking's set_dt
         self._region_names: tuple[list, list[str]] | None = None  # (row list, names)
         # DAQP directly, unless options only qpsolvers understands are given.
@@ -313,6 +317,40 @@ class QPController(DeviationController):
     def step(self, q: np.ndarray, t: float, dt: float) -> ControlStep:
         """Joint velocity from the QP of DESIGN section 4, with the fallback chain.
 
+        The first step that reaches a bound cannot use the previous step's prediction
+        error (the displacement changes abruptly there), so a step whose first-order
+        prediction comes within ``1e-3`` of a bound width of a bound is checked by forward
+        kinematics at ``(q + dq, t + dt)``; if it lands outside, its own prediction error
+        is fed into the region rows and the step is solved again (at most twice).
+        See :meth:`_solve_step` for arguments, return value and exceptions.
+        """
+        result = self._solve_step(q, t, dt)
+        if not (self.curvature_correction and self._bounded.size and self._last is not None):
+            return result
+        X = self._bounded
+        for _ in range(2):
+            q_next, t_next, predicted = self._last
+            lo, hi = result.bounds.lo[X], result.bounds.hi[X]
+            margin = 1e-3 * np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+            p = predicted[X]
+            if np.all((p <= hi - margin) & (p >= lo + margin)):
+                return result
+            self._landing.update(q_next)
+            nominal = self.path.sample(min(t_next, self.path.duration))
+            landed = compute_deviation(self.frame, self._landing.data, nominal).delta
+            if np.all((landed[X] <= hi) & (landed[X] >= lo)):
+                return result
+            error = landed - predicted
+            # Make prediction_error(q, t, delta) return this step's own error.
+            self.remember_prediction(q, t, result.deviation.delta - error)
+            result = self._solve_step(q, t, dt)
+            if self._last is None:
+                return result
+        return result
+
+    def _solve_step(self, q: np.ndarray, t: float, dt: float) -> ControlStep:
+        """Joint velocity from the QP of DESIGN section 4, with the fallback chain.
+
         Args:
             q: Joint configuration, shape (nq,).
             t: Time on the path, s.
@@ -334,8 +372,8 @@ class QPController(DeviationController):
         conf = self.configuration
         self.cache.store(conf, t, nominal, dev)
         self.region_limit.set_time(t)
-        self.region_limit.set_prediction_error(self._prediction_error(q, t, dev.delta))
-        self._last = None
+        self.region_limit.set_prediction_error(self.prediction_error(q, t, dev.delta))
+        self.forget_prediction()
         tracking = self.tracking_task
         if dt != self._dt_set or self.objective.dt != dt:
             self.objective.set_dt(dt)
@@ -416,7 +454,16 @@ class QPController(DeviationController):
             G3[:m, nv:] = -np.eye(m)
             lb3 = np.concatenate((lb_v, np.zeros(m)))
             ub3 = np.concatenate((ub_v, np.full(m, _UNBOUNDED * inv)))
-            v3, outcome = self._solve(H3, c3, G3, h_v, None, None, lb3, ub3)
+            # A row already violated may not get worse: its slack is capped at -h (the
+            # excess stays where it is at worst). If that is infeasible, no cap.
+            violated = np.flatnonzero(h_v[:m] < 0.0)
+            v3 = None
+            if violated.size:
+                ub3_capped = ub3.copy()
+                ub3_capped[nv + violated] = -h_v[violated]
+                v3, outcome = self._solve(H3, c3, G3, h_v, None, None, lb3, ub3_capped)
+            if v3 is None:
+                v3, outcome = self._solve(H3, c3, G3, h_v, None, None, lb3, ub3)
             tried.append((status, outcome))
             if v3 is not None:
                 v, slack = v3[:nv], v3[nv:] * dt
@@ -439,19 +486,8 @@ class QPController(DeviationController):
         qdot = v
         if self.curvature_correction:
             predicted = dev.delta + dev.jacobian @ x + dev.time_derivative * dt
-            self._last = (q + x, t + dt, predicted)
+            self.remember_prediction(q + x, t + dt, predicted)
         return ControlStep(qdot=qdot, deviation=dev, nominal=nominal, bounds=bounds, info=info)
-
-    def _prediction_error(self, q: np.ndarray, t: float, delta: np.ndarray) -> np.ndarray | None:
-        """Last step's linearisation error, if ``q`` and ``t`` follow from that step."""
-        last = self._last
-        if last is None:
-            return None
-        q_next, t_next, predicted = last
-        # Same test as np.allclose(q, q_next, rtol=0, atol=1e-12) for finite q.
-        if abs(t - t_next) > 1e-9 or not np.abs(q - q_next).max() <= 1e-12:
-            return None
-        return delta - predicted
 
     def _active(
         self,

@@ -1,0 +1,865 @@
+"""Bad input at every public entry point: a BfrError subclass whose message names it.
+
+Each row of the tables below is ``(id, call, exception type, substrings)``: ``call``
+receives a context of valid objects (Panda robot, a still nominal path, a region with
+tracked, bounded and free axes) and breaks exactly one argument. The test asserts the
+exception type (always a subclass of :class:`bfr_qp.exceptions.BfrError`) and that the
+message contains every substring (the argument's name and, where sensible, its value).
+
+Documented behaviours that are *not* errors (configuration outside the joint limits)
+are tested at the end of the file; docs/robustness.md lists the whole table.
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import SimpleNamespace
+
+import mujoco
+import numpy as np
+import pytest
+
+import bfr_qp
+from bfr_qp import (
+    AnalyticController,
+    Circle,
+    FixedOrientation,
+    FixedPoint,
+    Frame,
+    Line,
+    LinearTiming,
+    MinimumJerkTiming,
+    NominalPath,
+    Region,
+    RotationAboutAxis,
+    Waypoints,
+    classic_controller,
+    load_robot,
+    simulate,
+)
+from bfr_qp.exceptions import (
+    BfrError,
+    DeadZoneError,
+    InvalidConfigurationError,
+    InvalidModelError,
+    InvalidParameterError,
+    InvalidPathError,
+    InvalidRegionError,
+    UnknownNameError,
+)
+from bfr_qp.robots import Robot
+
+NAN, INF = float("nan"), float("inf")
+OK_LO = [0.0, 0.0, 0.0, -0.1, -0.1, -INF]
+OK_HI = [0.0, 0.0, 0.0, 0.1, 0.1, INF]
+
+
+def _ctx() -> SimpleNamespace:
+    robot = load_robot("panda")
+    R, p = robot.frame_pose()
+    path = NominalPath.hold(R, p, 1.0)
+    region = Region(OK_LO, OK_HI)
+    law = AnalyticController(robot, path, region, kp=10.0)
+    return SimpleNamespace(robot=robot, R=R, p=p, path=path, region=region, law=law)
+
+
+@pytest.fixture(scope="module")
+def ctx() -> SimpleNamespace:
+    return _ctx()
+
+
+def _bounds(axis: int, lo: float, hi: float) -> tuple[list[float], list[float]]:
+    lo_v, hi_v = list(OK_LO), list(OK_HI)
+    lo_v[axis], hi_v[axis] = lo, hi
+    return lo_v, hi_v
+
+
+def _check(call, c, exc: type[Exception], parts: tuple[str, ...]) -> None:
+    assert issubclass(exc, BfrError)
+    with pytest.raises(exc) as info:
+        call(c)
+    assert isinstance(info.value, BfrError)
+    message = str(info.value)
+    for part in parts:
+        assert part in message, f"{part!r} not in {message!r}"
+
+
+def _time_varying(bad_at: float):
+    """Bounds valid at t = 0, with hi_x < 0 from ``bad_at`` on."""
+
+    def bounds(t: float, s: float):
+        lo, hi = _bounds(3, -0.1, 0.1 if t < bad_at else -0.1)
+        return lo, hi
+
+    return Region(bounds=bounds)
+
+
+# ------------------------------------------------------------------ robots and frames
+ROBOT_CASES = [
+    ("unknown robot", lambda c: load_robot("ur5"), UnknownNameError, ("'ur5'", "panda")),
+    ("robot name not str", lambda c: load_robot(3), UnknownNameError, ("3",)),
+    (
+        "unknown frame",
+        lambda c: Robot.from_model(c.robot.model, "gripper"),
+        InvalidModelError,
+        ("frame_name", "'gripper'", "tool"),
+    ),
+    (
+        "unknown frame type",
+        lambda c: Robot.from_model(c.robot.model, "tool", frame_type="geom"),
+        InvalidModelError,
+        ("frame_type", "'geom'", "site", "body"),
+    ),
+    (
+        "frame fixed to world",
+        lambda c: Robot.from_model(c.robot.model, "world", frame_type="body"),
+        InvalidModelError,
+        ("'world'", "fixed to the world"),
+    ),
+    (
+        "model file missing",
+        lambda c: Robot.from_model("/nonexistent/arm.xml", "tool"),
+        InvalidModelError,
+        ("/nonexistent/arm.xml",),
+    ),
+    (
+        "model not compilable",
+        lambda c: Robot.from_model("<mujoco><worldbody><bad/></worldbody></mujoco>", "tool"),
+        InvalidModelError,
+        ("could not compile",),
+    ),
+    (
+        "model without joints",
+        lambda c: Robot.from_model(
+            "<mujoco><worldbody><site name='tool'/></worldbody></mujoco>", "tool"
+        ),
+        InvalidModelError,
+        ("no joints",),
+    ),
+    (
+        "free joint",
+        lambda c: Robot.from_model(
+            "<mujoco><worldbody><body name='b'><freejoint name='f'/>"
+            "<geom size='0.1'/><site name='tool'/></body></worldbody></mujoco>",
+            "tool",
+        ),
+        InvalidModelError,
+        ("'f' (free)",),
+    ),
+    (
+        "home wrong size",
+        lambda c: Robot.from_model(c.robot.model, "tool", home=[0.0] * 3),
+        InvalidConfigurationError,
+        ("home", "(7,)", "(3,)"),
+    ),
+    (
+        "velocity limit <= 0",
+        lambda c: Robot.from_model(c.robot.model, "tool", velocity_limits=[1, 1, 1, 0, 1, 1, 1]),
+        InvalidParameterError,
+        ("velocity_limits", "[3]"),
+    ),
+    (
+        "velocity limit NaN",
+        lambda c: Robot.from_model(c.robot.model, "tool", velocity_limits=[1, 1, NAN, 1, 1, 1, 1]),
+        InvalidParameterError,
+        ("velocity_limits", "[2]", "nan"),
+    ),
+    (
+        "Frame unknown name",
+        lambda c: Frame(c.robot.model, "flange"),
+        InvalidModelError,
+        ("'flange'", "tool"),
+    ),
+    (
+        "Frame unknown type",
+        lambda c: Frame(c.robot.model, "tool", "joint"),
+        InvalidModelError,
+        ("frame_type", "'joint'"),
+    ),
+    (
+        "frame_pose q wrong size",
+        lambda c: c.robot.frame_pose([0.0] * 6),
+        InvalidConfigurationError,
+        ("q", "(7,)", "(6,)"),
+    ),
+    (
+        "is_within_limits tol < 0",
+        lambda c: c.robot.is_within_limits(c.robot.home, tol=-1.0),
+        InvalidParameterError,
+        ("tol", "-1.0"),
+    ),
+]
+
+# ---------------------------------------------------------------------------- region
+REGION_CASES = [
+    ("lo > 0", lambda c: Region(*_bounds(3, 0.1, 0.2)), InvalidRegionError, ("'rx'", "lo=0.1")),
+    ("hi < 0", lambda c: Region(*_bounds(4, -0.2, -0.1)), InvalidRegionError, ("'ry'", "hi=-0.1")),
+    ("lo NaN", lambda c: Region(*_bounds(0, NAN, 0.1)), InvalidRegionError, ("'x'", "NaN")),
+    ("hi NaN", lambda c: Region(*_bounds(5, -0.1, NAN)), InvalidRegionError, ("'rz'", "NaN")),
+    (
+        "lo = hi != 0",
+        lambda c: Region(*_bounds(2, -INF, -INF)),
+        InvalidRegionError,
+        ("'z'", "hi=-inf"),
+    ),
+    ("lo too short", lambda c: Region([0.0] * 5, [0.0] * 6), InvalidRegionError, ("lo", "6", "5")),
+    ("hi too long", lambda c: Region([0.0] * 6, [0.0] * 7), InvalidRegionError, ("hi", "6", "7")),
+    ("lo not numeric", lambda c: Region(["a"] * 6, [0.0] * 6), InvalidRegionError, ("lo",)),
+    ("neither lo/hi nor bounds", lambda c: Region(), InvalidRegionError, ("bounds",)),
+    (
+        "bounds not callable",
+        lambda c: Region(bounds=[OK_LO, OK_HI]),
+        InvalidRegionError,
+        ("bounds", "callable"),
+    ),
+    (
+        "bounds(t, s) wrong length",
+        lambda c: Region(bounds=lambda t, s: (OK_LO, OK_HI[:5])),
+        InvalidRegionError,
+        ("hi", "6", "5"),
+    ),
+    (
+        "bounds(t, s) returns None",
+        lambda c: Region(bounds=lambda t, s: None),
+        InvalidRegionError,
+        ("bounds(t=0.0, s=0.0)", "(lo, hi) pair", "None"),
+    ),
+    (
+        "from_axes unknown axis",
+        lambda c: Region.from_axes(tracked=["x", "y", "z", "rx", "ry", "yaw"]),
+        InvalidRegionError,
+        ("'yaw'", "rz"),
+    ),
+    (
+        "from_axes axis twice",
+        lambda c: Region.from_axes(tracked=["x", "y", "z", "rx", "ry", "rz"], free=["z"]),
+        InvalidRegionError,
+        ("'z'", "twice"),
+    ),
+    (
+        "from_axes axis missing",
+        lambda c: Region.from_axes(tracked=["x", "y", "z"], free=["rx", "ry"]),
+        InvalidRegionError,
+        ("rz",),
+    ),
+    (
+        "from_axes lo > hi",
+        lambda c: Region.from_axes(
+            tracked=["x", "y"], bounded={"z": (0.01, -0.01)}, free=["rx", "ry", "rz"]
+        ),
+        InvalidRegionError,
+        ("'z'", "lo=0.01"),
+    ),
+    (
+        "from_axes bounded not a pair",
+        lambda c: Region.from_axes(
+            tracked=["x", "y"], bounded={"z": 0.01}, free=["rx", "ry", "rz"]
+        ),
+        InvalidRegionError,
+        ("'z'", "(lo, hi)"),
+    ),
+    (
+        "time-varying axis changes kind",
+        lambda c: _time_varying(0.5).bounds(0.6, 0.6),
+        InvalidRegionError,
+        ("'rx'",),
+    ),
+    (
+        "time-varying bounds break during a step",
+        lambda c: AnalyticController(c.robot, c.path, _time_varying(0.5)).step(
+            c.robot.home, 0.6, 0.01
+        ),
+        InvalidRegionError,
+        ("'rx'",),
+    ),
+]
+
+# ----------------------------------------------------------------------------- paths
+PATH_CASES = [
+    (
+        "sample before start",
+        lambda c: c.path.sample(-0.1),
+        InvalidPathError,
+        ("t=-0.1", "[0, 1.0]"),
+    ),
+    ("sample after end", lambda c: c.path.sample(1.5), InvalidPathError, ("t=1.5", "[0, 1.0]")),
+    ("sample at NaN", lambda c: c.path.sample(NAN), InvalidPathError, ("t=nan",)),
+    ("duration 0", lambda c: LinearTiming(0.0), InvalidPathError, ("duration", "0.0")),
+    (
+        "timing duration < 0",
+        lambda c: MinimumJerkTiming(-2.0),
+        InvalidPathError,
+        ("duration", "-2.0"),
+    ),
+    ("duration inf", lambda c: LinearTiming(INF), InvalidPathError, ("duration", "inf")),
+    ("radius 0", lambda c: Circle([0, 0, 0], 0.0), InvalidPathError, ("radius", "0.0")),
+    ("radius < 0", lambda c: Circle([0, 0, 0], -0.1), InvalidPathError, ("radius", "-0.1")),
+    (
+        "circle zero normal",
+        lambda c: Circle([0, 0, 0], 0.1, normal=[0, 0, 0]),
+        InvalidPathError,
+        ("normal", "nonzero"),
+    ),
+    (
+        "circle start parallel to normal",
+        lambda c: Circle([0, 0, 0], 0.1, normal=[0, 0, 1], start_direction=[0, 0, 2]),
+        InvalidPathError,
+        ("start_direction", "normal"),
+    ),
+    ("circle turns 0", lambda c: Circle([0, 0, 0], 0.1, turns=0.0), InvalidPathError, ("turns",)),
+    (
+        "circle center NaN",
+        lambda c: Circle([0, NAN, 0], 0.1),
+        InvalidPathError,
+        ("center", "nan"),
+    ),
+    (
+        "rotation zero-length axis",
+        lambda c: RotationAboutAxis(np.eye(3), [0, 0, 0], 1.0),
+        InvalidPathError,
+        ("axis", "nonzero"),
+    ),
+    (
+        "rotation angle NaN",
+        lambda c: RotationAboutAxis(np.eye(3), [0, 0, 1], NAN),
+        InvalidPathError,
+        ("angle", "nan"),
+    ),
+    (
+        "circle turns not numeric",
+        lambda c: Circle([0, 0, 0], 0.1, turns="one"),
+        InvalidPathError,
+        ("turns", "'one'"),
+    ),
+    (
+        "rotation angle not numeric",
+        lambda c: RotationAboutAxis(np.eye(3), [0, 0, 1], "pi"),
+        InvalidPathError,
+        ("angle", "'pi'"),
+    ),
+    (
+        "rotation unknown frame",
+        lambda c: RotationAboutAxis(np.eye(3), [0, 0, 1], 1.0, frame="body"),
+        InvalidPathError,
+        ("frame", "'body'"),
+    ),
+    (
+        "non-orthonormal rotation",
+        lambda c: FixedOrientation(2.0 * np.eye(3)),
+        InvalidPathError,
+        ("rotation", "rotation matrix"),
+    ),
+    (
+        "reflection (det -1)",
+        lambda c: FixedOrientation(np.diag([1.0, 1.0, -1.0])),
+        InvalidPathError,
+        ("rotation", "det +1"),
+    ),
+    (
+        "rotation wrong shape",
+        lambda c: RotationAboutAxis(np.eye(2), [0, 0, 1], 1.0),
+        InvalidPathError,
+        ("rotation", "(3, 3)"),
+    ),
+    ("point wrong size", lambda c: FixedPoint([0, 0]), InvalidPathError, ("point", "(3,)")),
+    ("line end inf", lambda c: Line([0, 0, 0], [0, INF, 0]), InvalidPathError, ("end", "inf")),
+    (
+        "waypoints repeated",
+        lambda c: Waypoints([[0, 0, 0], [0, 0, 0], [1, 0, 0]]),
+        InvalidPathError,
+        ("points", "differ"),
+    ),
+    ("one waypoint", lambda c: Waypoints([[0, 0, 0]]), InvalidPathError, ("points", "(1, 3)")),
+    (
+        "path position wrong type",
+        lambda c: NominalPath("line", FixedOrientation(np.eye(3)), LinearTiming(1.0)),
+        InvalidPathError,
+        ("position", "PositionCurve"),
+    ),
+    (
+        "path timing wrong type",
+        lambda c: NominalPath(FixedPoint([0, 0, 0]), FixedOrientation(np.eye(3)), 1.0),
+        InvalidPathError,
+        ("timing", "TimeScaling"),
+    ),
+]
+
+# ---------------------------------------------------------------- law: construction
+LAW_CASES = [
+    (
+        "kp = 0",
+        lambda c: AnalyticController(c.robot, c.path, c.region, kp=0.0),
+        InvalidParameterError,
+        ("kp", "0.0"),
+    ),
+    (
+        "kp < 0 on one axis",
+        lambda c: AnalyticController(c.robot, c.path, c.region, kp=[10, 10, 10, -1, 10, 10]),
+        InvalidParameterError,
+        ("kp", "-1.0"),
+    ),
+    (
+        "kp NaN",
+        lambda c: AnalyticController(c.robot, c.path, c.region, kp=NAN),
+        InvalidParameterError,
+        ("kp", "nan"),
+    ),
+    (
+        "kp wrong length",
+        lambda c: AnalyticController(c.robot, c.path, c.region, kp=[10, 10]),
+        InvalidParameterError,
+        ("kp", "(6,)", "(2,)"),
+    ),
+    (
+        "kn < 0",
+        lambda c: AnalyticController(c.robot, c.path, c.region, kn=-1.0),
+        InvalidParameterError,
+        ("kn", "-1.0"),
+    ),
+    (
+        "kn NaN",
+        lambda c: AnalyticController(c.robot, c.path, c.region, kn=NAN),
+        InvalidParameterError,
+        ("kn", "nan"),
+    ),
+    (
+        "damping < 0",
+        lambda c: AnalyticController(c.robot, c.path, c.region, damping=-0.01),
+        InvalidParameterError,
+        ("damping", "-0.01"),
+    ),
+    (
+        "damping_threshold < 0",
+        lambda c: AnalyticController(c.robot, c.path, c.region, damping_threshold=-1.0),
+        InvalidParameterError,
+        ("damping_threshold", "-1.0"),
+    ),
+    (
+        "saturation fraction 0",
+        lambda c: AnalyticController(c.robot, c.path, c.region, saturation=0.0),
+        DeadZoneError,
+        ("saturation", "0.0"),
+    ),
+    (
+        "saturation fraction > 1",
+        lambda c: AnalyticController(c.robot, c.path, c.region, saturation=1.5),
+        DeadZoneError,
+        ("saturation", "1.5"),
+    ),
+    (
+        "saturation not a pair",
+        lambda c: AnalyticController(c.robot, c.path, c.region, saturation="wide"),
+        DeadZoneError,
+        ("saturation", "'wide'"),
+    ),
+    (
+        "saturation pair wrong length",
+        lambda c: AnalyticController(c.robot, c.path, c.region, saturation=([-1.0] * 3, [1.0] * 3)),
+        DeadZoneError,
+        ("saturation", "6"),
+    ),
+    (
+        "saturation v_lo >= 0",
+        lambda c: AnalyticController(
+            c.robot, c.path, c.region, saturation=([-1.0] * 3 + [0.2] * 3, [1.0] * 6)
+        ),
+        DeadZoneError,
+        ("'rx'", "v_lo=0.2"),
+    ),
+    (
+        "saturation too wide for eq. 12",
+        # (v_hi - v_lo) / Kp = 2 / 10 = 0.2 > hi - lo = 0.2 - 1e-3 on rx.
+        lambda c: AnalyticController(
+            c.robot,
+            c.path,
+            Region(*_bounds(3, -0.0995, 0.0995)),
+            saturation=([-1.0] * 6, [1.0] * 6),
+        ),
+        DeadZoneError,
+        ("'rx'", "narrower", "eq. 12"),
+    ),
+    (
+        "one-sided lo = 0 with a fraction",
+        lambda c: AnalyticController(c.robot, c.path, Region(*_bounds(3, 0.0, 0.1))),
+        DeadZoneError,
+        ("'rx'", "v_lo=0.0"),
+    ),
+    (
+        "robot not a Robot",
+        lambda c: AnalyticController("panda", c.path, c.region),
+        InvalidParameterError,
+        ("robot",),
+    ),
+    (
+        "path not a NominalPath",
+        lambda c: AnalyticController(c.robot, None, c.region),
+        InvalidParameterError,
+        ("path",),
+    ),
+    (
+        "region not a Region",
+        lambda c: AnalyticController(c.robot, c.path, (OK_LO, OK_HI)),
+        InvalidParameterError,
+        ("region",),
+    ),
+    (
+        "classic kp < 0",
+        lambda c: classic_controller(c.robot, c.path, c.region, kp=-5.0),
+        InvalidParameterError,
+        ("kp", "-5.0"),
+    ),
+]
+
+# --------------------------------------------------------------------- law: step()
+STEP_CASES = [
+    ("dt = 0", lambda c: c.law.step(c.robot.home, 0.0, 0.0), InvalidParameterError, ("dt", "0.0")),
+    ("dt < 0", lambda c: c.law.step(c.robot.home, 0.0, -0.01), InvalidParameterError, ("dt",)),
+    ("dt NaN", lambda c: c.law.step(c.robot.home, 0.0, NAN), InvalidParameterError, ("dt", "nan")),
+    ("dt inf", lambda c: c.law.step(c.robot.home, 0.0, INF), InvalidParameterError, ("dt", "inf")),
+    ("dt str", lambda c: c.law.step(c.robot.home, 0.0, "1ms"), InvalidParameterError, ("dt",)),
+    (
+        "Kp dt > 1",
+        lambda c: c.law.step(c.robot.home, 0.0, 0.2),
+        InvalidParameterError,
+        ("kp * dt", "kp=10.0", "dt=0.2"),
+    ),
+    (
+        "t outside the path",
+        lambda c: c.law.step(c.robot.home, 2.0, 0.01),
+        InvalidPathError,
+        ("t=2.0", "[0, 1.0]"),
+    ),
+    ("t NaN", lambda c: c.law.step(c.robot.home, NAN, 0.01), InvalidParameterError, ("t", "nan")),
+    (
+        "q wrong size",
+        lambda c: c.law.step(np.zeros(6), 0.0, 0.01),
+        InvalidConfigurationError,
+        ("q", "(7,)", "(6,)"),
+    ),
+    (
+        "q 2-D",
+        lambda c: c.law.step(np.zeros((7, 1)), 0.0, 0.01),
+        InvalidConfigurationError,
+        ("q", "(7, 1)"),
+    ),
+    (
+        "q NaN",
+        lambda c: c.law.step(np.r_[c.robot.home[:3], NAN, c.robot.home[4:]], 0.0, 0.01),
+        InvalidConfigurationError,
+        ("q", "indices [3]", "nan"),
+    ),
+    (
+        "q inf in a list",
+        lambda c: c.law.step([0, 0, 0, -1, 0, INF, 0], 0.0, 0.01),
+        InvalidConfigurationError,
+        ("q", "indices [5]", "inf"),
+    ),
+    (
+        "q not numeric",
+        lambda c: c.law.step(["a"] * 7, 0.0, 0.01),
+        InvalidConfigurationError,
+        ("q", "numeric"),
+    ),
+]
+
+# ---------------------------------------------------------------------- simulate()
+SIMULATE_CASES = [
+    (
+        "duration longer than the path",
+        lambda c: simulate(c.law, c.robot.home, 0.01, duration=2.0),
+        InvalidParameterError,
+        ("duration=2.0", "1.0 s"),
+    ),
+    (
+        "duration shorter than a step",
+        lambda c: simulate(c.law, c.robot.home, 0.01, duration=0.001),
+        InvalidParameterError,
+        ("duration=0.001", "dt=0.01"),
+    ),
+    (
+        "simulate duration < 0",
+        lambda c: simulate(c.law, c.robot.home, 0.01, duration=-1.0),
+        InvalidParameterError,
+        ("duration", "-1.0"),
+    ),
+    (
+        "simulate dt = 0",
+        lambda c: simulate(c.law, c.robot.home, 0.0),
+        InvalidParameterError,
+        ("dt", "0.0"),
+    ),
+    (
+        "simulate dt NaN",
+        lambda c: simulate(c.law, c.robot.home, NAN),
+        InvalidParameterError,
+        ("dt", "nan"),
+    ),
+    (
+        "simulate Kp dt > 1",
+        lambda c: simulate(c.law, c.robot.home, 0.25),
+        InvalidParameterError,
+        ("kp * dt", "dt=0.25"),
+    ),
+    (
+        "q0 wrong size",
+        lambda c: simulate(c.law, c.robot.home[:3], 0.01),
+        InvalidConfigurationError,
+        ("q0", "(7,)", "(3,)"),
+    ),
+    (
+        "q0 NaN",
+        lambda c: simulate(c.law, np.full(7, NAN), 0.01),
+        InvalidConfigurationError,
+        ("q0", "nan"),
+    ),
+]
+
+ALL_CASES = {
+    "robot": ROBOT_CASES,
+    "region": REGION_CASES,
+    "path": PATH_CASES,
+    "law": LAW_CASES,
+    "step": STEP_CASES,
+    "simulate": SIMULATE_CASES,
+}
+
+
+def _params(table):
+    return [pytest.param(call, exc, parts, id=name) for name, call, exc, parts in table]
+
+
+@pytest.mark.parametrize(("call", "exc", "parts"), _params(ROBOT_CASES))
+def test_robot_input(ctx, call, exc, parts) -> None:
+    _check(call, ctx, exc, parts)
+
+
+@pytest.mark.parametrize(("call", "exc", "parts"), _params(REGION_CASES))
+def test_region_input(ctx, call, exc, parts) -> None:
+    _check(call, ctx, exc, parts)
+
+
+@pytest.mark.parametrize(("call", "exc", "parts"), _params(PATH_CASES))
+def test_path_input(ctx, call, exc, parts) -> None:
+    _check(call, ctx, exc, parts)
+
+
+@pytest.mark.parametrize(("call", "exc", "parts"), _params(LAW_CASES))
+def test_law_construction_input(ctx, call, exc, parts) -> None:
+    _check(call, ctx, exc, parts)
+
+
+@pytest.mark.parametrize(("call", "exc", "parts"), _params(STEP_CASES))
+def test_law_step_input(ctx, call, exc, parts) -> None:
+    _check(call, ctx, exc, parts)
+
+
+@pytest.mark.parametrize(("call", "exc", "parts"), _params(SIMULATE_CASES))
+def test_simulate_input(ctx, call, exc, parts) -> None:
+    _check(call, ctx, exc, parts)
+
+
+def test_errors_are_also_builtin_errors() -> None:
+    """Generic handlers keep working: every error is also a ValueError or a KeyError."""
+    with pytest.raises(ValueError):
+        Region(*_bounds(3, 0.1, 0.2))
+    with pytest.raises(KeyError):
+        load_robot("ur5")
+
+
+# --------------------------------------------- configurations beyond the joint limits
+def _beyond_limits(robot) -> np.ndarray:
+    """Home with joint 4 of the Panda 0.3 rad above its upper limit."""
+    q = robot.home.copy()
+    q[3] = robot.upper[3] + 0.3
+    return q
+
+
+def test_law_accepts_configuration_beyond_limits_and_harness_reports_it(ctx) -> None:
+    """Documented: the law takes ``q`` beyond the limits (it never checks them).
+
+    It returns a finite joint velocity within the velocity limits; the violation is for
+    the harness to report, which :func:`bfr_qp.metrics.compute_metrics` does.
+    """
+    robot = ctx.robot
+    q = _beyond_limits(robot)
+    assert not robot.is_within_limits(q)
+    law = AnalyticController(robot, ctx.path, ctx.region)
+    step = law.step(q, 0.0, 0.01)
+    assert np.all(np.isfinite(step.qdot))
+    assert np.all(np.abs(step.qdot) <= robot.velocity_limits + 1e-9)
+    metrics = pytest.importorskip("bfr_qp.metrics")
+    traj = simulate(law, q, 0.01, duration=0.1)
+    report = metrics.compute_metrics(traj, robot.model)
+    assert report["joints"]["steps_beyond_limit"] >= 1
+    # Nothing in the law stops a joint at its limit (DESIGN section 3): here the
+    # tracking task even drives joint 4 further out (0.3 -> about 0.52 rad).
+    assert report["joints"]["max_violation"] >= 0.3 - 1e-9
+    assert report["joints"]["min_margin"] < 0.0
+
+
+# ------------------------------------------------------------------------ the QP
+def _qp_module():
+    qp = pytest.importorskip("bfr_qp.qp")
+    if not hasattr(qp, "QPController"):
+        pytest.skip("bfr_qp.qp.QPController not available yet")
+    return qp
+
+
+QP_CASES = [
+    ("unknown solver", {"solver": "gurobi_x"}, UnknownNameError, ("gurobi_x", "daqp")),
+    ("kp <= 0", {"kp": 0.0}, InvalidParameterError, ("kp",)),
+    ("kn < 0", {"kn": -1.0}, InvalidParameterError, ("kn", "-1.0")),
+]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "exc", "parts"),
+    [pytest.param(k, e, p, id=n) for n, k, e, p in QP_CASES],
+)
+def test_qp_construction_input(ctx, kwargs, exc, parts) -> None:
+    qp = _qp_module()
+    _check(lambda c: qp.QPController(c.robot, c.path, c.region, **kwargs), ctx, exc, parts)
+
+
+def _qp_keyword(qp, *candidates: str) -> str | None:
+    import inspect
+
+    names = inspect.signature(qp.QPController).parameters
+    for name in candidates:
+        if name in names:
+            return name
+    return None
+
+
+@pytest.mark.parametrize("value", [-1.0, NAN])
+def test_qp_tracking_weight_negative(ctx, value) -> None:
+    qp = _qp_module()
+    name = _qp_keyword(qp, "tracking_weight", "tracking_cost", "weight")
+    if name is None:
+        pytest.skip("QPController has no tracking-weight argument")
+    _check(
+        lambda c: qp.QPController(c.robot, c.path, c.region, **{name: value}),
+        ctx,
+        InvalidParameterError,
+        (name,),
+    )
+
+
+@pytest.mark.parametrize("gain", [0.0, -0.5, 1.5, NAN])
+def test_qp_limit_gain_outside_unit_interval(ctx, gain) -> None:
+    qp = _qp_module()
+    frame = Frame(ctx.robot.model, "tool")
+    _check(
+        lambda c: qp.RegionLimit(frame, c.path, c.region, gain=gain),
+        ctx,
+        InvalidParameterError,
+        ("gain", repr(gain)),
+    )
+
+
+@pytest.mark.parametrize(
+    ("dt", "parts"), [(0.0, ("dt", "0.0")), (NAN, ("dt", "nan")), (-0.001, ("dt",))]
+)
+def test_qp_step_bad_dt(ctx, dt, parts) -> None:
+    qp = _qp_module()
+    ctrl = qp.QPController(ctx.robot, ctx.path, ctx.region)
+    _check(lambda c: ctrl.step(c.robot.home, 0.0, dt), ctx, InvalidParameterError, parts)
+
+
+@pytest.mark.parametrize(
+    ("q", "parts"),
+    [(np.zeros(6), ("q", "(7,)", "(6,)")), (np.full(7, NAN), ("q", "nan"))],
+    ids=["wrong size", "NaN"],
+)
+def test_qp_step_bad_configuration(ctx, q, parts) -> None:
+    qp = _qp_module()
+    ctrl = qp.QPController(ctx.robot, ctx.path, ctx.region)
+    _check(lambda c: ctrl.step(q, 0.0, 0.01), ctx, InvalidConfigurationError, parts)
+
+
+def test_qp_step_outside_path(ctx) -> None:
+    qp = _qp_module()
+    ctrl = qp.QPController(ctx.robot, ctx.path, ctx.region)
+    _check(lambda c: ctrl.step(c.robot.home, 3.0, 0.01), ctx, InvalidPathError, ("t=3.0",))
+
+
+def test_qp_recovers_from_configuration_beyond_limits(ctx) -> None:
+    """Documented: the QP accepts ``q`` beyond a limit and drives the joint back."""
+    qp = _qp_module()
+    robot = ctx.robot
+    q = _beyond_limits(robot)
+    ctrl = qp.QPController(robot, ctx.path, ctx.region)
+    dt = 0.01
+    excess = [q[3] - robot.upper[3]]
+    for k in range(100):
+        step = ctrl.step(q, min(k * dt, 1.0), dt)
+        assert np.all(np.isfinite(step.qdot))
+        assert np.all(np.abs(step.qdot) <= robot.velocity_limits + 1e-9), step.info["status"]
+        q = q + step.qdot * dt
+        excess.append(q[3] - robot.upper[3])
+    assert excess[-1] < excess[0]
+    assert excess[-1] <= 1e-6, f"joint 4 still {excess[-1]:.3g} rad beyond its limit"
+
+
+# ------------------------------------------------------------------------- harness
+def _harness():
+    try:
+        return (
+            importlib.import_module("comparisons.scenarios"),
+            importlib.import_module("comparisons.methods"),
+            importlib.import_module("comparisons.cli"),
+        )
+    except ImportError:
+        pytest.skip("comparisons harness not available yet")
+
+
+def test_harness_unknown_scenario() -> None:
+    scenarios, _, _ = _harness()
+    with pytest.raises(UnknownNameError) as info:
+        scenarios.load_scenario("no-such-scenario")
+    message = str(info.value)
+    assert "'no-such-scenario'" in message
+    for name in scenarios.available_scenarios():
+        assert name in message
+
+
+def test_harness_unknown_method() -> None:
+    _, methods, _ = _harness()
+    with pytest.raises(UnknownNameError) as info:
+        methods.get_method("no-such-method")
+    message = str(info.value)
+    assert "'no-such-method'" in message
+    for name in methods.available_methods():
+        assert name in message
+
+
+@pytest.mark.parametrize(
+    ("argv", "parts"),
+    [
+        (["--scenarios", "no-such-scenario"], ("no-such-scenario",)),
+        (["--methods", "no-such-method"], ("no-such-method",)),
+        (["--jobs", "0"], ("--jobs",)),
+        (["--duration", "-1"], ("--duration",)),
+        (["--solver", "no-such-solver"], ("no-such-solver", "daqp")),
+    ],
+    ids=["scenario", "method", "jobs", "duration", "solver"],
+)
+def test_harness_cli_rejects_bad_arguments(argv, parts, tmp_path, capsys) -> None:
+    """Bad names and values exit with status 2 before running, naming the argument."""
+    scenarios, _, cli = _harness()
+    base = ["--scenarios", scenarios.available_scenarios()[0]] if "--scenarios" not in argv else []
+    args = base + argv + ["--duration", "0.05"] * ("--duration" not in argv)
+    args += ["--no-plots", "--quiet", "--output", str(tmp_path / "report")]
+    status = cli.main_compare(args)
+    err = capsys.readouterr().err
+    assert status == 2, f"exit status {status}; stderr: {err}"
+    for part in parts:
+        assert part in err
+    assert not (tmp_path / "report").exists(), "a report was written for bad input"
+
+
+def test_every_table_row_has_a_unique_id() -> None:
+    names = [row[0] for table in ALL_CASES.values() for row in table]
+    assert len(names) == len(set(names))
+    assert mujoco.__version__  # the models compile with this MuJoCo
+    assert bfr_qp.__version__
