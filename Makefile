@@ -18,11 +18,13 @@ $(STAMP): pyproject.toml
 
 ## The main job: every method on every scenario, report in $(REPORT)/.
 report: $(STAMP)
-	$(PY) -m comparisons compare --output $(REPORT) --jobs $(JOBS)
+	$(VENV)/bin/bfr-qp compare --output $(REPORT) --jobs $(JOBS)
+	$(VENV)/bin/bfr-qp benchmark --output $(REPORT)
 
 ## Regenerate the committed reference report.
 reference: $(STAMP)
-	$(PY) -m comparisons compare --output comparisons/reports/reference --jobs $(JOBS)
+	$(VENV)/bin/bfr-qp compare --output comparisons/reports/reference --jobs $(JOBS)
+	$(VENV)/bin/bfr-qp benchmark --output comparisons/reports/reference
 
 ## Lint, then the test suite.
 test: $(STAMP)
@@ -39,7 +41,7 @@ format: $(STAMP)
 
 ## Per-step timing against plain mink (medians and ratios).
 bench: $(STAMP)
-	$(PY) -m comparisons benchmark --output $(REPORT)
+	$(VENV)/bin/bfr-qp benchmark --output $(REPORT)
 
 examples: $(STAMP)
 	for f in examples/*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
