@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ._validation import as_positive_float
-from .controller import Controller
+from .controller import Controller, ControlStep
 from .exceptions import InvalidParameterError
 
 
@@ -52,6 +53,87 @@ class Trajectory:
         return float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
 
 
+def step_count(duration: float, dt: float, path_duration: float) -> int:
+    """Number of Euler steps of a run: ``floor(duration / dt)`` (validated).
+
+    Raises:
+        InvalidParameterError: ``dt`` or ``duration`` not > 0, a run longer than the path
+            or shorter than one step.
+    """
+    dt = as_positive_float(dt, "dt")
+    duration = as_positive_float(duration, "duration")
+    if duration > path_duration + 1e-9:
+        raise InvalidParameterError(
+            f"duration={duration} is longer than the path ({path_duration} s)"
+        )
+    n = int(math.floor(duration / dt + 1e-9))
+    if n < 1:
+        raise InvalidParameterError(f"duration={duration} is shorter than one step dt={dt}")
+    return n
+
+
+class TrajectoryRecorder:
+    """Fills the arrays of a :class:`Trajectory` one controller step at a time.
+
+    Args:
+        n: Number of steps (``n + 1`` samples at most).
+        nq: Configuration size.
+        nv: Velocity size.
+        keep_info: What to keep of each step's ``info``: ``True`` (all of it), ``False``
+            (nothing) or a callable ``info -> dict``.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        nq: int,
+        nv: int,
+        keep_info: bool | Callable[[dict[str, Any]], dict[str, Any]] = True,
+    ):
+        self.k = 0
+        self.keep_info = keep_info
+        self.arrays = {
+            "t": np.empty(n + 1),
+            "q": np.empty((n + 1, nq)),
+            "qdot": np.empty((n + 1, nv)),
+            "delta": np.empty((n + 1, 6)),
+            "lo": np.empty((n + 1, 6)),
+            "hi": np.empty((n + 1, 6)),
+            "nominal_p": np.empty((n + 1, 3)),
+            "nominal_R": np.empty((n + 1, 3, 3)),
+            "p": np.empty((n + 1, 3)),
+            "step_time": np.empty(n + 1),
+        }
+        self.info: list[dict[str, Any]] = []
+
+    def record(self, t: float, q: np.ndarray, result: ControlStep, step_time: float) -> None:
+        """Store sample ``k``: the state ``(t, q)`` and what the controller returned there."""
+        k, out = self.k, self.arrays
+        out["t"][k] = t
+        out["q"][k] = q
+        out["qdot"][k] = result.qdot
+        out["delta"][k] = result.deviation.delta
+        out["lo"][k] = result.bounds.lo
+        out["hi"][k] = result.bounds.hi
+        out["nominal_p"][k] = result.nominal.p
+        out["nominal_R"][k] = result.nominal.R
+        out["p"][k] = result.deviation.p
+        out["step_time"][k] = step_time
+        if callable(self.keep_info):
+            self.info.append(self.keep_info(result.info or {}))
+        elif self.keep_info:
+            self.info.append(result.info)
+        self.k = k + 1
+
+    def trajectory(self) -> Trajectory:
+        """The samples recorded so far as a :class:`Trajectory`."""
+        n, out = self.k, self.arrays
+        full = n == len(out["t"])
+        return Trajectory(
+            **{key: (arr if full else arr[:n].copy()) for key, arr in out.items()}, info=self.info
+        )
+
+
 def simulate(
     controller: Controller,
     q0: np.ndarray,
@@ -72,48 +154,16 @@ def simulate(
         The recorded :class:`Trajectory` (``floor(duration / dt) + 1`` samples).
 
     """
-    dt = as_positive_float(dt, "dt")
-    if duration is None:
-        duration = controller.path.duration
-    duration = as_positive_float(duration, "duration")
-    if duration > controller.path.duration + 1e-9:
-        raise InvalidParameterError(
-            f"duration={duration} is longer than the path ({controller.path.duration} s)"
-        )
-    n = int(math.floor(duration / dt + 1e-9))
-    if n < 1:
-        raise InvalidParameterError(f"duration={duration} is shorter than one step dt={dt}")
+    path_duration = controller.path.duration
+    n = step_count(path_duration if duration is None else duration, dt, path_duration)
+    dt = float(dt)
     q = controller.robot.check_configuration(q0, "q0").copy()
-    nq, nv = q.size, controller.robot.model.nv
-    out = {
-        "t": np.empty(n + 1),
-        "q": np.empty((n + 1, nq)),
-        "qdot": np.empty((n + 1, nv)),
-        "delta": np.empty((n + 1, 6)),
-        "lo": np.empty((n + 1, 6)),
-        "hi": np.empty((n + 1, 6)),
-        "nominal_p": np.empty((n + 1, 3)),
-        "nominal_R": np.empty((n + 1, 3, 3)),
-        "p": np.empty((n + 1, 3)),
-        "step_time": np.empty(n + 1),
-    }
-    infos: list[dict[str, Any]] = []
+    recorder = TrajectoryRecorder(n, q.size, controller.robot.model.nv, keep_info)
     for k in range(n + 1):
-        t = min(k * dt, controller.path.duration)
+        t = min(k * dt, path_duration)
         start = time.perf_counter()
         result = controller.step(q, t, dt)
-        out["step_time"][k] = time.perf_counter() - start
-        out["t"][k] = t
-        out["q"][k] = q
-        out["qdot"][k] = result.qdot
-        out["delta"][k] = result.deviation.delta
-        out["lo"][k] = result.bounds.lo
-        out["hi"][k] = result.bounds.hi
-        out["nominal_p"][k] = result.nominal.p
-        out["nominal_R"][k] = result.nominal.R
-        out["p"][k] = result.deviation.p
-        if keep_info:
-            infos.append(result.info)
+        recorder.record(t, q, result, time.perf_counter() - start)
         if k < n:
             q = q + result.qdot * dt
-    return Trajectory(**out, info=infos)
+    return recorder.trajectory()

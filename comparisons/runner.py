@@ -26,14 +26,12 @@ from typing import Any
 import numpy as np
 
 from bfr_qp import metrics as bmetrics
-from bfr_qp.simulation import Trajectory
+from bfr_qp.simulation import Trajectory, TrajectoryRecorder, step_count
 
 from .methods import available_methods, get_method, method_available
 from .scenarios import load_scenario
 
 __all__ = ["RunOptions", "run_comparison", "run_scenario", "simulate_interleaved"]
-
-_KEYS = ("t", "q", "qdot", "delta", "lo", "hi", "nominal_p", "nominal_R", "p", "step_time")
 
 
 @dataclass
@@ -63,47 +61,12 @@ class RunOptions:
     progress: bool = True
 
 
-class _Recorder:
-    """Growing time series of one method (mirrors :func:`bfr_qp.simulation.simulate`)."""
-
-    def __init__(self, n: int, nq: int, nv: int):
-        self.k = 0
-        self.out = {
-            "t": np.empty(n + 1),
-            "q": np.empty((n + 1, nq)),
-            "qdot": np.empty((n + 1, nv)),
-            "delta": np.empty((n + 1, 6)),
-            "lo": np.empty((n + 1, 6)),
-            "hi": np.empty((n + 1, 6)),
-            "nominal_p": np.empty((n + 1, 3)),
-            "nominal_R": np.empty((n + 1, 3, 3)),
-            "p": np.empty((n + 1, 3)),
-            "step_time": np.empty(n + 1),
-        }
-        self.info: list[dict[str, Any]] = []
-
-    def record(self, t: float, q: np.ndarray, result: Any, step_time: float) -> None:
-        k, out = self.k, self.out
-        out["t"][k] = t
-        out["q"][k] = q
-        out["qdot"][k] = result.qdot
-        out["delta"][k] = result.deviation.delta
-        out["lo"][k] = result.bounds.lo
-        out["hi"][k] = result.bounds.hi
-        out["nominal_p"][k] = result.nominal.p
-        out["nominal_R"][k] = result.nominal.R
-        out["p"][k] = result.deviation.p
-        out["step_time"][k] = step_time
-        info = result.info or {}
-        small = {key: info[key] for key in ("status", "fallback", "speed_scale") if key in info}
-        if "saturated" in info:
-            small["saturated"] = bool(np.any(info["saturated"]))
-        self.info.append(small)
-        self.k += 1
-
-    def trajectory(self) -> Trajectory:
-        n = self.k
-        return Trajectory(**{key: self.out[key][:n].copy() for key in _KEYS}, info=self.info)
+def _small_info(info: dict[str, Any]) -> dict[str, Any]:
+    """The part of a step's ``info`` the report uses (keeps results small across processes)."""
+    small = {key: info[key] for key in ("status", "fallback", "speed_scale") if key in info}
+    if "saturated" in info:
+        small["saturated"] = bool(np.any(info["saturated"]))
+    return small
 
 
 def simulate_interleaved(
@@ -116,7 +79,7 @@ def simulate_interleaved(
     """Run several controllers from ``q0`` in lockstep, interleaving their steps.
 
     Each controller follows exactly the explicit Euler loop of
-    :func:`bfr_qp.simulation.simulate` (``round(duration / dt) + 1`` samples,
+    :func:`bfr_qp.simulation.simulate` (``floor(duration / dt) + 1`` samples,
     ``q += qdot dt``, ``t = min(k dt, path duration)``); step ``k`` of every method runs
     before step ``k + 1`` of any, the starting method rotating each step.
 
@@ -134,13 +97,13 @@ def simulate_interleaved(
 
     """
     names = list(controllers)
-    n = int(round(duration / dt))
     first = controllers[names[0]]
+    path_duration = first.path.duration
+    n = step_count(duration, dt, path_duration)
     nq, nv = first.robot.nq, first.robot.model.nv
-    rec = {m: _Recorder(n, nq, nv) for m in names}
+    rec = {m: TrajectoryRecorder(n, nq, nv, keep_info=_small_info) for m in names}
     q = {m: first.robot.check_configuration(q0, "q0").copy() for m in names}
     errors: dict[str, str | None] = {m: None for m in names}
-    path_duration = first.path.duration
     every = max(1, n // 50)
     for k in range(n + 1):
         t = min(k * dt, path_duration)
