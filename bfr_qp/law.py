@@ -166,12 +166,13 @@ class AnalyticController(DeviationController):
             info["saturated"] = sat != xdot_xi
         # eq. 5: J^# (u - d_t delta) + (I - J^# J) qdot_n, with one factorisation of J J^T.
         ff = self._feedforward(dev, t, dt)
+        applied = ff
         if self.drift_correction:
             error = self.prediction_error(q, t, dev.delta)
             if error is not None:
-                ff = ff + error / dt
+                applied = ff + error / dt
             self.forget_prediction()
-        qdot = qn + J_pinv.apply(u - ff[T] - J @ qn)
+        qdot = qn + J_pinv.apply(u - applied[T] - J @ qn)
         scale = 1.0
         vmax = self.robot.velocity_limits
         if self.limit_speed and vmax is not None:
@@ -184,13 +185,8 @@ class AnalyticController(DeviationController):
             raise NumericalError(f"the law produced a non-finite joint velocity at t={t}")
         if self.drift_correction:
             # Prediction without the correction term: the next error measures the drift.
-            self.remember_prediction(
-                q + qdot * dt,
-                t + dt,
-                dev.delta
-                + (dev.jacobian @ qdot) * dt
-                + (ff - (error / dt if error is not None else 0.0)) * dt,
-            )
+            predicted = dev.delta + (dev.jacobian @ qdot + ff) * dt
+            self.remember_prediction(q + qdot * dt, t + dt, predicted)
         return ControlStep(qdot=qdot, deviation=dev, nominal=nominal, bounds=bounds, info=info)
 
     def _feedforward(self, dev: Deviation, t: float, dt: float) -> np.ndarray:

@@ -341,20 +341,22 @@ class QPController(DeviationController):
             if np.all((landed[X] <= hi) & (landed[X] >= lo)):
                 return result
             error = landed - predicted
-            # Make prediction_error(q, t, delta) return this step's own error.
-            self.remember_prediction(q, t, result.deviation.delta - error)
-            result = self._solve_step(q, t, dt)
+            result = self._solve_step(q, t, dt, correction=error)
             if self._last is None:
                 return result
         return result
 
-    def _solve_step(self, q: np.ndarray, t: float, dt: float) -> ControlStep:
+    def _solve_step(
+        self, q: np.ndarray, t: float, dt: float, correction: np.ndarray | None = None
+    ) -> ControlStep:
         """Joint velocity from the QP of DESIGN section 4, with the fallback chain.
 
         Args:
             q: Joint configuration, shape (nq,).
             t: Time on the path, s.
             dt: Step length, s (``Kp dt <= 1``).
+            correction: Prediction error fed into the region rows (default: the
+                previous step's, :meth:`prediction_error`).
 
         Returns:
             The joint velocity ``dq / dt`` with ``info`` keys ``status`` (one of
@@ -372,7 +374,9 @@ class QPController(DeviationController):
         conf = self.configuration
         self.cache.store(conf, t, nominal, dev)
         self.region_limit.set_time(t)
-        self.region_limit.set_prediction_error(self.prediction_error(q, t, dev.delta))
+        if correction is None:
+            correction = self.prediction_error(q, t, dev.delta)
+        self.region_limit.set_prediction_error(correction)
         self.forget_prediction()
         tracking = self.tracking_task
         if dt != self._dt_set or self.objective.dt != dt:
