@@ -4,7 +4,7 @@ The paper's analytic law (eqs. 5-12) and the same problem as a QP inside mink's
 differential IK, sharing one implementation of the deviation coordinates.
 """
 
-from . import exceptions
+from . import exceptions, mesh_models
 from .controller import Controller, ControlStep, DeviationController
 from .dead_zone import dead_zone_limits, saturate, saturation_limits
 from .deviation import Deviation, Frame, compute_deviation, deviation_from_pose
@@ -64,6 +64,7 @@ __all__ = [
     "deviation_from_pose",
     "exceptions",
     "load_robot",
+    "mesh_models",
     "saturate",
     "saturation_limits",
     "simulate",

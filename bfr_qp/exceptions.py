@@ -55,5 +55,9 @@ class MethodUnavailableError(BfrError, RuntimeError):
     """A compared method of the harness cannot be imported or built (never skipped)."""
 
 
+class MissingDependencyError(BfrError, ImportError):
+    """An optional extra a call needs is not installed (the message names the extra)."""
+
+
 class BfrWarning(UserWarning):
     """Something bfr_qp can work with but the user should know (missing limits, ...)."""

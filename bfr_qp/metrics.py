@@ -12,8 +12,12 @@ margins ``mu``), its joint velocities and its step times.
 * Tracking, over the tracked axes: max and RMS over time of ``|delta_p|`` (m, norm of
   the tracked position components) and ``|delta_r|`` (rad, tracked rotation components).
 * Joint-limit proximity: ``min_t min_j mu_j``, the time mean of ``H(q)``, the samples
-  with any joint beyond its limit, and, against a classic run, the reductions
-  ``1 - mean H / mean H_classic`` and ``1 - (0.5 - min mu) / (0.5 - min mu_classic)``.
+  with any joint beyond its limit, the samples (and the time, samples x dt) with some
+  ``mu_j < NEAR_LIMIT_MARGIN`` (0.05: within 5 % of a joint's range of a limit), and,
+  against a classic run, the ratio ``min mu / min mu_classic`` and the reductions
+  ``1 - mean H / mean H_classic`` and ``1 - (0.5 - min mu) / (0.5 - min mu_classic)``
+  (the last barely moves near a limit: docs/comparison.md, "Reading the proximity
+  measures").
 * Effort and cost: peak ``|qdot_j|`` and the step time's median and 95th percentile.
 * Executability (:func:`motion_rates`, :func:`motion_limits`): the joint acceleration
   ``(qdot_k - qdot_(k-1)) / dt`` and jerk ``(qddot_k - qddot_(k-1)) / dt`` of the applied
@@ -48,8 +52,13 @@ from .simulation import Trajectory
 #: Relative tolerance above which a bound ratio counts as outside the region (docs/conventions.md, section 5).
 BOUND_TOLERANCE = 1e-6
 
+#: Normalised joint margin below which a sample counts as near a joint limit
+#: (``mu_j < 0.05``: within 5 % of the joint's range of a limit; docs/conventions.md, section 5).
+NEAR_LIMIT_MARGIN = 0.05
+
 __all__ = [
     "BOUND_TOLERANCE",
+    "NEAR_LIMIT_MARGIN",
     "bound_ratios",
     "bound_use",
     "compute_metrics",
@@ -58,6 +67,7 @@ __all__ = [
     "effort",
     "joint_proximity",
     "mean_potential_reduction",
+    "margin_ratio",
     "margin_reduction",
     "motion_limits",
     "motion_rates",
@@ -305,17 +315,24 @@ def tracking(delta: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> dict[str, Any
     return out
 
 
-def joint_proximity(q: np.ndarray, potential: JointLimitPotential) -> dict[str, Any]:
+def joint_proximity(
+    q: np.ndarray, potential: JointLimitPotential, dt: float | None = None
+) -> dict[str, Any]:
     """Joint-limit proximity (docs/conventions.md, section 5): margins ``mu``, ``H`` and violations.
 
     Args:
         q: Configurations, shape (N, nq).
         potential: ``H`` and margins of the robot's limited joints.
+        dt: Sample period, s; gives ``near_limit_time`` (``None`` without it).
 
     Returns:
         ``{"min_margin", "min_margin_joint", "min_margin_time_index", "mean_H",
-        "steps_beyond_limit", "max_violation"}``; joints are indexed in ``qpos`` order.
-        ``min_margin_joint`` is ``None`` (and ``min_margin`` 0.5) without limited joints.
+        "steps_beyond_limit", "max_violation", "near_limit_samples",
+        "near_limit_fraction", "near_limit_time"}``; joints are indexed in ``qpos`` order.
+        ``near_limit_samples`` counts the samples with some ``mu_j < NEAR_LIMIT_MARGIN``,
+        ``near_limit_fraction`` is their share of the samples and ``near_limit_time``
+        their number times ``dt``. ``min_margin_joint`` is ``None`` (and ``min_margin``
+        0.5) without limited joints.
 
     """
     if potential.indices.size == 0:
@@ -326,11 +343,15 @@ def joint_proximity(q: np.ndarray, potential: JointLimitPotential) -> dict[str, 
             "mean_H": 0.0,
             "steps_beyond_limit": 0,
             "max_violation": 0.0,
+            "near_limit_samples": 0,
+            "near_limit_fraction": 0.0,
+            "near_limit_time": None if dt is None else 0.0,
         }
     margins = np.array([potential.margins(qk) for qk in q])
     H = np.array([potential.value(qk) for qk in q])
     violation = np.array([potential.violation(qk) for qk in q])
     k, j = np.unravel_index(int(np.argmin(margins)), margins.shape)
+    near = int(np.count_nonzero(np.min(margins, axis=1) < NEAR_LIMIT_MARGIN))
     return {
         "min_margin": float(margins[k, j]),
         "min_margin_joint": int(potential.indices[j]),
@@ -338,6 +359,9 @@ def joint_proximity(q: np.ndarray, potential: JointLimitPotential) -> dict[str, 
         "mean_H": float(np.mean(H)),
         "steps_beyond_limit": int(np.count_nonzero(np.any(violation > 0.0, axis=1))),
         "max_violation": float(np.max(violation)),
+        "near_limit_samples": near,
+        "near_limit_fraction": near / len(margins),
+        "near_limit_time": None if dt is None else near * float(dt),
     }
 
 
@@ -563,7 +587,7 @@ def physics_metrics(
         "samples": len(record.t),
         "bounds": _record_bound_use(record.delta, lo, hi, region) if has_dev else None,
         "tracking": tracking(record.delta, lo, hi) if has_dev else None,
-        "joints": joint_proximity(record.q, JointLimitPotential(model)),
+        "joints": joint_proximity(record.q, JointLimitPotential(model), record.step),
         "torque": torque_use(record.tau, record.saturated, record.torque_limits),
         "servo": servo,
         "measured_acceleration": (
@@ -634,7 +658,7 @@ def compute_metrics(
         "samples": len(trajectory.t),
         "bounds": bounds,
         "tracking": tracking(trajectory.delta, lo, hi),
-        "joints": joint_proximity(trajectory.q, potential),
+        "joints": joint_proximity(trajectory.q, potential, trajectory.dt),
         "effort": effort(trajectory.qdot, velocity_limits),
         "timing": step_time_stats(trajectory.step_time),
         "motion": (
@@ -656,7 +680,9 @@ def margin_reduction(min_margin: float, min_margin_classic: float) -> float | No
     """``1 - (0.5 - min mu) / (0.5 - min mu_classic)``: reduction of the worst approach.
 
     Positive when the method keeps every joint further from its limits than classic;
-    ``None`` if classic never leaves mid-range (``min mu_classic = 0.5``).
+    ``None`` if classic never leaves mid-range (``min mu_classic = 0.5``). Measured from
+    mid-range, it barely moves near a limit (0.019 against 0.0225 reads as +1 %): prefer
+    :func:`margin_ratio` there.
     """
     denom = 0.5 - min_margin_classic
     if denom == 0.0:
@@ -664,21 +690,36 @@ def margin_reduction(min_margin: float, min_margin_classic: float) -> float | No
     return 1.0 - (0.5 - min_margin) / denom
 
 
+def margin_ratio(min_margin: float, min_margin_classic: float) -> float | None:
+    """``min mu / min mu_classic``: how many times classic's closest approach is kept.
+
+    Above 1 the method stays further from the joint limits than classic (0.0225 against
+    0.019 is 1.18); ``None`` unless classic's minimum margin is positive (classic at or
+    beyond a limit leaves the ratio undefined).
+    """
+    if not min_margin_classic > 0.0:
+        return None
+    return min_margin / min_margin_classic
+
+
 def reductions(metrics: Mapping[str, Any], classic: Mapping[str, Any]) -> dict[str, Any]:
-    """Both reductions of docs/conventions.md, section 5 of a run against the classic run.
+    """The proximity measures of docs/conventions.md, section 5 of a run against classic's.
 
     Args:
         metrics: Result of :func:`compute_metrics` for the method.
         classic: Result of :func:`compute_metrics` for the classic law, same scenario.
 
     Returns:
-        ``{"mean_H_reduction", "margin_reduction"}`` (``None`` where undefined).
+        ``{"mean_H_reduction", "margin_reduction", "margin_ratio"}`` (``None`` where
+        undefined; see :func:`mean_potential_reduction`, :func:`margin_reduction`,
+        :func:`margin_ratio`).
 
     """
     j, c = metrics["joints"], classic["joints"]
     out = {
         "mean_H_reduction": mean_potential_reduction(j["mean_H"], c["mean_H"]),
         "margin_reduction": margin_reduction(j["min_margin"], c["min_margin"]),
+        "margin_ratio": margin_ratio(j["min_margin"], c["min_margin"]),
     }
     for key, value in out.items():
         if value is not None and not math.isfinite(value):

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -54,6 +55,7 @@ __all__ = [
     "Robot",
     "available_robots",
     "load_robot",
+    "register_robot",
 ]
 
 #: Frame types a :class:`Robot` can drive.
@@ -567,23 +569,42 @@ def _numeric_limits(model: mujoco.MjModel, numeric: str) -> np.ndarray | None:
 
 
 # ---------------------------------------------------------------- shipped robots
+# Robots other modules add (bfr_qp.mesh_models: "panda_mesh", "iiwa14_mesh"): name -> loader.
+_REGISTERED: dict[str, Callable[[], Robot]] = {}
+
+
+def register_robot(name: str, loader: Callable[[], Robot]) -> None:
+    """Make :func:`load_robot` accept ``name``, built by ``loader()`` (a fresh robot each call).
+
+    Raises:
+        InvalidParameterError: ``name`` is a shipped robot's or is registered already.
+
+    """
+    if name in _SHIPPED or name in _REGISTERED:
+        raise InvalidParameterError(f"robot name {name!r} is taken")
+    _REGISTERED[name] = loader
+
+
 def available_robots() -> tuple[str, ...]:
     """Return the names accepted by :func:`load_robot`.
 
     Returns:
-        ``("panda", "iiwa14", "planar3")``.
+        ``("panda", "iiwa14", "planar3")`` and the registered robots, e.g.
+        ``"panda_mesh"`` and ``"iiwa14_mesh"`` of :mod:`bfr_qp.mesh_models` (these need
+        the extra ``bfr_qp[models]``).
 
     """
-    return tuple(_SHIPPED)
+    return tuple(_SHIPPED) + tuple(_REGISTERED)
 
 
 def load_robot(name: str) -> Robot:
-    """Load one of the robots shipped in ``bfr_qp/models``.
+    """Load one of the robots shipped in ``bfr_qp/models`` (or a registered one).
 
     Each call compiles a fresh model, so callers may modify it freely.
 
     Args:
-        name: One of :func:`available_robots`.
+        name: One of :func:`available_robots`; ``"panda_mesh"`` and ``"iiwa14_mesh"``
+            (:mod:`bfr_qp.mesh_models`) need the extra ``bfr_qp[models]``.
 
     Returns:
         The robot, driving its ``"tool"`` site, with the ``"home"`` keyframe as home
@@ -592,10 +613,13 @@ def load_robot(name: str) -> Robot:
     Raises:
         UnknownNameError: ``name`` is not a shipped robot; the message lists the valid
             names.
+        MissingDependencyError: A mesh robot without the extra ``bfr_qp[models]``.
 
     """
+    if isinstance(name, str) and name in _REGISTERED:
+        return _REGISTERED[name]()
     if not isinstance(name, str) or name not in _SHIPPED:
-        valid = ", ".join(repr(n) for n in _SHIPPED)
+        valid = ", ".join(repr(n) for n in available_robots())
         raise UnknownNameError(f"unknown robot name {name!r}; valid names: {valid}")
     filename, frame_name, frame_type = _SHIPPED[name]
     xml = (resources.files("bfr_qp") / "models" / filename).read_text(encoding="utf-8")

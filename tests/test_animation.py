@@ -62,9 +62,36 @@ def test_compare_renders_clips_unless_no_video(tmp_path):
     assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).sum() > 0
     assert frames.shape[0] == ClipOptions().frames
     assert frames.shape[2] == 2 * ClipOptions().width
+    report = (tmp_path / "a" / "report.md").read_text(encoding="utf-8")
+    embed = "![planar3_polish: the methods side by side, region A drawn](clips/planar3_polish.gif)"
+    assert report.count(embed) == 1
+    # the clip sits in its scenario's section, before the tables
+    section = report.index("## planar3_polish:")
+    assert section < report.index(embed) < report.index("| method | worst bound ratio", section)
     assert main([*args, "--no-video", "--output", str(tmp_path / "b")]) == 0
     assert not (tmp_path / "b" / "clips").exists()
-    assert (tmp_path / "b" / "report.md").is_file()
+    report = (tmp_path / "b" / "report.md").read_text(encoding="utf-8")
+    assert "clips/" not in report
+    assert "made with `--no-video`). `make report`" in report
+
+
+def test_clips_draw_the_mesh_skin(runs, tmp_path):
+    """With bfr_qp[models] the Panda's clip shows its meshes; skin=False the capsules."""
+    from bfr_qp.harness.animation import _drawn_model
+    from bfr_qp.harness.scenarios import load_scenario
+
+    scenario = load_scenario("panda_spray")
+    assert _drawn_model(scenario, True).nmesh > 0
+    assert _drawn_model(scenario, False).nmesh == 0
+    assert _drawn_model(load_scenario("planar3_polish"), True).nmesh == 0  # no skin
+    one = {"panda_spray": {"bfr-qp": runs["panda_spray"]["bfr-qp"]}}
+    images = []
+    for skin in (True, False):
+        options = ClipOptions(frames=2, width=96, height=64, skin=skin)
+        clips = render_report_clips(one, ["panda_spray"], tmp_path / str(skin), options)
+        images.append(iio.imread(tmp_path / str(skin) / clips["panda_spray"], index=None))
+    assert images[0].shape == images[1].shape
+    assert np.abs(images[0].astype(int) - images[1].astype(int)).sum() > 0
 
 
 def test_compare_without_imageio_warns_and_succeeds(tmp_path, monkeypatch, capsys):

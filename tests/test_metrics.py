@@ -113,6 +113,33 @@ def test_joint_proximity_known_values(planar):
     assert j["max_violation"] == pytest.approx(0.1)
 
 
+def test_near_limit_time_counts_samples_within_5_percent(planar):
+    # joint 1 range width 5.2 (limits +-2.6): mu_1 = (2.6 - |q_1|) / 5.2
+    q1 = np.array([0.0, 2.6 - 0.26, 2.6 - 0.2599, 2.6 - 0.25, -2.6 + 0.1, 0.0])
+    q = np.zeros((len(q1), 3))
+    q[:, 0] = q1
+    traj = make_trajectory(np.zeros((len(q1), 6)), q, LO, HI)
+    j = metrics.compute_metrics(traj, planar.model)["joints"]
+    # mu_1 = 0.5, 0.05 (not < 0.05), 0.04998, 0.0481, 0.0192, 0.5: three samples near
+    assert j["near_limit_samples"] == 3
+    assert j["near_limit_fraction"] == pytest.approx(3 / 6)
+    assert j["near_limit_time"] == pytest.approx(3 * traj.dt)
+    assert metrics.NEAR_LIMIT_MARGIN == 0.05
+
+
+def test_margin_ratio_moves_where_the_reduction_does_not():
+    # the numbers: classic 0.019, bfr-qp 0.0225
+    assert metrics.margin_ratio(0.0225, 0.019) == pytest.approx(0.0225 / 0.019)
+    assert metrics.margin_reduction(0.0225, 0.019) == pytest.approx(0.0073, abs=1e-4)
+    assert metrics.margin_ratio(0.01, 0.0) is None
+    assert metrics.margin_ratio(0.01, -0.02) is None
+    red = metrics.reductions(
+        {"joints": {"mean_H": 0.1, "min_margin": 0.0225}},
+        {"joints": {"mean_H": 0.2, "min_margin": 0.019}},
+    )
+    assert red["margin_ratio"] == pytest.approx(1.1842, abs=1e-4)
+
+
 def test_effort_ignores_unapplied_last_velocity(planar):
     qdot = np.array([[0.1, -0.5, 0.2], [0.3, 0.0, -0.4], [9.0, 9.0, 9.0]])
     traj = make_trajectory(np.zeros((3, 6)), np.zeros((3, 3)), LO, HI, qdot=qdot)
@@ -136,7 +163,12 @@ def test_reductions_formulas():
     assert red["mean_H_reduction"] == pytest.approx(0.5)
     assert red["margin_reduction"] == pytest.approx(1.0 - 0.3 / 0.5)
     # classic itself: both zero; undefined denominators give None
-    assert metrics.reductions(c, c) == {"mean_H_reduction": 0.0, "margin_reduction": 0.0}
+    assert red["margin_ratio"] is None  # classic at the limit: ratio undefined
+    assert metrics.reductions(c, c) == {
+        "mean_H_reduction": 0.0,
+        "margin_reduction": 0.0,
+        "margin_ratio": None,
+    }
     assert metrics.margin_reduction(0.3, 0.5) is None
     assert metrics.mean_potential_reduction(0.1, 0.0) is None
 

@@ -205,7 +205,7 @@ def test_planar3_limits(planar: Robot) -> None:
 
 
 def test_model_options_and_joints() -> None:
-    for name in available_robots():
+    for name in ("panda", "iiwa14", "planar3"):  # the shipped capsule models
         robot = load_robot(name)
         m = robot.model
         assert m.opt.timestep == pytest.approx(0.001)
@@ -248,7 +248,8 @@ def test_planar3_home(planar: Robot) -> None:
 
 # ---------------------------------------------------------------- Robot API
 def test_api_shapes_and_names(panda: Robot) -> None:
-    assert available_robots() == ("panda", "iiwa14", "planar3")
+    # the shipped models, then the mesh robots of bfr_qp.mesh_models (tests/test_mesh_models.py)
+    assert available_robots() == ("panda", "iiwa14", "planar3", "panda_mesh", "iiwa14_mesh")
     assert panda.nq == panda.nv == 7
     assert panda.joint_names == tuple(f"joint{i}" for i in range(1, 8))
     assert panda.frame_id == mujoco.mj_name2id(panda.model, mujoco.mjtObj.mjOBJ_SITE, "tool")

@@ -11,11 +11,11 @@ Rendering runs in spawned worker processes: on a machine without a display
 EGL) unless ``MUJOCO_GL`` is set already, which the parent process, whose MuJoCo is
 imported, could no longer change.
 
-Report hook (for the report's maintainer): ``bfr-qp compare`` calls
-:func:`render_report_clips` after the report (:mod:`bfr_qp.harness.compare_outputs`)
-unless ``--no-video`` or ``--no-plots``; it writes
-``OUTPUT/clips/<scenario>.gif`` and returns their paths relative to ``OUTPUT``;
-:func:`clips_markdown` gives the lines that embed one in ``report.md``.
+Report hook: ``bfr-qp compare`` calls :func:`render_report_clips` (through
+:func:`compare_clips` and :func:`bfr_qp.harness.compare_outputs.render_clips`) before it
+writes the report, unless ``--no-video`` or ``--no-plots``; it writes
+``OUTPUT/clips/<scenario>.gif`` and returns their paths relative to ``OUTPUT``, which the
+report embeds in each scenario's section (:func:`clips_markdown`).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ CLIP_FORMATS: tuple[str, ...] = ("gif", "mp4")
 
 @dataclass(frozen=True)
 class ClipOptions:
-    """Size and pace of a clip (kept small: the full report's clips take about 10-20 s).
+    """Size and pace of a clip (kept small: docs/export_and_sweeps.md, "Clips", gives the time).
 
     Attributes:
         frames: Frames per clip, spread evenly over the run.
@@ -63,14 +63,18 @@ class ClipOptions:
         height: Height of one panel, pixels.
         frame_time: Seconds each frame is shown.
         format: ``"gif"`` or ``"mp4"``.
+        skin: Draw the Panda and the iiwa 14 with their meshes
+            (:func:`bfr_qp.mesh_models.skin_model`, extra ``bfr_qp[models]``) where
+            installed; the shipped capsule models otherwise.
 
     """
 
-    frames: int = 12
+    frames: int = 10
     width: int = 192
     height: int = 144
     frame_time: float = 0.3
     format: str = "gif"
+    skin: bool = True
 
     def __post_init__(self) -> None:
         for name in ("frames", "width", "height"):
@@ -98,6 +102,18 @@ def _label(image: np.ndarray, text: str) -> np.ndarray:
     return np.asarray(pil)
 
 
+def _drawn_model(scenario: Scenario, skin: bool) -> Any:
+    """The model drawn: the robot's mesh skin if asked for and installed, else its own."""
+    from bfr_qp.mesh_models import skin_model
+
+    robot = scenario.robot()
+    meshed = skin_model(scenario.robot_name) if skin else None
+    model = robot.model if meshed is None or meshed.nq != robot.nq else meshed
+    # No multisampling: software rendering of the meshes takes about half the time.
+    model.vis.quality.offsamples = 0
+    return model
+
+
 def clip_frames(
     scenario: Scenario, trajectories: dict[str, Trajectory], options: ClipOptions | None = None
 ) -> list[np.ndarray]:
@@ -105,7 +121,9 @@ def clip_frames(
 
     All panels share the camera of the first run (the nominal path is the same for every
     method), show the samples at the same times and draw the scenario's region A (also
-    for the classic law, which tracks it).
+    for the classic law, which tracks it). The arm is the scenario robot's mesh skin
+    (``options.skin``, :mod:`bfr_qp.mesh_models`) when there is one: same joints, same
+    flange pose.
 
     Returns:
         ``options.frames`` images (or fewer for short runs), each of shape
@@ -120,7 +138,7 @@ def clip_frames(
     if not trajectories:
         raise InvalidParameterError("trajectories must hold at least one run")
     runs = list(trajectories.items())
-    model = scenario.robot().model
+    model = _drawn_model(scenario, options.skin)
     camera = default_camera(runs[0][1], model)
     n = min(len(traj.t) for _, traj in runs)
     bounds = {m: region_series(scenario, traj) for m, traj in runs}
@@ -241,15 +259,18 @@ def add_video_arguments(parser: Any) -> None:
     )
 
 
-def compare_clips(args: Any, trajectories: dict[str, dict[str, Trajectory]], scenarios: Any) -> int:
-    """Render the clips of ``bfr-qp compare`` after its report.
+def compare_clips(
+    args: Any, trajectories: dict[str, dict[str, Trajectory]], scenarios: Any
+) -> dict[str, str]:
+    """Render the clips of ``bfr-qp compare`` (before its report, which embeds them).
 
     The clips are an addition to the report: without the ``video`` extra (imageio) or
     without an OpenGL context they are left out with a warning on stderr that says how
     to get them, and the command still succeeds (its report is complete).
 
     Returns:
-        0.
+        Scenario name -> clip path relative to ``args.output`` (``{}`` when none could
+        be rendered).
 
     """
     import importlib.util
@@ -261,7 +282,7 @@ def compare_clips(args: Any, trajectories: dict[str, dict[str, Trajectory]], sce
             "--no-video silences this",
             file=sys.stderr,
         )
-        return 0
+        return {}
     began = time.perf_counter()
     try:
         clips = render_report_clips(
@@ -273,10 +294,10 @@ def compare_clips(args: Any, trajectories: dict[str, dict[str, Trajectory]], sce
             "a display or MUJOCO_GL=egl with Mesa's libEGL; --no-video silences this",
             file=sys.stderr,
         )
-        return 0
+        return {}
     folder = Path(args.output) / "clips"
     print(f"clips: {len(clips)} in {folder} ({time.perf_counter() - began:.1f} s)")
-    return 0
+    return clips
 
 
 def clips_markdown(clips: dict[str, str], scenario: str) -> list[str]:

@@ -197,6 +197,7 @@ def run_compare(args: argparse.Namespace, command: str) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     trajectories = pop_trajectories(results)  # the report stays as it was
+    results["clips"] = compare_outputs.render_clips(args, trajectories, scenarios)
     files = write_report(results, args.output, command)
     print(f"report: {files['report']}")
     dropped = [

@@ -3,8 +3,9 @@
 Per scenario: every bounded deviation coordinate against its bounds over time for each
 method, the minimum joint margin ``min_j mu_j(t)`` (docs/conventions.md, section 5) over time,
 and the worst joint's command acceleration over its limit.
-For the whole report: a summary bar chart of the worst bound ratio, the minimum margin
-and the mean-H reduction per scenario and method.
+For the whole report: a summary figure (:func:`plot_summary`) with a Pareto plot of the
+worst bound ratio against the minimum margin over classic's, and the proximity measures
+per scenario and method, the methods that leave A drawn apart.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from bfr_qp.coordinates import (  # noqa: E402
 from bfr_qp.joint_limits import JointLimitPotential  # noqa: E402
 from bfr_qp.region import AXIS_NAMES, RegionBounds  # noqa: E402
 
-__all__ = ["COLORS", "plot_scenario", "plot_summary"]
+__all__ = ["COLORS", "LEAVES_A_RATIO", "leaves_region", "plot_scenario", "plot_summary"]
 
 #: One colour per method, shared by every plot.
 COLORS = {
@@ -220,8 +221,116 @@ def plot_scenario(
     return files
 
 
+#: Worst bound ratio above which the summary draws a method apart (hatched, pale):
+#: it leaves A by more than 1 % of a bound.
+LEAVES_A_RATIO = 1.01
+
+
+def leaves_region(entry: dict[str, Any]) -> str:
+    """How a method's kinematic run uses region A: ``"inside"``, ``"overshoot"`` or ``"leaves"``.
+
+    ``"leaves"``: its worst bound ratio exceeds :data:`LEAVES_A_RATIO` (beyond a bound by
+    more than 1 % of it); ``"overshoot"``: some sample is outside (``r > 1 + 1e-6``,
+    docs/conventions.md, section 5) but never by more than that; ``"inside"`` otherwise.
+    """
+    ratio = entry["bounds"]["worst_ratio"]
+    if ratio is None or not entry["bounds"]["steps_outside"]:
+        return "inside"
+    return "leaves" if ratio > LEAVES_A_RATIO else "overshoot"
+
+
+_HATCH = {"inside": None, "overshoot": "..", "leaves": "///"}
+_MARKERS = "osD^vP*Xh<>"
+
+
+def _summary_values(results: dict[str, Any], key: Any) -> dict[str, list[tuple[float, str]]]:
+    """Method -> per scenario ``(value, region use)``; NaN where the method has no entry."""
+    out: dict[str, list[tuple[float, str]]] = {}
+    for m in results["methods"]:
+        row = []
+        for res in results["scenarios"].values():
+            e = res["methods"].get(m)
+            v = None if e is None else key(e)
+            row.append(
+                (np.nan if v is None else float(v), "inside" if e is None else leaves_region(e))
+            )
+        out[m] = row
+    return out
+
+
+def _summary_bars(ax: Any, results: dict[str, Any], title: str, key: Any) -> None:
+    """Grouped bars per scenario; methods that leave A hatched and pale."""
+    scenarios, methods = list(results["scenarios"]), results["methods"]
+    width = 0.8 / max(1, len(methods))
+    x = np.arange(len(scenarios))
+    for j, (m, row) in enumerate(_summary_values(results, key).items()):
+        for i, (v, use) in enumerate(row):
+            ax.bar(
+                x[i] + (j - (len(methods) - 1) / 2) * width,
+                v,
+                width,
+                color=COLORS.get(m),
+                alpha=0.35 if use == "leaves" else 1.0,
+                hatch=_HATCH[use],
+                edgecolor="black" if use != "inside" else COLORS.get(m),
+                lw=0.5,
+                label=m if i == 0 else None,
+            )
+    ax.set_title(title, fontsize=9.5)
+    ax.set_xticks(x)
+    ax.set_xticklabels(scenarios, fontsize=7, rotation=20, ha="right")
+    ax.grid(axis="y", alpha=0.3)
+
+
+def _summary_pareto(ax: Any, results: dict[str, Any]) -> None:
+    """Worst bound ratio against min margin / classic's, one point per scenario and method."""
+    floor = 1e-2
+    ax.axvspan(LEAVES_A_RATIO, 1e4, facecolor="0.85", hatch="///", edgecolor="0.6", lw=0)
+    ax.axvline(1.0, color="black", lw=1.0, ls=(0, (5, 3)))
+    ax.axhline(1.0, color="black", lw=0.8)
+    names = list(results["scenarios"])
+    biggest = LEAVES_A_RATIO
+    for m in results["methods"]:
+        if m == "classic":
+            continue
+        for i, name in enumerate(names):
+            e = results["scenarios"][name]["methods"].get(m)
+            if e is None or e["reductions"].get("margin_ratio") is None:
+                continue
+            r = max(floor, e["bounds"]["worst_ratio"] or 0.0)
+            biggest = max(biggest, r)
+            ax.plot(
+                r,
+                e["reductions"]["margin_ratio"],
+                _MARKERS[i % len(_MARKERS)],
+                color=COLORS.get(m),
+                ms=6,
+                mec="black",
+                mew=0.4,
+            )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlim(floor / 1.5, biggest * 3)
+    ax.set_xlabel("worst bound ratio max_t r_i (1 = on the bound; hatched: leaves A)")
+    ax.set_ylabel("min margin / classic's")
+    ax.set_title("Pareto: stay inside A (left) and away from the joint limits (up)", fontsize=9.5)
+    for i, name in enumerate(names):
+        ax.plot([], [], _MARKERS[i % len(_MARKERS)], color="0.5", mec="black", label=name)
+    ax.legend(fontsize=6.5, loc="upper left", ncol=2, framealpha=0.9)
+    ax.grid(alpha=0.3, which="both")
+
+
 def plot_summary(results: dict[str, Any], out: Path) -> str:
-    """Bar chart: worst bound ratio, minimum margin and mean-H reduction per scenario.
+    """The summary figure: a Pareto plot and the proximity measures per scenario and method.
+
+    Top left: every method but classic as a point (worst bound ratio, min margin over
+    classic's), the region beyond :data:`LEAVES_A_RATIO` hatched: a method there buys
+    its joint margin with deviations that A forbids. The other panels are bars per
+    scenario of the min margin over classic's, the share of the run with some
+    ``mu_j < 0.05`` (:data:`bfr_qp.metrics.NEAR_LIMIT_MARGIN`) and the mean of ``H``; a
+    method that leaves A is drawn pale and hatched (``///``), one that overshoots a
+    bound by at most 1 % dotted (``..``), so that its bar cannot be read as a result
+    within A (docs/comparison.md, "Reading the summary").
 
     Args:
         results: The result of :func:`bfr_qp.harness.runner.run_comparison`.
@@ -231,44 +340,34 @@ def plot_summary(results: dict[str, Any], out: Path) -> str:
         The file name (relative to ``out``).
 
     """
-    scenarios = list(results["scenarios"])
-    methods = results["methods"]
-    panels = [
-        ("worst bound ratio max_t r_i (1 = on the bound)", lambda e: e["bounds"]["worst_ratio"]),
-        ("min joint margin min_t min_j mu_j", lambda e: e["joints"]["min_margin"]),
-        ("mean H reduction vs classic", lambda e: e["reductions"]["mean_H_reduction"]),
-    ]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(max(8.0, 1.6 * len(scenarios) + 2), 9.5))
-    width = 0.8 / max(1, len(methods))
-    x = np.arange(len(scenarios))
-    for ax, (title, get) in zip(axes, panels):
-        for j, m in enumerate(methods):
-            vals = []
-            for s in scenarios:
-                entry = results["scenarios"][s]["methods"].get(m)
-                v = get(entry) if entry is not None else None
-                vals.append(np.nan if v is None else v)
-            ax.bar(
-                x + (j - (len(methods) - 1) / 2) * width, vals, width, label=m, color=COLORS.get(m)
-            )
-        ax.set_title(title, fontsize=10)
-        ax.set_xticks(x)
-        ax.set_xticklabels(scenarios, fontsize=8)
-        ax.grid(axis="y", alpha=0.3)
-        ax.axhline(0.0, color="black", lw=0.8)
-    axes[0].axhline(1.0, color="black", lw=1.0, ls=(0, (5, 3)))
-    axes[1].axhline(0.05, color="black", lw=1.0, ls=(0, (5, 3)))
-    ratios = [
-        e["bounds"]["worst_ratio"]
-        for s in scenarios
-        for e in results["scenarios"][s]["methods"].values()
-        if e["bounds"]["worst_ratio"] is not None
-    ]
-    if ratios and max(ratios) > 5.0:
-        axes[0].set_yscale("log")
-    axes[0].legend(ncol=len(methods), fontsize=8, loc="upper left")
+    n = len(results["scenarios"])
+    fig, axes = plt.subplots(2, 2, figsize=(max(11.0, 1.3 * n + 6), 8.6))
+    _summary_pareto(axes[0, 0], results)
+    _summary_bars(
+        axes[0, 1],
+        results,
+        "min joint margin / classic's, log scale (above 1: further from the limits)",
+        lambda e: e["reductions"].get("margin_ratio"),
+    )
+    axes[0, 1].axhline(1.0, color="black", lw=1.0, ls=(0, (5, 3)))
+    axes[0, 1].set_yscale("log")
+    _summary_bars(
+        axes[1, 0],
+        results,
+        "share of the run with some joint within 5 % of a limit (mu_j < 0.05)",
+        lambda e: e["joints"].get("near_limit_fraction"),
+    )
+    _summary_bars(
+        axes[1, 1], results, "mean H (lower: nearer mid-range)", lambda e: e["joints"]["mean_H"]
+    )
+    axes[0, 1].legend(fontsize=7, loc="upper left", ncol=2)
+    fig.suptitle(
+        "Summary (kinematic runs). Pale and hatched ///: the method leaves A (worst ratio > "
+        f"{LEAVES_A_RATIO:g}); dotted ..: overshoots a bound by at most 1 %",
+        fontsize=9.5,
+    )
     fig.tight_layout()
     name = "summary.png"
-    fig.savefig(out / name, dpi=110)
+    fig.savefig(out / name, dpi=100)
     plt.close(fig)
     return name

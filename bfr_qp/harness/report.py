@@ -19,6 +19,8 @@ from typing import Any
 
 from bfr_qp.region import AXIS_NAMES
 
+from .plots import LEAVES_A_RATIO as _LEAVES_A
+
 __all__ = ["explain", "explain_physics", "flatten", "versions", "write_report"]
 
 _PACKAGES = ("bfr_qp", "mink", "mujoco", "qpsolvers", "numpy", "matplotlib")
@@ -135,7 +137,7 @@ def explain(scenario_result: dict[str, Any]) -> list[str]:
             _explain_margin(m, e, classic),
             _explain_tracking(m, e, best_track, v_track, kp_max),
             _explain_joint_limits(m, e),
-            _explain_step_time(m, e, classic),
+            _explain_step_time(m, e, classic, scenario_result),
         ]
         lines += [s for s in sentences if s is not None]
     return lines
@@ -198,24 +200,24 @@ def _explain_bounds(m: str, e: dict[str, Any]) -> str | None:
         f"(worst r_{axis} = {b['worst_ratio']:.6g}, {excess} beyond the bound)"
     )
     why = _bounds_reason(m, e)
-    gain = e["reductions"]["margin_reduction"]
-    if m.startswith("mink") and gain is not None and gain > 0.05:
+    ratio = e["reductions"].get("margin_ratio")
+    if b["worst_ratio"] > _LEAVES_A and ratio is not None and ratio > 1.05:
         why += (
-            f"; its joint-margin reduction ({100 * gain:.0f}%) is bought with "
+            f"; its minimum joint margin ({ratio:.3g} times classic's) is bought with "
             "deviations that A forbids, so it is not comparable with the others'"
         )
     return f"{head}: {why}."
 
 
-def _margin_reason(m: str, e: dict[str, Any]) -> str:
-    """Why method ``m`` ends nearer the joint limits than classic."""
-    if m == "bfr-analytic":
-        frac = e["info"].get("saturated_steps", 0) / max(1, e["samples"])
+def _margin_reason(m: str, e: dict[str, Any], classic: dict[str, Any]) -> str:
+    """Why method ``m`` ends nearer the joint limits than classic (true of that method)."""
+    lower_H = e["joints"]["mean_H"] < classic["joints"]["mean_H"]
+    if m == "bfr-analytic" and lower_H:
         return (
-            f"eq. 11 saturates xdot_A axis by axis (active in {100 * frac:.0f}% "
-            "of the samples); clipping some components and not others changes "
-            "the direction of the projected secondary motion, which can then "
-            "climb H instead of descending it"
+            "its secondary motion descends H, the sum of every joint's squared offset "
+            "from mid-range (the same gradient as classic's), not the smallest margin; "
+            "with the freedom of A it lowers H on average yet lets one joint come nearer "
+            "its limit"
         )
     if m == "mink-clamp":
         return (
@@ -238,22 +240,37 @@ def _margin_reason(m: str, e: dict[str, Any]) -> str:
 
 
 def _explain_margin(m: str, e: dict[str, Any], classic: dict[str, Any] | None) -> str | None:
-    """The sentence on joint-limit proximity worse than classic's, if any."""
+    """The sentence on joint-limit proximity worse than classic's, if any.
+
+    It names what is worse (the minimum margin, the mean of H, or both) and says plainly
+    when the other measure is better.
+    """
     if classic is None or m == "classic":
         return None
     j, c = e["joints"], classic["joints"]
-    worse_H = (
-        e["reductions"]["mean_H_reduction"] is not None
-        and e["reductions"]["mean_H_reduction"] < -0.01
-    )
-    if not (j["min_margin"] < c["min_margin"] - 1e-3 or worse_H):
+    red_H = e["reductions"]["mean_H_reduction"]
+    worse_H = red_H is not None and red_H < -0.01
+    worse_mu = j["min_margin"] < c["min_margin"] - 1e-3
+    if not (worse_mu or worse_H):
         return None
-    head = (
-        f"**{m}** does worse than classic on joint-limit proximity (min margin "
-        f"{j['min_margin']:.3f} on {_joint(j['min_margin_joint'])} vs "
-        f"{c['min_margin']:.3f}; mean H {j['mean_H']:.4f} vs {c['mean_H']:.4f})"
+    margin = (
+        f"min margin {j['min_margin']:.3g} on {_joint(j['min_margin_joint'])} vs classic's "
+        f"{c['min_margin']:.3g}"
     )
-    return f"{head}: {_margin_reason(m, e)}."
+    mean_h = f"mean H {j['mean_H']:.4f} vs {c['mean_H']:.4f}"
+    if worse_mu and worse_H:
+        head = f"**{m}** comes nearer the joint limits than classic ({margin}; {mean_h})"
+    elif worse_mu:
+        head = (
+            f"**{m}** comes nearer a joint limit than classic ({margin}), although its "
+            f"mean H is lower ({mean_h})"
+        )
+    else:
+        head = (
+            f"**{m}** keeps the joints further from mid-range than classic on average "
+            f"({mean_h}), although its {margin}"
+        )
+    return f"{head}: {_margin_reason(m, e, classic)}."
 
 
 def _explain_tracking(
@@ -306,7 +323,39 @@ def _explain_joint_limits(m: str, e: dict[str, Any]) -> str | None:
     )
 
 
-def _explain_step_time(m: str, e: dict[str, Any], classic: dict[str, Any] | None) -> str | None:
+def _step_work(m: str, scenario_result: dict[str, Any]) -> str:
+    """What method ``m`` computes every step that the classic law does not (true of ``m``)."""
+    if m == "bfr-qp":
+        return (
+            "it builds a QP every step (the task, the rows of A's bounded coordinates, "
+            "joint and velocity limits) and solves it with the QP solver named above, and "
+            "solves it again "
+            "(up to 4 times) when the landing check finds a step ending near a bound"
+        )
+    if m in ("mink-soft", "mink-clamp"):
+        return (
+            "it solves mink's differential-IK QP (FrameTask, PostureTask, configuration "
+            "and velocity limits) every step; the classic law solves no QP"
+        )
+    if m == "bfr-analytic":
+        bounded = scenario_result["scenario"]["region"].get("bounded", {})
+        if any(isinstance(v, dict) for v in bounded.values()):
+            return (
+                "it solves no QP (the same damped pseudo-inverses as classic, plus eqs. "
+                "8-12), but A's bounds move along the path here: each step it evaluates "
+                "and validates the knot bounds at t and t + dt and their rates, which "
+                "the classic law, tracking every bounded axis, never needs"
+            )
+        return (
+            "it solves no QP: besides classic's damped pseudo-inverses it evaluates "
+            "region A's bounded coordinates and the dead zone and saturation of eqs. 8-12"
+        )
+    return "its step does more work than the classic law's"
+
+
+def _explain_step_time(
+    m: str, e: dict[str, Any], classic: dict[str, Any] | None, scenario_result: dict[str, Any]
+) -> str | None:
     """The sentence on a step time well above classic's, if any."""
     if classic is None or m == "classic":
         return None
@@ -314,17 +363,29 @@ def _explain_step_time(m: str, e: dict[str, Any], classic: dict[str, Any] | None
     if not ratio > 2.0:
         return None
     return (
-        f"**{m}** costs {ratio:.1f}x classic's median step time: it builds and "
-        "solves a QP every step (the law is two pseudo-inverses)."
+        f"**{m}** costs {ratio:.1f}x classic's median step time: {_step_work(m, scenario_result)}."
     )
+
+
+def _ratio(value: float | None) -> str:
+    """A ratio to classic's (``min mu / min mu_classic``), or "-" where undefined."""
+    return "-" if value is None else f"{value:.3g}"
+
+
+def _near(j: dict[str, Any]) -> str:
+    """Time with some ``mu_j < 0.05``: seconds and share of the run."""
+    if j.get("near_limit_time") is None:
+        return "-"
+    return f"{j['near_limit_time']:.3g} ({100 * j['near_limit_fraction']:.0f}%)"
 
 
 def _table(scenario_result: dict[str, Any]) -> list[str]:
     rows = [
         "| method | worst bound ratio (axis) | samples outside | max \\|δp\\| [mm] | RMS \\|δp\\| [mm] "
-        "| max \\|δr\\| [mrad] | min margin μ (joint) | mean H | mean-H reduction | margin "
-        "reduction | samples beyond limit | peak \\|q̇\\| [rad/s] | step median [µs] | step p95 [µs] |",
-        "|" + "---|" * 14,
+        "| max \\|δr\\| [mrad] | min margin μ (joint) | min μ / classic's | time with μ < 0.05 [s] "
+        "| mean H | mean-H reduction | samples beyond limit | peak \\|q̇\\| [rad/s] "
+        "| step median [µs] | step p95 [µs] |",
+        "|" + "---|" * 15,
     ]
     for m, e in scenario_result["methods"].items():
         b, tr, j, ef, ti, red = (
@@ -340,8 +401,9 @@ def _table(scenario_result: dict[str, Any]) -> list[str]:
         rows.append(
             f"| {name} | {ratio} | {b['steps_outside']} | {_fmt(tr['position_max'], '.3g', 1e3)} "
             f"| {_fmt(tr['position_rms'], '.3g', 1e3)} | {_fmt(tr['rotation_max'], '.3g', 1e3)} "
-            f"| {j['min_margin']:.4f} ({_joint(j['min_margin_joint'])}) | {j['mean_H']:.4f} "
-            f"| {_pct(red['mean_H_reduction'])} | {_pct(red['margin_reduction'])} "
+            f"| {j['min_margin']:.4f} ({_joint(j['min_margin_joint'])}) "
+            f"| {_ratio(red.get('margin_ratio'))} | {_near(j)} | {j['mean_H']:.4f} "
+            f"| {_pct(red['mean_H_reduction'])} "
             f"| {j['steps_beyond_limit']} | {ef['peak_speed']:.3g} "
             f"| {ti['step_time_median'] * 1e6:.0f} | {ti['step_time_p95'] * 1e6:.0f} |"
         )
@@ -410,10 +472,11 @@ def _physics_table(scenario_result: dict[str, Any]) -> list[str]:
         "Bounds, tracking and joint limits over every 1 ms sample:",
         "",
         "| method | worst bound ratio (axis) | samples outside | max \\|δp\\| [mm] "
-        "| min margin μ (joint) | samples beyond limit | 1 ms steps with a saturated torque "
+        "| min margin μ (joint) | time with μ < 0.05 [s] | samples beyond limit "
+        "| 1 ms steps with a saturated torque "
         "| peak \\|τ\\|/τ_max asked (joint) | max \\|q̇ − q̇_cmd\\| [rad/s] "
         "| peak \\|q̈_cmd\\|/a_max (joint) | peak measured \\|q̈\\|/a_max |",
-        "|" + "---|" * 11,
+        "|" + "---|" * 12,
     ]
     for m, e in phys["methods"].items():
         b, tr, j, tq = e["bounds"], e["tracking"], e["joints"], e["torque"]
@@ -428,7 +491,7 @@ def _physics_table(scenario_result: dict[str, Any]) -> list[str]:
         meas_cell = "-" if meas is None or not meas["limited"] else f"{meas['peak_ratio']:.3g}"
         rows.append(
             f"| {name} | {ratio} | {b['steps_outside']} | {_fmt(tr['position_max'], '.3g', 1e3)} "
-            f"| {j['min_margin']:.4f} ({_joint(j['min_margin_joint'])}) "
+            f"| {j['min_margin']:.4f} ({_joint(j['min_margin_joint'])}) | {_near(j)} "
             f"| {j['steps_beyond_limit']} | {tq['saturated_steps']} | {tau} "
             f"| {e['servo']['velocity_error_max']:.3g} "
             f"| {_ratio_cell(e['command']['acceleration'])} | {meas_cell} |"
@@ -504,9 +567,7 @@ def _region_text(region: dict[str, Any]) -> str:
     return "; ".join(parts)
 
 
-def _header(
-    results: dict[str, Any], command: str, ver: dict[str, Any], summary_png: str
-) -> list[str]:
+def _header(results: dict[str, Any], command: str, ver: dict[str, Any]) -> list[str]:
     """The report's title block: command, versions, solver and what the metrics are."""
     return [
         "# bfr_qp comparison report",
@@ -516,14 +577,92 @@ def _header(
         f"QP solver (bfr-qp, mink-soft, mink-clamp): {results['solver']}; wall time "
         f"{results['wall_time']:.1f} s with {results['jobs']} job(s).",
         "",
-        "Metrics are those of docs/conventions.md, section 5 (`bfr_qp.metrics`); reductions are against the "
-        "classic law on the same scenario (positive = further from the joint limits). "
-        "Step times come from the simulation runs, the methods of a scenario interleaved "
-        "step by step in one process; see `benchmark.md` for the dedicated benchmark.",
+        "Metrics are those of docs/conventions.md, section 5 (`bfr_qp.metrics`). Joint-limit "
+        "proximity is compared with the classic law on the same scenario: `min μ / classic's` "
+        "above 1 and a positive mean-H reduction mean further from the limits; the time with "
+        "μ < 0.05 is the time some joint spends within 5 % of its range of a limit "
+        '(docs/comparison.md, "Reading the proximity measures"). Step times come from the '
+        "simulation runs, the methods of a scenario interleaved step by step in one process, "
+        f"with {results['jobs']} job(s) sharing the machine (their 95th percentiles include "
+        "that contention); see `benchmark.md` for the dedicated benchmark.",
+        "",
+    ]
+
+
+def _mark(entry: dict[str, Any] | None) -> str:
+    """The summary tables' mark of a method that leaves A (†) or overshoots a bound (°)."""
+    if entry is None:
+        return ""
+    from .plots import leaves_region
+
+    return {"inside": "", "overshoot": " °", "leaves": " †"}[leaves_region(entry)]
+
+
+def _summary_table(results: dict[str, Any], title: str, cell: Any) -> list[str]:
+    """One compact table: a row per method, a column per scenario."""
+    names = list(results["scenarios"])
+    rows = [title, "", "| method | " + " | ".join(names) + " |", "|" + "---|" * (len(names) + 1)]
+    for m in results["methods"]:
+        cells = []
+        for name in names:
+            e = results["scenarios"][name]["methods"].get(m)
+            cells.append("-" if e is None else cell(e) + _mark(e))
+        rows.append(f"| {m} | " + " | ".join(cells) + " |")
+    return rows + [""]
+
+
+def _clips_note(results: dict[str, Any]) -> list[str]:
+    """Where the clips are: embedded per scenario, or how to get them."""
+    clips = results.get("clips")
+    if clips is None:
+        return [
+            "Clips: none in this report (made with `--no-video`). `make report`, or "
+            "`bfr-qp compare` without `--no-video`, renders one clip per scenario (the "
+            "methods side by side, with the arm, the nominal path, the tool frame and "
+            "region A drawn) and embeds it in its section.",
+            "",
+        ]
+    if not clips:
+        return ["Clips: requested, but none could be rendered (see the warning on stderr).", ""]
+    return [
+        "Clips: one per scenario in its section (`clips/`), the methods side by side; "
+        "region A is drawn at the current nominal pose (box, tilt cone, spin fan), with "
+        "the nominal path (yellow) and the tool frame (x red, y green, z blue).",
+        "",
+    ]
+
+
+def _summary_section(results: dict[str, Any], summary_png: str) -> list[str]:
+    """The summary: the figure, how to read it, the proximity measures per method, clips."""
+    md = [
+        "## Summary",
         "",
         f"![summary]({summary_png})",
         "",
+        "The figure and the tables below cover the kinematic runs. A method marked † (drawn "
+        "pale and hatched in the figure) leaves region A, beyond a bound by more than 1 % of "
+        "it: its joint margins are bought with deviations that A forbids and are not "
+        "comparable with those of the methods that hold A. ° marks a method that overshoots "
+        "a bound by at most 1 % (dotted in the figure). The Pareto plot shows both at once: "
+        "left of the dashed line is inside A, up is further from the joint limits than "
+        "classic.",
+        "",
     ]
+    md += _summary_table(
+        results,
+        "Minimum joint margin over classic's (`min μ / classic's`; above 1: further from the "
+        "limits):",
+        lambda e: _ratio(e["reductions"].get("margin_ratio")),
+    )
+    md += _summary_table(
+        results,
+        "Share of the run with some joint within 5 % of a limit (μ < 0.05):",
+        lambda e: f"{100 * e['joints']['near_limit_fraction']:.0f}%",
+    )
+    md += _summary_table(
+        results, "Mean H (lower: nearer mid-range):", lambda e: f"{e['joints']['mean_H']:.4f}"
+    )
+    return md + _clips_note(results)
 
 
 def _scenario_doc(res: dict[str, Any]) -> dict[str, Any]:
@@ -582,7 +721,18 @@ def _classic_check(res: dict[str, Any]) -> list[str]:
     return [check + ".", ""]
 
 
-def _scenario_markdown(name: str, res: dict[str, Any], sentences: list[str]) -> list[str]:
+def _clip_lines(name: str, clip: str | None) -> list[str]:
+    """The lines embedding the scenario's clip (path relative to the report), if any."""
+    if not clip:
+        return []
+    from .animation import clips_markdown
+
+    return clips_markdown({name: clip}, name)
+
+
+def _scenario_markdown(
+    name: str, res: dict[str, Any], sentences: list[str], clip: str | None = None
+) -> list[str]:
     """The report section of one scenario: description, tables, sentences and plots."""
     sc = res["scenario"]
     md = [
@@ -595,6 +745,7 @@ def _scenario_markdown(name: str, res: dict[str, Any], sentences: list[str]) -> 
         f"Scenario note: {sc['note']}",
         "",
     ]
+    md += _clip_lines(name, clip)
     md += _classic_check(res)
     if res["skipped"]:
         md += [f"Skipped: {', '.join(f'{k} ({v})' for k, v in res['skipped'].items())}.", ""]
@@ -630,7 +781,10 @@ def write_report(results: dict[str, Any], output: Path, command: str) -> dict[st
 
     Args:
         results: Result of :func:`bfr_qp.harness.runner.run_comparison` (plots of the
-            scenarios already drawn into ``output``).
+            scenarios already drawn into ``output``), with ``"clips"``: scenario -> clip
+            path relative to ``output`` (:func:`bfr_qp.harness.animation.render_report_clips`),
+            ``{}`` if they were asked for but could not be rendered, absent or ``None``
+            without clips (``--no-video``).
         output: Report folder.
         command: The command line that produced the results (recorded verbatim).
 
@@ -654,14 +808,16 @@ def write_report(results: dict[str, Any], output: Path, command: str) -> dict[st
         "physics": results.get("physics", False),
         "jobs": results["jobs"],
         "wall_time_s": results["wall_time"],
+        "clips": results.get("clips"),
         "scenarios": {},
     }
     csv_rows = []
-    md = _header(results, command, ver, summary_png)
+    md = _header(results, command, ver) + _summary_section(results, summary_png)
     for name, res in results["scenarios"].items():
-        doc["scenarios"][name] = _scenario_doc(res)
+        clip = (results.get("clips") or {}).get(name)
+        doc["scenarios"][name] = {**_scenario_doc(res), "clip": clip}
         csv_rows += _csv_rows(name, res)
-        md += _scenario_markdown(name, res, doc["scenarios"][name]["explanations"])
+        md += _scenario_markdown(name, res, doc["scenarios"][name]["explanations"], clip)
     (output / "report.md").write_text("\n".join(md), encoding="utf-8")
     bench = output / "benchmark.json"
     if bench.is_file():

@@ -216,7 +216,11 @@ def _method_metrics(
         if "classic" in results:
             entry["reductions"] = bmetrics.reductions(entry, results["classic"])
         else:
-            entry["reductions"] = {"mean_H_reduction": None, "margin_reduction": None}
+            entry["reductions"] = {
+                "mean_H_reduction": None,
+                "margin_reduction": None,
+                "margin_ratio": None,
+            }
     return results
 
 
