@@ -301,7 +301,11 @@ def _explain_tracking(
             )
         why = "; ".join(parts)
     else:
-        why = "the task is near a singularity or out of reach"
+        why = (
+            "this method feeds the path velocity forward, so a lag this large points at "
+            "tracked rows that lost rank (a singularity) or a target out of reach; the "
+            "report does not check which (see the plots)"
+        )
     return f"{head}: {why}."
 
 
@@ -460,14 +464,29 @@ def _motion_table(scenario_result: dict[str, Any]) -> list[str]:
     return rows + [""]
 
 
+def _dynamics_source(sc: dict[str, Any]) -> str:
+    """Where the physics table's inertials and torque limits come from (true of the robot)."""
+    from bfr_qp.physics import INERTIAL_NUMERIC_PREFIX
+    from bfr_qp.robots import load_robot
+
+    model = load_robot(sc["robot"]).model
+    names = [model.numeric(i).name for i in range(model.nnumeric)]
+    if any(n.startswith(INERTIAL_NUMERIC_PREFIX) for n in names):
+        return "arm dynamics with published inertials and datasheet torque limits"
+    return (
+        f"the inertials and torque limits of the `{sc['robot']}` model file (chosen for "
+        "the model, not a manufacturer's data)"
+    )
+
+
 def _physics_table(scenario_result: dict[str, Any]) -> list[str]:
     """The physics-in-the-loop table of one scenario (empty without a physics run)."""
     phys = scenario_result.get("physics")
     if not phys:
         return []
     rows = [
-        f"Physics in the loop (MuJoCo, arm dynamics with published inertials, 1 ms "
-        f"joint-velocity servo with gravity compensation and datasheet torque limits; "
+        f"Physics in the loop (MuJoCo, {_dynamics_source(scenario_result['scenario'])}, 1 ms "
+        f"joint-velocity servo with gravity compensation; "
         f"controller period dt = {phys['dt']:g} s, measured q fed back; docs/physics.md). "
         "Bounds, tracking and joint limits over every 1 ms sample:",
         "",
