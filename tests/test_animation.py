@@ -72,7 +72,7 @@ def test_compare_renders_clips_unless_no_video(tmp_path):
     assert not (tmp_path / "b" / "clips").exists()
     report = (tmp_path / "b" / "report.md").read_text(encoding="utf-8")
     assert "clips/" not in report
-    assert "made with `--no-video`). `make report`" in report
+    assert "made with `--no-video` or `--no-plots`). `make report`" in report
 
 
 def test_clips_draw_the_mesh_skin(runs, tmp_path):

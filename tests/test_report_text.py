@@ -95,7 +95,7 @@ def test_summary_section_tables_and_clip_note(results, tmp_path):
     assert "| bfr-qp | 1.18 | 1.5 |" in md  # min mu / classic's: 0.0225 / 0.019
     assert "| mink-soft | 11.2 † | - |" in md  # leaves A: marked; no entry: "-"
     assert "| classic | 16% | 16% |" in md
-    assert "made with `--no-video`). `make report`" in md
+    assert "made with `--no-video` or `--no-plots`). `make report`" in md
     results["clips"] = {"a": "clips/a.gif"}
     assert "Clips: one per scenario" in "\n".join(report._summary_section(results, "s.png"))
     assert report._clip_lines("a", "clips/a.gif")[0].endswith("(clips/a.gif)")

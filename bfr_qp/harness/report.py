@@ -635,8 +635,9 @@ def _clips_note(results: dict[str, Any]) -> list[str]:
     clips = results.get("clips")
     if clips is None:
         return [
-            "Clips: none in this report (made with `--no-video`). `make report`, or "
-            "`bfr-qp compare` without `--no-video`, renders one clip per scenario (the "
+            "Clips: none in this report (made with `--no-video` or `--no-plots`). "
+            "`make report`, or `bfr-qp compare` without these options, renders one clip "
+            "per scenario (the "
             "methods side by side, with the arm, the nominal path, the tool frame and "
             "region A drawn) and embeds it in its section.",
             "",
