@@ -650,10 +650,6 @@ def compute_metrics(
         values = coordinate_values(region, trajectory.delta)
         bounds = coordinate_bound_use(values, c_lo, c_hi, coordinate_names(region))
     potential = JointLimitPotential(model)
-    if region is not None and region.tilt_cone is not None:
-        bounds = tilt_cone_use(trajectory.delta, lo, hi, region.tilt_cone)
-    else:
-        bounds = bound_use(trajectory.delta, lo, hi)
     return {
         "samples": len(trajectory.t),
         "bounds": bounds,
