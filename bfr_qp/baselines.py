@@ -22,7 +22,8 @@ shared):
   ``dq_j`` towards ``-alpha_n (q_j - m_j)``; ``alpha_n = 2 k_n dt / w_ref^2`` with
   ``w_ref`` the median width matches the law's rate for a joint of median width. Its
   per-joint cost is ``posture_weight / w_j`` (H's normalisation), and 0 on joints without
-  limits (they are not in ``H`` either). ``posture_weight`` (default 0.1) has no
+  limits (they are not in ``H`` either) and on held joints (``w_ref`` is the median over
+  the controlled ones). ``posture_weight`` (default 0.1) has no
   counterpart in the law, which gives the secondary goal strict priority below the task:
   it only sets how much the posture task may trade against the FrameTask's weighted
   residuals, and is kept small so that the FrameTask dominates.
@@ -42,6 +43,7 @@ has turned far), then mapped back to the world.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import mink
@@ -50,6 +52,7 @@ import numpy as np
 from ._validation import as_nonnegative_float
 from .controller import ControlStep, DeviationController, region_info
 from .exceptions import InvalidParameterError, NumericalError
+from .joint_selection import HeldJointsLimit
 from .paths import NominalPath, NominalPose
 from .region import AxisKind, Region
 from .robots import Robot
@@ -75,6 +78,8 @@ class MinkBaseline(DeviationController):
         posture_weight: Scale of the PostureTask cost (module docstring).
         damping: mink's Levenberg-Marquardt damping of ``solve_ik``.
         solver_options: Keyword arguments forwarded to the QP solver.
+        joints: Names of the joints to move (default: ``robot.joints``); the others
+            are held by :class:`~bfr_qp.joint_selection.HeldJointsLimit`.
 
     """
 
@@ -96,8 +101,10 @@ class MinkBaseline(DeviationController):
         posture_weight: float = 0.1,
         damping: float = 1e-12,
         solver_options: dict | None = None,
+        joints: Sequence[str] | None = None,
     ):
-        super().__init__(robot, path, region, kp, kn)
+        super().__init__(robot, path, region, kp, kn, joints)
+        robot = self.robot
         if not isinstance(solver, str) or not solver:
             raise InvalidParameterError(f"solver must be a qpsolvers name, got {solver!r}")
         self.solver = solver
@@ -115,8 +122,9 @@ class MinkBaseline(DeviationController):
         model = robot.model
         pot = self.potential
         posture_cost = np.zeros(model.nv)
-        posture_cost[pot.indices] = self.posture_weight / pot.width
-        self.width_ref = float(np.median(pot.width)) if pot.width.size else 1.0
+        moved = self.controlled[pot.indices]  # held joints: no posture cost, not in w_ref
+        posture_cost[pot.indices[moved]] = self.posture_weight / pot.width[moved]
+        self.width_ref = float(np.median(pot.width[moved])) if moved.any() else 1.0
         self.posture_task = mink.PostureTask(model, cost=posture_cost, gain=1.0)
         middle = np.array(model.qpos0, dtype=float)
         middle[pot.indices] = pot.middle
@@ -125,6 +133,8 @@ class MinkBaseline(DeviationController):
         velocity_map = robot.velocity_limit_map()
         if velocity_map:
             self.limits.append(mink.VelocityLimit(model, velocity_map))
+        if self._holds_joints:
+            self.limits.append(HeldJointsLimit(model, self.controlled))
         self.tasks = [self.frame_task, self.posture_task]
 
     def task_gain(self, dt: float) -> float:
@@ -172,6 +182,8 @@ class MinkBaseline(DeviationController):
         except mink.NoSolutionFound as exc:
             qdot = np.zeros(self.robot.nv)
             info = {"status": f"no solution: {exc}", "fallback": True}
+        if self._holds_joints:  # exactly still (the solver holds the rows to its tolerance)
+            qdot = np.where(self.controlled, qdot, 0.0)
         if not np.all(np.isfinite(qdot)):
             raise NumericalError(f"mink produced a non-finite joint velocity at t={t}")
         info.update(region_info(self.region, dev.delta, bounds))

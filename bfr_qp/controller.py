@@ -8,6 +8,7 @@ module: forward kinematics once per step, then the deviation of docs/conventions
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -19,6 +20,7 @@ from .coordinates import coordinate_excess
 from .deviation import Deviation, Frame, compute_deviation, deviation_from_pose
 from .exceptions import InvalidParameterError
 from .joint_limits import JointLimitPotential
+from .joint_selection import secondary_gains
 from .paths import NominalPath, NominalPose
 from .region import BoundRates, Region, RegionBounds
 from .robots import Robot
@@ -92,6 +94,9 @@ class DeviationController:
         region: Region A around the path.
         kp: Task gain ``Kp`` (eq. 6), scalar or one per deviation axis, 1/s.
         kn: Gain ``k_n`` of the secondary velocity ``qdot_n = -k_n grad H``.
+        joints: Names of the joints to move (default: ``robot.joints``); the others
+            are held still (:mod:`bfr_qp.joint_selection`). ``self.robot`` is then
+            ``robot.with_joints(joints)``.
 
     """
 
@@ -102,9 +107,12 @@ class DeviationController:
         region: Region,
         kp: float | np.ndarray = 10.0,
         kn: float = 5.0,
+        joints: Sequence[str] | None = None,
     ):
         if not isinstance(robot, Robot):
             raise InvalidParameterError(f"robot must be a bfr_qp.Robot, got {type(robot)}")
+        if joints is not None:
+            robot = robot.with_joints(joints)
         if not isinstance(path, NominalPath):
             raise InvalidParameterError(f"path must be a NominalPath, got {type(path)}")
         if not isinstance(region, Region):
@@ -119,6 +127,11 @@ class DeviationController:
         self._q_shape = (robot.nq,)
         self.frame = Frame(robot.model, robot.frame_name, robot.frame_type)
         self.potential = JointLimitPotential(robot.model)
+        # Controlled joints (bfr_qp.joint_selection): held ones get zero Jacobian columns
+        # (evaluate) and zero secondary velocity; the secondary gains per step length.
+        self.controlled = robot.controlled
+        self._holds_joints = not bool(robot.controlled.all())
+        self._gains: tuple[float | None, np.ndarray] | None = None
         self.configuration = mink.Configuration(robot.model)
         self._probe: mink.Configuration | None = None  # for delta_at
         # Swing-twist chart: the unwrapped twist of the last evaluation (docs/conventions.md,
@@ -179,6 +192,8 @@ class DeviationController:
         elif last is not None and last[1] < t and last[0].shape == np.shape(q):
             deviation = deviation._replace(step_guess=q - last[0])
         self._evaluated = (np.array(q, dtype=float), t)
+        if self._holds_joints:
+            deviation = deviation._replace(jacobian=deviation.jacobian * self.controlled)
         return nominal, deviation, self.region.bounds(t, nominal.s)
 
     def bound_rates(self, t: float) -> BoundRates:
@@ -248,6 +263,21 @@ class DeviationController:
             return None
         return delta - predicted
 
-    def secondary_velocity(self, q: np.ndarray) -> np.ndarray:
-        """``qdot_n = -k_n grad H(q)`` (docs/conventions.md, section 3)."""
-        return self.potential.secondary_velocity(q, self.kn)
+    def secondary_gains(self, dt: float | None = None) -> np.ndarray:
+        """Per-joint gains of ``qdot_n`` (:func:`bfr_qp.joint_selection.secondary_gains`).
+
+        ``k_n`` on every controlled joint whose pull per step stays within
+        :data:`~bfr_qp.joint_selection.MAX_PULL` of its range, less on a joint of tiny
+        range, 0 on held joints.
+        """
+        if self._gains is None or self._gains[0] != dt:
+            self._gains = (dt, secondary_gains(self.potential, self.kn, dt, self.controlled))
+        return self._gains[1]
+
+    def secondary_velocity(self, q: np.ndarray, dt: float | None = None) -> np.ndarray:
+        """``qdot_n = -k_n grad H(q)`` (docs/conventions.md, section 3), per joint.
+
+        With the step length ``dt`` each joint's pull is capped at
+        :data:`~bfr_qp.joint_selection.MAX_PULL` of its range per step; held joints get 0.
+        """
+        return self.potential.secondary_velocity(q, self.secondary_gains(dt))

@@ -57,8 +57,8 @@ class JointLimitPotential:
         g[self.indices] = 2.0 * (q[self.indices] - self.middle) / self.width**2
         return g
 
-    def secondary_velocity(self, q: np.ndarray, gain: float) -> np.ndarray:
-        """``qdot_n = -k_n grad H(q)``."""
+    def secondary_velocity(self, q: np.ndarray, gain: float | np.ndarray) -> np.ndarray:
+        """``qdot_n = -k_n grad H(q)`` (``gain``: ``k_n``, or one gain per joint)."""
         return -gain * self.gradient(q)
 
     def margins(self, q: np.ndarray) -> np.ndarray:

@@ -89,6 +89,8 @@ class AnalyticController(DeviationController):
             scale that comes nearest is used and ``info["acceleration_met"]`` is
             ``False``. Off by default: the paper's law as it is (docs/physics.md,
             "Acceleration-limited secondary part"; beyond the paper).
+        joints: Names of the joints to move (default: ``robot.joints``); the others
+            are held still (:mod:`bfr_qp.joint_selection`).
 
     Raises:
         DeadZoneError: Saturation limits that eq. 12 cannot honour.
@@ -109,8 +111,10 @@ class AnalyticController(DeviationController):
         feedforward: str = "step",
         drift_correction: bool = True,
         limit_acceleration: bool = False,
+        joints: Sequence[str] | None = None,
     ):
-        super().__init__(robot, path, region, kp, kn)
+        super().__init__(robot, path, region, kp, kn, joints)
+        robot = self.robot
         self.limit_acceleration = bool(limit_acceleration)
         if self.limit_acceleration and robot.acceleration_limits is None:
             raise InvalidParameterError(
@@ -324,7 +328,7 @@ class AnalyticController(DeviationController):
         nominal, dev, bounds = self.evaluate(q, t)
         A = self.region.tracked
         n_A = A.size
-        qn = self.secondary_velocity(q)
+        qn = self.secondary_velocity(q, dt)
         ff, applied = self._feedforward(q, t, dt, dev)
         rates = bounds_next = None
         if self.region.is_time_varying:
@@ -385,6 +389,7 @@ def classic_controller(
     limit_speed: bool = True,
     feedforward: str = "step",
     limit_acceleration: bool = False,
+    joints: Sequence[str] | None = None,
 ) -> AnalyticController:
     """Classic law (eqs. 5-6): the bounded axes of ``region`` tracked, free axes left out.
 
@@ -402,6 +407,7 @@ def classic_controller(
         limit_speed=limit_speed,
         feedforward=feedforward,
         limit_acceleration=limit_acceleration,
+        joints=joints,
     )
 
 

@@ -29,7 +29,8 @@ from __future__ import annotations
 
 import os
 import warnings
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 
@@ -43,6 +44,7 @@ from bfr_qp.exceptions import (
     InvalidParameterError,
     UnknownNameError,
 )
+from bfr_qp.joint_selection import chain_joints, joint_mask
 from bfr_qp.urdf import is_urdf, load_urdf
 
 __all__ = [
@@ -169,6 +171,12 @@ class Robot:
         acceleration_limits: Joint acceleration limits, shape ``(nv,)``, rad/s^2 (m/s^2),
             or ``None``.
         jerk_limits: Joint jerk limits, shape ``(nv,)``, rad/s^3 (m/s^3), or ``None``.
+        joints: Names of the joints the controllers move, in qpos order; the others
+            are held still (docs/robustness.md, "Controlled joints"). ``None`` (the
+            default) means the joints on the kinematic chain of the driven frame, i.e.
+            those whose motion moves it: for the shipped arms all seven (three), for an
+            arm with a gripper the arm without the fingers. Stored as a tuple (``None``
+            if the default chain has an unnamed joint); :attr:`controlled` is the mask.
 
     """
 
@@ -180,6 +188,7 @@ class Robot:
     velocity_limits: np.ndarray | None = None
     acceleration_limits: np.ndarray | None = None
     jerk_limits: np.ndarray | None = None
+    joints: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         """Validate every field; see :meth:`from_model` for the rules."""
@@ -199,6 +208,27 @@ class Robot:
                 object.__setattr__(
                     self, field_name, _readonly(_positive_limits(value, field_name, self.model.nv))
                 )
+        self._set_joints()
+
+    def _set_joints(self) -> None:
+        """Resolve :attr:`joints` (default: the frame's chain) and its dof mask."""
+        body = self.frame_id
+        if self.frame_type == "site":
+            body = int(self.model.site_bodyid[body])
+        chain = chain_joints(self.model, body)
+        mask = chain if self.joints is None else joint_mask(self.model, self.joints)
+        if not (mask & chain).any():
+            raise InvalidModelError(
+                f"joints {list(self.joints or ())} of robot {self.name!r}: none of them "
+                f"moves the frame {self.frame_name!r}"
+            )
+        dof_names = [""] * self.nv
+        for j in range(self.model.njnt):
+            dof_names[int(self.model.jnt_dofadr[j])] = self.model.joint(j).name
+        names = tuple(n for n, m in zip(dof_names, mask) if m)
+        # A default chain with an unnamed joint cannot be named: it stays None.
+        object.__setattr__(self, "joints", None if "" in names else names)
+        object.__setattr__(self, "_controlled", _readonly(mask))
 
     # ------------------------------------------------------------------ builders
     @classmethod
@@ -213,6 +243,7 @@ class Robot:
         acceleration_limits: np.ndarray | list[float] | tuple[float, ...] | None = None,
         jerk_limits: np.ndarray | list[float] | tuple[float, ...] | None = None,
         package_dirs: tuple[str | os.PathLike[str], ...] = (),
+        joints: Sequence[str] | None = None,
     ) -> Robot:
         """Build a robot from a user model or an MJCF/URDF file.
 
@@ -240,6 +271,8 @@ class Robot:
                 ``package://`` mesh paths (see :mod:`bfr_qp.urdf`: a URDF is recognised by
                 its ``.urdf`` suffix or its ``<robot>`` root; its fixed-joint links stay
                 bodies, its velocity limits are read, unresolved meshes are dropped).
+            joints: Names of the controlled joints (default: the frame's kinematic
+                chain); the others are held still. See :attr:`Robot.joints`.
 
         Warns:
             BfrWarning: The robot has no joint velocity limits (controllers then command
@@ -252,10 +285,12 @@ class Robot:
             InvalidModelError: The file cannot be read or compiled, the model has a
                 free/ball joint or no joint, the frame type is not site/body, the frame
                 does not exist (the message lists the available names) or is fixed
-                to the world, or the model's velocity-limit numeric has the wrong size.
+                to the world, the model's velocity-limit numeric has the wrong size, a
+                name in ``joints`` is no joint of the model or none of them moves the frame.
             InvalidConfigurationError: ``home`` has the wrong shape or is not finite.
             InvalidParameterError: ``velocity_limits``, ``acceleration_limits`` or
-                ``jerk_limits`` has the wrong shape, is not finite or is not positive.
+                ``jerk_limits`` has the wrong shape, is not finite or is not positive,
+                or ``joints`` is not a non-empty sequence of distinct names.
 
         """
         mj_model, urdf_velocity, default_name = _load_model(model, package_dirs)
@@ -287,6 +322,7 @@ class Robot:
             frame_name=frame_name,
             frame_type=frame_type,
             home=np.asarray(home, dtype=float),
+            joints=joints,  # type: ignore[arg-type]  # validated in __post_init__
             **{k: (None if v is None else np.asarray(v, dtype=float)) for k, v in limits.items()},
         )
         _warn_about_limits(robot)
@@ -302,6 +338,20 @@ class Robot:
     def nv(self) -> int:
         """Number of degrees of freedom."""
         return int(self.model.nv)
+
+    @property
+    def controlled(self) -> np.ndarray:
+        """Boolean mask, shape ``(nv,)``: ``True`` for the joints in :attr:`joints`."""
+        return self._controlled  # type: ignore[attr-defined]
+
+    def with_joints(self, joints: Sequence[str] | None) -> Robot:
+        """This robot with other controlled joints (``None``: the frame's chain).
+
+        Raises:
+            InvalidParameterError: ``joints`` is not a non-empty sequence of distinct names.
+            InvalidModelError: A name is not a joint of the model.
+        """
+        return replace(self, joints=joints)  # type: ignore[arg-type]  # validated
 
     @property
     def limited(self) -> np.ndarray:

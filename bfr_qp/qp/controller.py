@@ -109,6 +109,8 @@ class QPController(DeviationController):
         braking_share: Fraction in ``(0, 1]`` of the deceleration available to a bounded
             coordinate (or, with tracked rows, to a joint) that the viability rows count
             on (:func:`bfr_qp.viability.region_deceleration`).
+        joints: Names of the joints to move (default: ``robot.joints``); the others
+            are held by a zero box (:mod:`bfr_qp.joint_selection`).
 
     Attributes:
         backend: The solver backend.
@@ -152,8 +154,10 @@ class QPController(DeviationController):
         check_tolerance: float = CHECK_TOLERANCE,
         acceleration_limits: bool = True,
         braking_share: float = 0.5,
+        joints: Sequence[str] | None = None,
     ):
-        super().__init__(robot, path, region, kp, kn)
+        super().__init__(robot, path, region, kp, kn, joints)
+        robot = self.robot
         share = as_positive_float(braking_share, "braking_share")
         if share > 1.0:
             raise InvalidParameterError(f"braking_share must be in (0, 1], got {braking_share!r}")
@@ -419,6 +423,7 @@ class QPController(DeviationController):
         """Set the pieces' time, step length and prediction correction; assemble the QP."""
         if dt != self._dt_set or self.objective.dt != dt:
             self.objective.set_dt(dt)
+            self.objective.gains = self.secondary_gains(dt)
             if self.tracking_task is not None:
                 self.tracking_task.set_dt(dt)
             self._dt_set = dt
@@ -430,7 +435,11 @@ class QPController(DeviationController):
         if self.tracking_task is not None:
             self.tracking_task.set_time(t)
             self.tracking_task.set_prediction_error(correction)
-        return self.assembler.assemble(self.configuration, dt)
+        problem = self.assembler.assemble(self.configuration, dt)
+        if self._holds_joints:  # held joints: 0 <= dq_j <= 0 (bfr_qp.joint_selection)
+            problem.box.lb = np.where(self.controlled, problem.box.lb, 0.0)
+            problem.box.ub = np.where(self.controlled, problem.box.ub, 0.0)
+        return problem
 
     def _info(self, chain: ChainResult, problem: StepProblem, x: np.ndarray) -> dict[str, Any]:
         """The step's ``info`` (active constraints computed when read)."""

@@ -74,6 +74,9 @@ class JointLimitObjective(mink.tasks.BaseTask):
         self.is_identity = weight is None
         self._LT = L.T.copy()
         self.dt: float | None = None
+        #: Per-joint gains replacing ``kn`` (``(nv,)``, e.g. the controller's
+        #: :meth:`~bfr_qp.controller.DeviationController.secondary_gains`), or ``None``.
+        self.gains: np.ndarray | None = None
         if dt is not None:
             self.set_dt(dt)
 
@@ -90,7 +93,8 @@ class JointLimitObjective(mink.tasks.BaseTask):
         """
         if self.dt is None:
             raise InvalidParameterError("JointLimitObjective needs set_dt(dt) before it is used")
-        return self.potential.secondary_velocity(q, self.kn) * self.dt
+        gain = self.kn if self.gains is None else self.gains
+        return self.potential.secondary_velocity(q, gain) * self.dt
 
     def compute_qp_objective(self, configuration: mink.Configuration) -> mink.tasks.Objective:
         """``H = W``, ``c = -W qdot_n dt`` (the constant term is dropped)."""
