@@ -9,13 +9,26 @@ import numpy as np
 from .exceptions import InvalidParameterError
 
 
+def _is_text(value: Sequence[object]) -> bool:
+    """Whether a list or tuple holds text (a ragged one is left to the conversion)."""
+    try:
+        return np.asarray(value).dtype.kind in "US"
+    except ValueError:
+        return False
+
+
 def as_finite_array(
     value: Sequence[float] | np.ndarray | float,
     name: str,
     shape: tuple[int, ...] | None = None,
     error: type[Exception] = InvalidParameterError,
 ) -> np.ndarray:
-    """Return ``value`` as a float array, checking its shape and that it is finite."""
+    """Return ``value`` as a float array, checking its shape and that it is finite.
+
+    Text (``"0.5"``, ``["1", "2"]``) is refused, although numpy would parse it.
+    """
+    if isinstance(value, (str, bytes)) or (isinstance(value, (list, tuple)) and _is_text(value)):
+        raise error(f"{name} must be numeric, got text {value!r}")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -31,6 +44,8 @@ def as_positive_float(
     value: float, name: str, error: type[Exception] = InvalidParameterError
 ) -> float:
     """Return ``value`` as a float, checking that it is finite and strictly positive."""
+    if isinstance(value, (str, bytes)):
+        raise error(f"{name} must be a number, got text {value!r}")
     try:
         x = float(value)
     except (TypeError, ValueError) as exc:
@@ -44,6 +59,8 @@ def as_nonnegative_float(
     value: float, name: str, error: type[Exception] = InvalidParameterError
 ) -> float:
     """Return ``value`` as a float, checking that it is finite and >= 0."""
+    if isinstance(value, (str, bytes)):
+        raise error(f"{name} must be a number, got text {value!r}")
     try:
         x = float(value)
     except (TypeError, ValueError) as exc:

@@ -187,6 +187,7 @@ class MinkBaseline(DeviationController):
         if not np.all(np.isfinite(qdot)):
             raise NumericalError(f"mink produced a non-finite joint velocity at t={t}")
         info.update(region_info(self.region, dev.delta, bounds))
+        info.update(self.limits_info(q))
         return ControlStep(qdot=qdot, deviation=dev, nominal=nominal, bounds=bounds, info=info)
 
 

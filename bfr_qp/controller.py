@@ -18,7 +18,7 @@ import numpy as np
 from ._validation import as_finite_array, as_gain_vector, as_nonnegative_float, as_positive_float
 from .coordinates import coordinate_excess
 from .deviation import Deviation, Frame, compute_deviation, deviation_from_pose
-from .exceptions import InvalidParameterError
+from .exceptions import InvalidParameterError, InvalidRegionError
 from .joint_limits import JointLimitPotential
 from .joint_selection import secondary_gains
 from .paths import NominalPath, NominalPose
@@ -117,6 +117,11 @@ class DeviationController:
             raise InvalidParameterError(f"path must be a NominalPath, got {type(path)}")
         if not isinstance(region, Region):
             raise InvalidParameterError(f"region must be a Region, got {type(region)}")
+        if region.free.size == 6:
+            raise InvalidRegionError(
+                "region has every axis free: it does not constrain the frame at all; "
+                "track or bound at least one axis"
+            )
         self.robot = robot
         self.path = path
         self.region = region
@@ -130,6 +135,7 @@ class DeviationController:
         # Controlled joints (bfr_qp.joint_selection): held ones get zero Jacobian columns
         # (evaluate) and zero secondary velocity; the secondary gains per step length.
         self.controlled = robot.controlled
+        self._lower, self._upper = robot.lower, robot.upper
         self._holds_joints = not bool(robot.controlled.all())
         self._gains: tuple[float | None, np.ndarray] | None = None
         self.configuration = mink.Configuration(robot.model)
@@ -162,7 +168,7 @@ class DeviationController:
                 f"got kp={self._kp_max} and dt={dt}"
             )
         if not (isinstance(t, float) and math.isfinite(t)):
-            as_finite_array(t, "t")
+            as_finite_array(t, "t", shape=())
         return q_arr
 
     def evaluate(self, q: np.ndarray, t: float) -> tuple[NominalPose, Deviation, RegionBounds]:
@@ -262,6 +268,17 @@ class DeviationController:
         if abs(t - t_next) > 1e-9 or not np.abs(q - q_next).max() <= 1e-12:
             return None
         return delta - predicted
+
+    def limits_info(self, q: np.ndarray) -> dict[str, Any]:
+        """``{"joints_beyond_limits": names}``: the joints of ``q`` beyond their limits.
+
+        Every controller's step ``info`` carries it (an empty tuple inside the limits).
+        """
+        beyond = (q < self._lower) | (q > self._upper)
+        if not beyond.any():
+            return {"joints_beyond_limits": ()}
+        names = self.robot.joint_names
+        return {"joints_beyond_limits": tuple(names[j] for j in np.flatnonzero(beyond))}
 
     def secondary_gains(self, dt: float | None = None) -> np.ndarray:
         """Per-joint gains of ``qdot_n`` (:func:`bfr_qp.joint_selection.secondary_gains`).

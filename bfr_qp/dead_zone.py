@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .exceptions import DeadZoneError
+from .exceptions import DeadZoneError, InvalidParameterError
 from .region import AXIS_NAMES
 
 
@@ -175,7 +175,13 @@ def moving_bounds(
 
 
 def dead_zone(x: np.ndarray, e_lo: np.ndarray, e_hi: np.ndarray) -> np.ndarray:
-    """Eq. 8: ``x - e_hi`` above ``e_hi``, ``x - e_lo`` below ``e_lo``, 0 in between."""
+    """Eq. 8: ``x - e_hi`` above ``e_hi``, ``x - e_lo`` below ``e_lo``, 0 in between.
+
+    Raises:
+        InvalidParameterError: ``x`` holds NaN (it is neither inside nor outside).
+    """
+    if np.isnan(np.sum(x)):
+        raise InvalidParameterError(f"dead_zone: x must not be NaN, got {x!r}")
     return np.where(x > e_hi, x - e_hi, np.where(x < e_lo, x - e_lo, 0.0))
 
 

@@ -63,7 +63,7 @@ def rotation_deviation(
     """
     if chart == "swing_twist":
         return swing_twist.chart(E, twist_reference)
-    return so3.log(E)
+    return so3.log_unchecked(E)  # E = R_d^T R of two rotations
 
 
 def rotation_rate_matrix(delta_r: np.ndarray, chart: str = "rotation_vector") -> np.ndarray:

@@ -364,6 +364,7 @@ class AnalyticController(DeviationController):
         secondary = qn + J_pinv.apply(u_secondary - J @ qn)
         qdot, scale, task_scale = self._meet_limits(task, secondary, dt, info)
         info.update(region_info(self.region, dev.delta, bounds))
+        info.update(self.limits_info(q))
         info["damping_cost"] = 0.0
         if coords.size and J_pinv.lambda_squared > 0.0:
             asked = task_scale * (u_task[n_A:] + scale * u_secondary[n_A:])

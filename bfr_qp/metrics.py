@@ -43,7 +43,7 @@ from .exceptions import InvalidParameterError
 from .joint_limits import JointLimitPotential
 from .paths import NominalPath
 from .region import AXIS_NAMES, AxisKind, Region
-from .simulation import Trajectory
+from .simulation import Trajectory, check_trajectory_model
 
 #: Relative tolerance above which a bound ratio counts as outside the region (docs/conventions.md, section 5).
 BOUND_TOLERANCE = 1e-6
@@ -614,9 +614,12 @@ def compute_metrics(
         (:func:`coordinate_bound_use`).
 
     Raises:
-        InvalidParameterError: A time-varying ``region`` without its ``path``.
+        InvalidParameterError: A time-varying ``region`` without its ``path``, or a
+            ``model`` that is not the one the trajectory was recorded with
+            (:func:`~bfr_qp.simulation.check_trajectory_model`).
 
     """
+    check_trajectory_model(trajectory, model)
     if region is None:
         lo, hi = trajectory.lo, trajectory.hi
         bounds = bound_use(trajectory.delta, lo, hi)

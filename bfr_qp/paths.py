@@ -11,7 +11,7 @@ from __future__ import annotations
 import abc
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
@@ -164,7 +164,7 @@ class Waypoints(PositionCurve):
     """
 
     def __init__(self, points: Sequence[Sequence[float]] | np.ndarray):
-        pts = np.asarray(points, dtype=float)
+        pts = as_finite_array(cast(Any, points), "points", error=InvalidPathError)
         if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
             raise InvalidPathError(f"points must have shape (n >= 2, 3), got {pts.shape}")
         if not np.all(np.isfinite(pts)):

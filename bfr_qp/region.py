@@ -134,11 +134,16 @@ def validate_bounds(
     arrays = []
     for name, value in (("lo", lo), ("hi", hi)):
         try:
-            arr = np.array(value, dtype=float).reshape(-1)
+            arr = np.array(value, dtype=float)
         except (TypeError, ValueError) as exc:
             raise InvalidRegionError(
                 f"region bounds {name} must be numeric, got {value!r}"
             ) from exc
+        if arr.ndim != 1:
+            raise InvalidRegionError(
+                f"region bounds {name} must be a vector of 6 entries (x, y, z, rx, ry, rz), "
+                f"got an array of shape {arr.shape}"
+            )
         if arr.shape != (6,):
             raise InvalidRegionError(
                 f"region bounds {name} must have 6 entries (x, y, z, rx, ry, rz), got {arr.size}"
@@ -264,12 +269,12 @@ class Region:
     def _cone_box(self, lo: object, hi: object, where: str) -> tuple[Any, Any]:
         """``(lo, hi)`` with ``rx``, ``ry`` set to the cone's box; they must come free."""
         try:
-            lo_a = np.array(lo, dtype=float).reshape(-1)
-            hi_a = np.array(hi, dtype=float).reshape(-1)
+            lo_a = np.array(lo, dtype=float)
+            hi_a = np.array(hi, dtype=float)
         except (TypeError, ValueError):
             return lo, hi  # validate_bounds reports it
         if lo_a.shape != (6,) or hi_a.shape != (6,):
-            return lo_a, hi_a
+            return lo, hi  # validate_bounds reports it
         for i in (3, 4):
             if not (np.isneginf(lo_a[i]) and np.isposinf(hi_a[i])):
                 raise InvalidRegionError(
@@ -328,6 +333,8 @@ class Region:
         for axis, pair in bounded.items():
             i = mark(axis, "bounded")
             try:
+                if isinstance(pair, (str, bytes)) or len(pair) != 2:
+                    raise ValueError(f"{len(pair)} entries")
                 lo[i], hi[i] = (float(pair[0]), float(pair[1]))
             except (TypeError, ValueError, IndexError) as exc:
                 raise InvalidRegionError(

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -17,7 +18,7 @@ import numpy as np
 
 from ._validation import as_positive_float
 from .controller import Controller, ControlStep
-from .exceptions import InvalidParameterError
+from .exceptions import BfrWarning, InvalidParameterError
 
 
 @dataclass
@@ -39,6 +40,12 @@ class Trajectory:
         info: The controller's diagnostics at each sample.
         physics: What the physics loop measured at every physics step
             (:class:`~bfr_qp.physics.PhysicsRecord`), or ``None`` for a kinematic run.
+        joint_range: ``(nq, 2)`` lower and upper joint limits of the robot the run was
+            recorded with (set by :func:`simulate`; ``None`` when unknown), so that
+            :func:`bfr_qp.metrics.compute_metrics` can refuse another robot's model.
+        beyond_limits: Summary of the joints that went beyond their limits during the
+            run: ``{joint name: largest excess}`` in rad (m for slides); empty when
+            every sample is within the limits (set by :func:`simulate`).
 
     """
 
@@ -54,6 +61,8 @@ class Trajectory:
     step_time: np.ndarray
     info: list[dict[str, Any]] = field(default_factory=list)
     physics: Any = None
+    joint_range: np.ndarray | None = None
+    beyond_limits: dict[str, float] = field(default_factory=dict)
 
     @property
     def dt(self) -> float:
@@ -137,9 +146,8 @@ class TrajectoryRecorder:
         """The samples recorded so far as a :class:`Trajectory`."""
         n, out = self.k, self.arrays
         full = n == len(out["t"])
-        return Trajectory(
-            **{key: (arr if full else arr[:n].copy()) for key, arr in out.items()}, info=self.info
-        )
+        arrays = {key: (arr if full else arr[:n].copy()) for key, arr in out.items()}
+        return Trajectory(**arrays, info=self.info)  # type: ignore[arg-type]
 
 
 def simulate(
@@ -175,6 +183,11 @@ def simulate(
         InvalidParameterError: ``dt`` not a multiple of the physics step (with ``physics``).
 
     """
+    if not (callable(getattr(controller, "step", None)) and hasattr(controller, "path")):
+        raise InvalidParameterError(
+            "controller must be a controller (step(q, t, dt), robot, path), "
+            f"got {type(controller).__name__}: {controller!r}"
+        )
     path_duration = controller.path.duration
     n = step_count(path_duration if duration is None else duration, dt, path_duration)
     dt = float(dt)
@@ -201,4 +214,48 @@ def simulate(
     trajectory = recorder.trajectory()
     if plant is not None:
         trajectory.physics = finish_record(plant, trajectory)
+    _summarise_limits(trajectory, controller.robot)
     return trajectory
+
+
+def _summarise_limits(trajectory: Trajectory, robot: Any) -> None:
+    """Set ``joint_range`` and ``beyond_limits``; warn when a joint went beyond a limit."""
+    lower, upper = robot.lower, robot.upper
+    trajectory.joint_range = np.column_stack((lower, upper))
+    excess = np.maximum(trajectory.q - upper, lower - trajectory.q).max(axis=0)
+    names = robot.joint_names
+    trajectory.beyond_limits = {names[j]: float(excess[j]) for j in np.flatnonzero(excess > 0)}
+    if trajectory.beyond_limits:
+        worst = ", ".join(f"{n} by {e:.3g}" for n, e in trajectory.beyond_limits.items())
+        warnings.warn(
+            f"simulate: joints went beyond their limits during the run ({worst}; rad or "
+            "m); see Trajectory.beyond_limits and each step's info['joints_beyond_limits']",
+            BfrWarning,
+            stacklevel=3,
+        )
+
+
+def check_trajectory_model(trajectory: Trajectory, model: Any, name: str = "model") -> None:
+    """Refuse a model that is not the one ``trajectory`` was recorded with.
+
+    Raises:
+        InvalidParameterError: ``model`` has another number of joints than the
+            trajectory's ``q``, or (when the trajectory knows them) other joint limits.
+    """
+    nq = trajectory.q.shape[1]
+    if int(model.nq) != nq:
+        raise InvalidParameterError(
+            f"{name} has nq={int(model.nq)} joints but the trajectory's q has {nq}: "
+            "pass the model of the robot that ran it"
+        )
+    if trajectory.joint_range is None:
+        return
+    limited = model.jnt_limited.astype(bool)
+    lo, hi = np.full(nq, -np.inf), np.full(nq, np.inf)
+    lo[model.jnt_qposadr[limited]] = model.jnt_range[limited, 0]
+    hi[model.jnt_qposadr[limited]] = model.jnt_range[limited, 1]
+    if not np.array_equal(np.column_stack((lo, hi)), trajectory.joint_range):
+        raise InvalidParameterError(
+            f"{name}'s joint limits differ from those of the robot that ran the trajectory: "
+            "pass the model of that robot"
+        )

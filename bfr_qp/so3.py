@@ -11,6 +11,8 @@ import math
 import mujoco
 import numpy as np
 
+from ._validation import as_rotation_matrix
+
 _SMALL_ANGLE = 1e-4
 
 
@@ -58,7 +60,17 @@ def log(R: np.ndarray) -> np.ndarray:
 
     Goes through a unit quaternion, which stays accurate near ``pi`` where the
     trace-based formula loses precision.
+
+    Raises:
+        InvalidParameterError: ``R`` is not a 3x3 rotation matrix (orthonormal, det +1,
+            to 1e-6).
     """
+    as_rotation_matrix(R, "R")
+    return log_unchecked(R)
+
+
+def log_unchecked(R: np.ndarray) -> np.ndarray:
+    """:func:`log` without the check of ``R`` (for rotations built by the library)."""
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R).reshape(9))
     if quat[0] < 0.0:

@@ -183,6 +183,24 @@ ROBOT_CASES = [
         ("q", "(7,)", "(6,)"),
     ),
     (
+        "joints a string",
+        lambda c: Robot.from_model(c.robot.model, "tool", joints="joint1"),
+        InvalidParameterError,
+        ("joints", "sequence of joint names", "'joint1'"),
+    ),
+    (
+        "joints unknown name",
+        lambda c: c.robot.with_joints(["joint1", "finger"]),
+        InvalidModelError,
+        ("joints", "'finger'", "joint7"),
+    ),
+    (
+        "controller joints repeated",
+        lambda c: AnalyticController(c.robot, c.path, c.region, joints=["joint1", "joint1"]),
+        InvalidParameterError,
+        ("joints", "'joint1'", "more than once"),
+    ),
+    (
         "is_within_limits tol < 0",
         lambda c: c.robot.is_within_limits(c.robot.home, tol=-1.0),
         InvalidParameterError,
@@ -205,6 +223,26 @@ REGION_CASES = [
     ("lo too short", lambda c: Region([0.0] * 5, [0.0] * 6), InvalidRegionError, ("lo", "6", "5")),
     ("hi too long", lambda c: Region([0.0] * 6, [0.0] * 7), InvalidRegionError, ("hi", "6", "7")),
     ("lo not numeric", lambda c: Region(["a"] * 6, [0.0] * 6), InvalidRegionError, ("lo",)),
+    (
+        "lo 2-D (was reshaped)",
+        lambda c: Region(np.zeros((2, 3)), np.zeros((2, 3))),
+        InvalidRegionError,
+        ("lo", "6 entries", "(2, 3)"),
+    ),
+    (
+        "hi (6, 1) (was reshaped)",
+        lambda c: Region(np.zeros(6), np.zeros((6, 1))),
+        InvalidRegionError,
+        ("hi", "(6, 1)"),
+    ),
+    (
+        "from_axes three numbers (was truncated)",
+        lambda c: Region.from_axes(
+            tracked=["x", "y"], bounded={"z": (-0.002, 0.0, 0.002)}, free=["rx", "ry", "rz"]
+        ),
+        InvalidRegionError,
+        ("'z'", "(lo, hi) pair", "(-0.002, 0.0, 0.002)"),
+    ),
     ("neither lo/hi nor bounds", lambda c: Region(), InvalidRegionError, ("bounds",)),
     (
         "bounds not callable",
@@ -371,6 +409,12 @@ PATH_CASES = [
     ),
     ("one waypoint", lambda c: Waypoints([[0, 0, 0]]), InvalidPathError, ("points", "(1, 3)")),
     (
+        "waypoints ragged (was a raw ValueError)",
+        lambda c: Waypoints([[0, 0, 0], [1, 0]]),
+        InvalidPathError,
+        ("points", "numeric", "[1, 0]"),
+    ),
+    (
         "path position wrong type",
         lambda c: NominalPath("line", FixedOrientation(np.eye(3)), LinearTiming(1.0)),
         InvalidPathError,
@@ -503,6 +547,18 @@ LAW_CASES = [
         ("region",),
     ),
     (
+        "region None",
+        lambda c: AnalyticController(c.robot, c.path, None),
+        InvalidParameterError,
+        ("region", "Region", "None"),
+    ),
+    (
+        "region with every axis free",
+        lambda c: AnalyticController(c.robot, c.path, Region([-INF] * 6, [INF] * 6)),
+        InvalidRegionError,
+        ("every axis free",),
+    ),
+    (
         "classic kp < 0",
         lambda c: classic_controller(c.robot, c.path, c.region, kp=-5.0),
         InvalidParameterError,
@@ -530,6 +586,24 @@ STEP_CASES = [
         ("t=2.0", "[0, 1.0]"),
     ),
     ("t NaN", lambda c: c.law.step(c.robot.home, NAN, 0.01), InvalidParameterError, ("t", "nan")),
+    (
+        "t numeric string (was a raw TypeError)",
+        lambda c: c.law.step(c.robot.home, "0.5", 0.01),
+        InvalidParameterError,
+        ("t", "text", "'0.5'"),
+    ),
+    (
+        "t a list",
+        lambda c: c.law.step(c.robot.home, [0.5], 0.01),
+        InvalidParameterError,
+        ("t", "shape ()"),
+    ),
+    (
+        "dt numeric string (was a raw TypeError)",
+        lambda c: c.law.step(c.robot.home, 0.0, "0.01"),
+        InvalidParameterError,
+        ("dt", "text", "'0.01'"),
+    ),
     (
         "q wrong size",
         lambda c: c.law.step(np.zeros(6), 0.0, 0.01),
@@ -601,6 +675,18 @@ SIMULATE_CASES = [
         ("kp * dt", "dt=0.25"),
     ),
     (
+        "simulate(None) (was an AttributeError)",
+        lambda c: simulate(None, c.robot.home, 0.01),
+        InvalidParameterError,
+        ("controller", "NoneType"),
+    ),
+    (
+        "simulate dt string (was accepted)",
+        lambda c: simulate(c.law, c.robot.home, "0.01"),
+        InvalidParameterError,
+        ("dt", "text"),
+    ),
+    (
         "q0 wrong size",
         lambda c: simulate(c.law, c.robot.home[:3], 0.01),
         InvalidConfigurationError,
@@ -614,6 +700,114 @@ SIMULATE_CASES = [
     ),
 ]
 
+
+# ------------------------------------------ math helpers, metrics and the QP's rows
+def _region_limit(c):
+    import mink
+
+    from bfr_qp.qp import RegionLimit
+
+    limit = RegionLimit(Frame(c.robot.model, "tool"), c.path, c.region)
+    configuration = mink.Configuration(c.robot.model)
+    configuration.update(c.robot.home)
+    limit.set_time(0.0)
+    return limit, configuration
+
+
+def _metrics_with(model_name: str):
+    def call(c):
+        from bfr_qp.metrics import compute_metrics
+
+        traj = simulate(c.law, c.robot.home, 0.01, duration=0.05)
+        return compute_metrics(traj, load_robot(model_name).model)
+
+    return call
+
+
+def _qp(**kwargs):
+    def call(c):
+        from bfr_qp.qp import QPController
+
+        return QPController(c.robot, c.path, c.region, **kwargs)
+
+    return call
+
+
+def _qp_none_region(c):
+    from bfr_qp.qp import QPController
+
+    return QPController(c.robot, c.path, None)
+
+
+MISC_CASES = [
+    (
+        "so3.log of a non-rotation (was silently 0)",
+        lambda c: bfr_qp.so3.log(2.0 * np.eye(3)),
+        InvalidParameterError,
+        ("R", "rotation matrix"),
+    ),
+    (
+        "dead_zone(NaN) (was silently 0)",
+        lambda c: bfr_qp.dead_zone.dead_zone(np.array([NAN]), np.array([-1.0]), np.array([1.0])),
+        InvalidParameterError,
+        ("dead_zone", "NaN"),
+    ),
+    (
+        "compute_metrics with another 7-joint robot's model (was accepted)",
+        _metrics_with("iiwa14"),
+        InvalidParameterError,
+        ("model", "joint limits differ"),
+    ),
+    (
+        "compute_metrics with a 3-joint model",
+        _metrics_with("planar3"),
+        InvalidParameterError,
+        ("model", "nq=3", "7"),
+    ),
+    (
+        "RegionLimit dt = 0 (was accepted, inf rows)",
+        lambda c: (lambda lc: lc[0].compute_qp_inequalities(lc[1], 0.0))(_region_limit(c)),
+        InvalidParameterError,
+        ("dt", "0.0"),
+    ),
+    (
+        "RegionLimit dt < 0",
+        lambda c: (lambda lc: lc[0].compute_qp_inequalities(lc[1], -0.01))(_region_limit(c)),
+        InvalidParameterError,
+        ("dt", "-0.01"),
+    ),
+    (
+        "RegionLimit NaN prediction error (was NaN rows: no bound held)",
+        lambda c: _region_limit(c)[0].set_prediction_error(np.full(6, NAN)),
+        InvalidParameterError,
+        ("prediction error", "nan"),
+    ),
+    (
+        "QP unknown solver_options key, daqp (was InfeasibleError every step)",
+        _qp(solver_options={"max_iter": 10}),
+        InvalidParameterError,
+        ("solver_options", "'max_iter'", "'daqp'", "iter_limit"),
+    ),
+    (
+        "QP unknown solver_options key, osqp",
+        _qp(solver="osqp", solver_options={"iter_limit": 10}),
+        InvalidParameterError,
+        ("solver_options", "'iter_limit'", "osqp", "max_iter"),
+    ),
+    (
+        "QP solver_options refused by a solver without a known list",
+        _qp(solver="quadprog", solver_options={"tolerance": 1e-9}),
+        InvalidParameterError,
+        ("solver_options", "'tolerance'", "quadprog", "refused"),
+    ),
+    (
+        "QP region None",
+        _qp_none_region,
+        InvalidParameterError,
+        ("region",),
+    ),
+]
+
 ALL_CASES = {
     "robot": ROBOT_CASES,
     "region": REGION_CASES,
@@ -621,6 +815,7 @@ ALL_CASES = {
     "law": LAW_CASES,
     "step": STEP_CASES,
     "simulate": SIMULATE_CASES,
+    "misc": MISC_CASES,
 }
 
 
@@ -658,6 +853,28 @@ def test_simulate_input(ctx, call, exc, parts) -> None:
     _check(call, ctx, exc, parts)
 
 
+@pytest.mark.parametrize(("call", "exc", "parts"), _params(MISC_CASES))
+def test_misc_input(ctx, call, exc, parts) -> None:
+    _check(call, ctx, exc, parts)
+
+
+def test_osqp_steps_print_no_warnings(ctx) -> None:
+    """OSQP through qpsolvers: no SparseConversionWarning or raise_error warning per step."""
+    import warnings
+
+    from bfr_qp.qp import QPController
+
+    ctrl = QPController(ctx.robot, ctx.path, ctx.region, solver="osqp")
+    q = ctx.robot.home
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for k in range(3):
+            step = ctrl.step(q, 0.01 * k, 0.01)
+            q = q + step.qdot * 0.01
+    assert [str(w.message) for w in caught] == []
+    assert np.all(np.isfinite(q))
+
+
 def test_errors_are_also_builtin_errors() -> None:
     """Generic handlers keep working: every error is also a ValueError or a KeyError."""
     with pytest.raises(ValueError):
@@ -687,9 +904,18 @@ def test_law_accepts_configuration_beyond_limits_and_harness_reports_it(ctx) -> 
     step = law.step(q, 0.0, 0.01)
     assert np.all(np.isfinite(step.qdot))
     assert np.all(np.abs(step.qdot) <= robot.velocity_limits + 1e-9)
+    assert step.info["joints_beyond_limits"] == ("joint4",)
+    assert law.step(robot.home, 0.0, 0.01).info["joints_beyond_limits"] == ()
     from bfr_qp import metrics
+    from bfr_qp.exceptions import BfrWarning
 
-    traj = simulate(law, q, 0.01, duration=0.1)
+    with pytest.warns(BfrWarning, match="joint4 by 0.5"):
+        traj = simulate(law, q, 0.01, duration=0.1)
+    assert list(traj.beyond_limits) == ["joint4"]
+    assert traj.beyond_limits["joint4"] == pytest.approx(
+        np.max(traj.q[:, 3] - robot.upper[3]), abs=1e-15
+    )
+    assert [i["joints_beyond_limits"] for i in traj.info] == [("joint4",)] * len(traj.t)
     report = metrics.compute_metrics(traj, robot.model)
     assert report["joints"]["steps_beyond_limit"] >= 1
     # Nothing in the law stops a joint at its limit (docs/conventions.md, section 3): here the
@@ -780,6 +1006,8 @@ def test_qp_recovers_from_configuration_beyond_limits(ctx) -> None:
     excess = [q[3] - robot.upper[3]]
     for k in range(100):
         step = ctrl.step(q, min(k * dt, 1.0), dt)
+        beyond = q[3] > robot.upper[3]
+        assert step.info["joints_beyond_limits"] == (("joint4",) if beyond else ())
         assert np.all(np.isfinite(step.qdot))
         assert np.all(np.abs(step.qdot) <= robot.velocity_limits + 1e-9), step.info["status"]
         q = q + step.qdot * dt

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
+
+from bfr_qp.exceptions import BfrWarning
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -18,8 +21,12 @@ def _example() -> str:
 
 def test_readme_example_runs_clean():
     scope: dict = {}
-    exec(compile(_example(), str(README), "exec"), scope)  # noqa: S102 - our own README
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BfrWarning)  # no warning about limits or the run
+        exec(compile(_example(), str(README), "exec"), scope)  # noqa: S102 - our own README
     robot, trajectory, region = scope["robot"], scope["trajectory"], scope["region"]
+    assert trajectory.beyond_limits == {}
+    assert all(info["joints_beyond_limits"] == () for info in trajectory.info)
     # No joint beyond its limits (the law has no hard joint limits: the example must not
     # ask for more than the region and the secondary task can give).
     beyond = np.maximum(trajectory.q - robot.upper, robot.lower - trajectory.q).max()

@@ -30,6 +30,7 @@ import numpy as np
 import qpsolvers
 
 from ..exceptions import InvalidParameterError, UnknownNameError
+from .solver_options import solver_call
 
 try:
     import daqp as _daqp
@@ -137,8 +138,10 @@ class QpsolversBackend(SolverBackend):
     def solve(self, problem: QPProblem) -> np.ndarray | None:
         """Solve with qpsolvers; ``None`` unless it reports a solution found."""
         p = problem
-        qp = qpsolvers.Problem(p.H, p.c, p.G, p.h, p.A, p.b, p.lb, p.ub)
-        result = qpsolvers.solve_problem(qp, solver=self.solver, **self.options)
+        # Sparse matrices for sparse solvers, OSQP's raise_error: no warning per call.
+        (H, G, A), options = solver_call(self.solver, (p.H, p.G, p.A), self.options)
+        qp = qpsolvers.Problem(H, p.c, G, p.h, A, p.b, p.lb, p.ub)
+        result = qpsolvers.solve_problem(qp, solver=self.solver, **options)
         return result.x if result.found else None
 
 

@@ -63,6 +63,7 @@ from .kinematics import DeviationCache
 from .memory import LANDING_TOLERANCE, CurvatureEstimate, lands_inside
 from .region_limit import RegionLimit, check_gain
 from .secondary_task import JointLimitObjective
+from .solver_options import check_solver_options
 from .tracking_task import TrackingTask
 
 _LANDING_SOLVES = 4  # Re-solves at most per step when a step lands outside A.
@@ -126,6 +127,8 @@ class QPController(DeviationController):
     Raises:
         InvalidParameterError: Out-of-range parameters; the message names the argument.
         UnknownNameError: ``solver`` is no valid backend name (the message lists them).
+        InvalidParameterError: ``solver_options`` the solver does not accept (the
+            message names the key and, where known, the accepted ones).
 
     """
 
@@ -167,6 +170,7 @@ class QPController(DeviationController):
             self.acceleration_limit = AccelerationLimit(robot.model, robot.acceleration_limits)
         self.feedforward = check_feedforward(feedforward)
         self.backend = make_backend(solver, solver_options)
+        check_solver_options(self.backend)
         self.solver = self.backend.name
         self.solver_options = self.backend.options
         self.hard_tracking = bool(hard_tracking)
@@ -409,6 +413,7 @@ class QPController(DeviationController):
         x = chain.v * dt
         info = self._info(chain, problem, x)
         info.update(region_info(self.region, dev.delta, bounds))
+        info.update(self.limits_info(q))
         if self.curvature_correction:
             ff = self.cache.feedforward(
                 self.configuration, t, dt, self.feedforward, self.region.rotation

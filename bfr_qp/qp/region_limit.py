@@ -290,7 +290,14 @@ class RegionLimit(mink.Limit):
         prediction of the next step and kept until replaced (``None``: no correction).
         Once :meth:`set_last_integration` is used, the limit's memory sets it instead.
         """
-        self.prediction_error = None if error is None else np.asarray(error, dtype=float)
+        if error is not None:
+            error = np.asarray(error, dtype=float)
+            if error.shape != (6,) or not math.isfinite(float(np.sum(error))):
+                # A NaN here would turn every region row into NaN: no bound held.
+                raise InvalidParameterError(
+                    f"prediction error must be 6 finite numbers, got {error.tolist()}"
+                )
+        self.prediction_error = error
 
     def set_time(self, t: float) -> None:
         """Set the time at which the nominal pose and the bounds are evaluated."""
@@ -308,7 +315,12 @@ class RegionLimit(mink.Limit):
         Returns:
             ``mink.Constraint(G, h)`` in displacement units, or ``mink.Constraint()``.
 
+        Raises:
+            InvalidParameterError: ``dt`` is not a finite number > 0.
+
         """
+        if not (isinstance(dt, float) and 0.0 < dt < math.inf):
+            dt = as_positive_float(dt, "dt")
         chart = self.region.rotation
         nominal, dev = self.cache.get(configuration, self.t, chart)
         self._tracked_jacobian = dev.jacobian[self.region.tracked]
