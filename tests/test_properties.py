@@ -127,6 +127,8 @@ def scenarios(draw, harsh: bool = False):
         elif kind == "bounded":
             width = st.floats(0.002, 0.05) if i < 3 else st.floats(0.03, 0.5)
             lo[i], hi[i] = -draw(width), draw(width)
+    # A region with every axis free constrains nothing; the controllers refuse it.
+    assume(any(kind != "free" for kind in kinds))
     region = Region(lo, hi)
 
     dt = draw(st.sampled_from((0.002, 0.003, 0.004, 0.005)))
