@@ -154,6 +154,19 @@ def test_controller_joints_argument(fingers, method) -> None:
     assert np.abs(traj.qdot[:, :6]).max() > 1e-3
 
 
+def test_plain_gradient_reproduces_the_issue(fingers, monkeypatch) -> None:
+    """Uncapped (the plain gradient), the fingers' pull scales the secondary part to 0.0016."""
+    import bfr_qp.joint_selection as selection
+
+    monkeypatch.setattr(selection, "MAX_PULL", np.inf)
+    every = fingers.with_joints([*ARM, "finger_left", "finger_right"])
+    path, region = _problem(every)
+    traj = simulate(AnalyticController(every, path, region, kp=10.0, kn=KN), every.home, DT)
+    scale = np.array([i["speed_scale"] for i in traj.info])
+    assert scale.min() == pytest.approx(0.2 / (KN / 0.04), rel=1e-6)  # 0.2 m/s over 125 m/s
+    assert np.abs(traj.qdot[:, 7:]).max() == pytest.approx(0.2)  # fingers at full speed
+
+
 def test_fingers_controlled_pull_is_capped(fingers) -> None:
     """With the fingers controlled: no joint pulled by more than MAX_PULL of its range."""
     every = fingers.with_joints([*ARM, "finger_left", "finger_right"])
@@ -224,6 +237,20 @@ def test_held_joints_limit_rows(fingers) -> None:
     assert (
         HeldJointsLimit(fingers.model, np.ones(9, bool)).compute_qp_inequalities(None, DT).inactive
     )
+
+
+def test_home_outside_limits_and_missing_velocity_limits_warn() -> None:
+    """An MJCF robot: a home beyond a joint limit and missing velocity limits both warn."""
+    from bfr_qp.exceptions import BfrWarning
+
+    panda = load_robot("panda")
+    home = panda.home.copy()
+    home[3] = 0.0  # joint4's range is [-3.0718, -0.0698]
+    with pytest.warns(BfrWarning, match=r"outside the joint limits on joints \['joint4'\]"):
+        Robot.from_model(panda.model, "tool", home=home)
+    xml = _panda_with_fingers(velocity_limits=False)
+    with pytest.warns(BfrWarning, match="no joint velocity limits"):
+        Robot.from_model(xml, "tool")
 
 
 @pytest.mark.parametrize(
