@@ -63,6 +63,7 @@ from .kinematics import DeviationCache
 from .memory import LANDING_TOLERANCE, CurvatureEstimate, lands_inside
 from .region_limit import RegionLimit, check_gain
 from .secondary_task import JointLimitObjective
+from .solver_options import check_solver_options
 from .tracking_task import TrackingTask
 
 _LANDING_SOLVES = 4  # Re-solves at most per step when a step lands outside A.
@@ -109,6 +110,8 @@ class QPController(DeviationController):
         braking_share: Fraction in ``(0, 1]`` of the deceleration available to a bounded
             coordinate (or, with tracked rows, to a joint) that the viability rows count
             on (:func:`bfr_qp.viability.region_deceleration`).
+        joints: Names of the joints to move (default: ``robot.joints``); the others
+            are held by a zero box (:mod:`bfr_qp.joint_selection`).
 
     Attributes:
         backend: The solver backend.
@@ -124,6 +127,8 @@ class QPController(DeviationController):
     Raises:
         InvalidParameterError: Out-of-range parameters; the message names the argument.
         UnknownNameError: ``solver`` is no valid backend name (the message lists them).
+        InvalidParameterError: ``solver_options`` the solver does not accept (the
+            message names the key and, where known, the accepted ones).
 
     """
 
@@ -152,8 +157,10 @@ class QPController(DeviationController):
         check_tolerance: float = CHECK_TOLERANCE,
         acceleration_limits: bool = True,
         braking_share: float = 0.5,
+        joints: Sequence[str] | None = None,
     ):
-        super().__init__(robot, path, region, kp, kn)
+        super().__init__(robot, path, region, kp, kn, joints)
+        robot = self.robot
         share = as_positive_float(braking_share, "braking_share")
         if share > 1.0:
             raise InvalidParameterError(f"braking_share must be in (0, 1], got {braking_share!r}")
@@ -163,6 +170,7 @@ class QPController(DeviationController):
             self.acceleration_limit = AccelerationLimit(robot.model, robot.acceleration_limits)
         self.feedforward = check_feedforward(feedforward)
         self.backend = make_backend(solver, solver_options)
+        check_solver_options(self.backend)
         self.solver = self.backend.name
         self.solver_options = self.backend.options
         self.hard_tracking = bool(hard_tracking)
@@ -405,6 +413,7 @@ class QPController(DeviationController):
         x = chain.v * dt
         info = self._info(chain, problem, x)
         info.update(region_info(self.region, dev.delta, bounds))
+        info.update(self.limits_info(q))
         if self.curvature_correction:
             ff = self.cache.feedforward(
                 self.configuration, t, dt, self.feedforward, self.region.rotation
@@ -419,6 +428,7 @@ class QPController(DeviationController):
         """Set the pieces' time, step length and prediction correction; assemble the QP."""
         if dt != self._dt_set or self.objective.dt != dt:
             self.objective.set_dt(dt)
+            self.objective.gains = self.secondary_gains(dt)
             if self.tracking_task is not None:
                 self.tracking_task.set_dt(dt)
             self._dt_set = dt
@@ -430,7 +440,11 @@ class QPController(DeviationController):
         if self.tracking_task is not None:
             self.tracking_task.set_time(t)
             self.tracking_task.set_prediction_error(correction)
-        return self.assembler.assemble(self.configuration, dt)
+        problem = self.assembler.assemble(self.configuration, dt)
+        if self._holds_joints:  # held joints: 0 <= dq_j <= 0 (bfr_qp.joint_selection)
+            problem.box.lb = np.where(self.controlled, problem.box.lb, 0.0)
+            problem.box.ub = np.where(self.controlled, problem.box.ub, 0.0)
+        return problem
 
     def _info(self, chain: ChainResult, problem: StepProblem, x: np.ndarray) -> dict[str, Any]:
         """The step's ``info`` (active constraints computed when read)."""
