@@ -19,6 +19,7 @@ from .coordinates import coordinate_excess
 from .deviation import Deviation, Frame, compute_deviation, deviation_from_pose
 from .exceptions import InvalidParameterError
 from .joint_limits import JointLimitPotential
+from .objectives.base import SecondaryObjective, check_objective, secondary_velocity
 from .paths import NominalPath, NominalPose
 from .region import BoundRates, Region, RegionBounds
 from .robots import Robot
@@ -92,6 +93,8 @@ class DeviationController:
         region: Region A around the path.
         kp: Task gain ``Kp`` (eq. 6), scalar or one per deviation axis, 1/s.
         kn: Gain ``k_n`` of the secondary velocity ``qdot_n = -k_n grad H``.
+        objective: The secondary objective ``H`` (:mod:`bfr_qp.objectives`); ``None``
+            is the joint-limit potential of docs/conventions.md, section 3.
 
     """
 
@@ -102,6 +105,7 @@ class DeviationController:
         region: Region,
         kp: float | np.ndarray = 10.0,
         kn: float = 5.0,
+        objective: SecondaryObjective | None = None,
     ):
         if not isinstance(robot, Robot):
             raise InvalidParameterError(f"robot must be a bfr_qp.Robot, got {type(robot)}")
@@ -119,6 +123,9 @@ class DeviationController:
         self._q_shape = (robot.nq,)
         self.frame = Frame(robot.model, robot.frame_name, robot.frame_type)
         self.potential = JointLimitPotential(robot.model)
+        self.secondary_objective: SecondaryObjective = (
+            self.potential if objective is None else check_objective(objective, robot.nv)
+        )
         self.configuration = mink.Configuration(robot.model)
         self._probe: mink.Configuration | None = None  # for delta_at
         # Swing-twist chart: the unwrapped twist of the last evaluation (docs/conventions.md,
@@ -249,5 +256,5 @@ class DeviationController:
         return delta - predicted
 
     def secondary_velocity(self, q: np.ndarray) -> np.ndarray:
-        """``qdot_n = -k_n grad H(q)`` (docs/conventions.md, section 3)."""
-        return self.potential.secondary_velocity(q, self.kn)
+        """``qdot_n = -k_n grad H(q)`` of the secondary objective (docs/conventions.md, section 3)."""
+        return secondary_velocity(self.secondary_objective, q, self.kn)

@@ -182,3 +182,36 @@ def dead_zone(x: np.ndarray, e_lo: np.ndarray, e_hi: np.ndarray) -> np.ndarray:
 def saturate(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray) -> np.ndarray:
     """Eq. 11: ``a`` clipped to ``[a_min, a_max]``."""
     return np.minimum(np.maximum(a, a_min), a_max)
+
+
+#: How :func:`clip_secondary` brings ``xdot_A`` within its limits: ``"axis"`` is eq. 11
+#: (each entry clipped alone), ``"direction"`` one common factor (beyond the paper).
+SECONDARY_CLIPS = ("axis", "direction")
+
+
+def direction_scale(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray) -> float:
+    """Largest ``c`` in ``[0, 1]`` with ``a_min <= c a <= a_max`` (``a_min < 0 < a_max``).
+
+    The direction-preserving alternative to eq. 11 (docs/theory.md, "Direction-preserving
+    saturation"; beyond the paper): ``c a`` stays parallel to ``a`` and inside the limits
+    of eq. 12, entry by entry, because ``0`` is inside them.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(a > a_max, a_max / a, np.where(a < a_min, a_min / a, 1.0))
+    return float(np.clip(np.min(ratio, initial=1.0), 0.0, 1.0))
+
+
+def clip_secondary(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray, mode: str) -> np.ndarray:
+    """``xdot_A`` of the bounded rows within ``[a_min, a_max]``: eq. 11 or one common scale.
+
+    Args:
+        a: Unclipped ``xdot_A`` on the bounded coordinates (eq. 9).
+        a_min: Lower saturation limits ``v_lo`` (< 0).
+        a_max: Upper saturation limits ``v_hi`` (> 0).
+        mode: ``"axis"`` (eq. 11, :func:`saturate`) or ``"direction"``
+            (``direction_scale(a) * a``).
+
+    """
+    if mode == "direction":
+        return direction_scale(a, a_min, a_max) * a
+    return saturate(a, a_min, a_max)

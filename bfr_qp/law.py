@@ -30,16 +30,18 @@ from .coordinates import (
     excess_in_widths,
 )
 from .dead_zone import (
+    SECONDARY_CLIPS,
+    clip_secondary,
     dead_zone,
     dead_zone_limits,
     inward_speeds,
     moving_bounds,
-    saturate,
     saturation_limits,
 )
 from .deviation import Deviation
 from .exceptions import DeadZoneError, InvalidParameterError, NumericalError
 from .feedforward import check_feedforward, step_feedforward
+from .objectives.base import SecondaryObjective
 from .paths import NominalPath
 from .pseudo_inverse import DampedLeastSquares
 from .region import Region
@@ -89,6 +91,13 @@ class AnalyticController(DeviationController):
             scale that comes nearest is used and ``info["acceleration_met"]`` is
             ``False``. Off by default: the paper's law as it is (docs/physics.md,
             "Acceleration-limited secondary part"; beyond the paper).
+        objective: Secondary objective ``H`` of ``qdot_n = -k_n grad H``
+            (:mod:`bfr_qp.objectives`); ``None``: the joint-limit potential.
+        secondary_clip: How ``xdot_A`` is brought within the saturation limits:
+            ``"axis"`` (default) is eq. 11, each bounded row clipped alone;
+            ``"direction"`` scales all rows by one factor so the clipped ``xdot_A``
+            stays parallel to eq. 9's (docs/theory.md, "Direction-preserving
+            saturation"; beyond the paper).
 
     Raises:
         DeadZoneError: Saturation limits that eq. 12 cannot honour.
@@ -109,8 +118,15 @@ class AnalyticController(DeviationController):
         feedforward: str = "step",
         drift_correction: bool = True,
         limit_acceleration: bool = False,
+        objective: SecondaryObjective | None = None,
+        secondary_clip: str = "axis",
     ):
-        super().__init__(robot, path, region, kp, kn)
+        super().__init__(robot, path, region, kp, kn, objective)
+        if secondary_clip not in SECONDARY_CLIPS:
+            raise InvalidParameterError(
+                f"secondary_clip must be one of {SECONDARY_CLIPS}, got {secondary_clip!r}"
+            )
+        self.secondary_clip = secondary_clip
         self.limit_acceleration = bool(limit_acceleration)
         if self.limit_acceleration and robot.acceleration_limits is None:
             raise InvalidParameterError(
@@ -350,7 +366,7 @@ class AnalyticController(DeviationController):
             v_lo, v_hi, e_lo, e_hi = self._coordinate_limits(coords, t, dt)
             dz = dead_zone(coords.value, e_lo, e_hi)  # eqs. 8, 12
             xdot_xi = xdot_A[n_A:]
-            sat = saturate(xdot_xi, v_lo, v_hi)  # eq. 11
+            sat = clip_secondary(xdot_xi, v_lo, v_hi, self.secondary_clip)  # eq. 11
             u_task[n_A:] = -self.kp[coords.axes] * dz - coords.feedforward  # eq. 10
             u_secondary[n_A:] = sat
             info["xdot_A"] = xdot_A
@@ -385,6 +401,7 @@ def classic_controller(
     limit_speed: bool = True,
     feedforward: str = "step",
     limit_acceleration: bool = False,
+    objective: SecondaryObjective | None = None,
 ) -> AnalyticController:
     """Classic law (eqs. 5-6): the bounded axes of ``region`` tracked, free axes left out.
 
@@ -402,6 +419,7 @@ def classic_controller(
         limit_speed=limit_speed,
         feedforward=feedforward,
         limit_acceleration=limit_acceleration,
+        objective=objective,
     )
 
 

@@ -82,6 +82,17 @@ def _analytic(
     return AnalyticController(robot, path, region, **kwargs)
 
 
+def _analytic_direction(
+    robot: Robot, path: NominalPath, region: Region, gains: Mapping[str, Any], solver: str
+) -> Controller:
+    from bfr_qp.law import AnalyticController
+
+    kwargs = _law_kwargs(gains)
+    if "saturation" in gains:
+        kwargs["saturation"] = gains["saturation"]
+    return AnalyticController(robot, path, region, secondary_clip="direction", **kwargs)
+
+
 def _qp(
     robot: Robot, path: NominalPath, region: Region, gains: Mapping[str, Any], solver: str
 ) -> Controller:
@@ -120,6 +131,14 @@ METHODS: dict[str, Method] = {
             "bfr-analytic",
             "the paper's law, eqs. 5, 8-12 (docs/conventions.md, section 3)",
             _analytic,
+            False,
+            "bfr_qp.law",
+        ),
+        Method(
+            "bfr-analytic-dir",
+            "the paper's law with xdot_A scaled as a whole, not clipped per axis "
+            "(docs/theory.md, direction-preserving saturation)",
+            _analytic_direction,
             False,
             "bfr_qp.law",
         ),

@@ -51,6 +51,7 @@ from ..controller import ControlStep, DeviationController, region_info
 from ..coordinates import coordinate_values
 from ..exceptions import InfeasibleError, InvalidParameterError
 from ..feedforward import check_feedforward
+from ..objectives.base import SecondaryObjective
 from ..paths import NominalPath
 from ..region import Region
 from ..robots import Robot
@@ -109,6 +110,10 @@ class QPController(DeviationController):
         braking_share: Fraction in ``(0, 1]`` of the deceleration available to a bounded
             coordinate (or, with tracked rows, to a joint) that the viability rows count
             on (:func:`bfr_qp.viability.region_deceleration`).
+        objective: Secondary objective ``H`` of ``qdot_n = -k_n grad H``, the same
+            object the law takes (:mod:`bfr_qp.objectives`); ``None``: the joint-limit
+            potential. A hard minimum distance to obstacles is one more limit,
+            ``extra_limits=[mink.CollisionAvoidanceLimit(...)]`` (docs/objectives.md).
 
     Attributes:
         backend: The solver backend.
@@ -152,8 +157,9 @@ class QPController(DeviationController):
         check_tolerance: float = CHECK_TOLERANCE,
         acceleration_limits: bool = True,
         braking_share: float = 0.5,
+        objective: SecondaryObjective | None = None,
     ):
-        super().__init__(robot, path, region, kp, kn)
+        super().__init__(robot, path, region, kp, kn, objective)
         share = as_positive_float(braking_share, "braking_share")
         if share > 1.0:
             raise InvalidParameterError(f"braking_share must be in (0, 1], got {braking_share!r}")
@@ -219,7 +225,7 @@ class QPController(DeviationController):
                 cache=self.cache,
                 feedforward=self.feedforward,
             )
-        self.objective = JointLimitObjective(self.potential, self.kn, weight)
+        self.objective = JointLimitObjective(self.secondary_objective, self.kn, weight)
         # Joint limits, built once (mink's solve_ik(limits=None) would rebuild them).
         self.configuration_limit = mink.ConfigurationLimit(
             model, gain=self.configuration_limit_gain

@@ -18,7 +18,7 @@ import numpy as np
 
 from .._validation import as_finite_array, as_nonnegative_float, as_positive_float
 from ..exceptions import InvalidParameterError
-from ..joint_limits import JointLimitPotential
+from ..objectives.base import SecondaryObjective, check_objective, secondary_velocity
 
 
 class JointLimitObjective(mink.tasks.BaseTask):
@@ -29,7 +29,9 @@ class JointLimitObjective(mink.tasks.BaseTask):
     ``dt`` changes.
 
     Args:
-        potential: Joint-limit potential ``H`` of the model.
+        potential: Secondary objective ``H`` of the model (a
+            :class:`~bfr_qp.objectives.SecondaryObjective`; the controllers' default is
+            the joint-limit potential :class:`~bfr_qp.joint_limits.JointLimitPotential`).
         kn: Gain ``k_n`` (1/s), >= 0.
         weight: ``W`` as an (nv, nv) symmetric positive definite matrix or a vector of
             nv positive diagonal entries; ``None`` is the identity.
@@ -43,18 +45,14 @@ class JointLimitObjective(mink.tasks.BaseTask):
 
     def __init__(
         self,
-        potential: JointLimitPotential,
+        potential: SecondaryObjective,
         kn: float = 5.0,
         weight: np.ndarray | None = None,
         dt: float | None = None,
     ):
-        if not isinstance(potential, JointLimitPotential):
-            raise InvalidParameterError(
-                f"potential must be a JointLimitPotential, got {type(potential)}"
-            )
-        self.potential = potential
+        nv = int(getattr(potential, "nv", -1))
+        self.potential = check_objective(potential, nv, "potential")
         self.kn = as_nonnegative_float(kn, "kn")
-        nv = potential.nv
         if weight is None:
             W = np.eye(nv)
         else:
@@ -90,7 +88,7 @@ class JointLimitObjective(mink.tasks.BaseTask):
         """
         if self.dt is None:
             raise InvalidParameterError("JointLimitObjective needs set_dt(dt) before it is used")
-        return self.potential.secondary_velocity(q, self.kn) * self.dt
+        return secondary_velocity(self.potential, q, self.kn) * self.dt
 
     def compute_qp_objective(self, configuration: mink.Configuration) -> mink.tasks.Objective:
         """``H = W``, ``c = -W qdot_n dt`` (the constant term is dropped)."""
