@@ -4,7 +4,10 @@ Each method is a factory ``factory(robot, path, region, gains, solver) -> contro
 whose controller has ``step(q, t, dt) -> ControlStep``. ``gains`` is the scenario's
 ``[gains]`` table: ``kp`` and ``kn`` are shared by every method (mapped to mink's task
 and posture gains by :mod:`bfr_qp.baselines`); ``saturation`` and ``damping`` only
-concern the analytic law.
+concern the analytic law. A scenario with a ``[secondary]`` table adds its
+:class:`~bfr_qp.harness.secondary.SecondarySetup` under the key ``"secondary"``: the
+law's and the QP's methods take their objective from it, and ``bfr-qp`` its hard
+minimum distance (the mink baselines ignore it).
 
 A method that cannot be imported or built is an error
 (:class:`~bfr_qp.exceptions.MethodUnavailableError`), never a silent omission: a
@@ -56,11 +59,18 @@ class Method:
     module: str
 
 
-def _law_kwargs(gains: Mapping[str, Any]) -> dict[str, Any]:
+def _law_kwargs(gains: Mapping[str, Any], robot: Robot, region: Region) -> dict[str, Any]:
     out: dict[str, Any] = {"kp": gains["kp"], "kn": gains["kn"]}
     if "damping" in gains:
         out["damping"] = gains["damping"]
+    out.update(_objective(gains, robot, region))
     return out
+
+
+def _objective(gains: Mapping[str, Any], robot: Robot, region: Region) -> dict[str, Any]:
+    """``{"objective": ...}`` from the scenario's secondary setup, or ``{}`` (the default)."""
+    setup = gains.get("secondary")
+    return {} if setup is None else {"objective": setup.objective(robot, region)}
 
 
 def _classic(
@@ -68,7 +78,7 @@ def _classic(
 ) -> Controller:
     from bfr_qp.law import classic_controller
 
-    return classic_controller(robot, path, region, **_law_kwargs(gains))
+    return classic_controller(robot, path, region, **_law_kwargs(gains, robot, region))
 
 
 def _analytic(
@@ -76,7 +86,7 @@ def _analytic(
 ) -> Controller:
     from bfr_qp.law import AnalyticController
 
-    kwargs = _law_kwargs(gains)
+    kwargs = _law_kwargs(gains, robot, region)
     if "saturation" in gains:
         kwargs["saturation"] = gains["saturation"]
     return AnalyticController(robot, path, region, **kwargs)
@@ -87,7 +97,7 @@ def _analytic_direction(
 ) -> Controller:
     from bfr_qp.law import AnalyticController
 
-    kwargs = _law_kwargs(gains)
+    kwargs = _law_kwargs(gains, robot, region)
     if "saturation" in gains:
         kwargs["saturation"] = gains["saturation"]
     return AnalyticController(robot, path, region, secondary_clip="direction", **kwargs)
@@ -98,7 +108,18 @@ def _qp(
 ) -> Controller:
     from bfr_qp.qp import QPController  # lazy: the QP lives in its own module
 
-    return QPController(robot, path, region, kp=gains["kp"], kn=gains["kn"], solver=solver)
+    setup = gains.get("secondary")
+    limits = () if setup is None else tuple(setup.collision_limits(robot))
+    return QPController(
+        robot,
+        path,
+        region,
+        kp=gains["kp"],
+        kn=gains["kn"],
+        solver=solver,
+        extra_limits=limits,
+        **_objective(gains, robot, region),
+    )
 
 
 def _mink_soft(

@@ -600,6 +600,9 @@ def _scenario_markdown(name: str, res: dict[str, Any], sentences: list[str]) -> 
         md += [f"Skipped: {', '.join(f'{k} ({v})' for k, v in res['skipped'].items())}.", ""]
     md += _table(res) + [""]
     md += _motion_table(res) + _physics_table(res)
+    from .clearance_report import clearance_section  # matplotlib, like plots
+
+    md += clearance_section(name, res)
     physics_sentences = explain_physics(res)
     if physics_sentences:
         md += ["With physics in the loop:", ""] + [f"- {s}" for s in physics_sentences] + [""]
