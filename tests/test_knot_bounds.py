@@ -104,10 +104,13 @@ def test_narrowing_scenario_has_bounds_that_move() -> None:
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (lambda z: z.update(colour="red"), r"\[region.bounded.z\]: unknown keys \['colour'\]"),
-        (lambda z: z.pop("lo"), r"\[region.bounded.z\]: missing keys \['lo'\]"),
-        (lambda z: z.update(s=[0.0, 0.3, 0.2, 0.7, 0.8, 1.0]), r"\[region.bounded.z\]: .*s must"),
-        (lambda z: z.update(interpolation="cubic"), r"\[region.bounded.z\]: interpolation"),
+        (lambda z: z.update(colour="red"), r"region\.bounded\.z: unknown keys \['colour'\]"),
+        (lambda z: z.pop("lo"), r"region\.bounded\.z: missing keys \['lo'\]"),
+        (lambda z: z.update(s=[0.0, 0.3, 0.2, 0.7, 0.8, 1.0]), r"region\.bounded\.z: .*s must"),
+        (
+            lambda z: z.update(interpolation="cubic"),
+            r"region\.bounded\.z\.interpolation: expected one of 'linear', 'smooth'",
+        ),
     ],
 )
 def test_bad_knot_table_is_rejected_naming_the_key(edit, message: str) -> None:

@@ -114,7 +114,9 @@ def test_scenario_robot_limits_table_is_applied_and_validated(tmp_path):
     bad.write_text(text.replace("[15.0, 15.0, 15.0]", "[15.0, -1.0, 15.0]"), encoding="utf-8")
     from bfr_qp.harness.scenarios import ScenarioError
 
-    with pytest.raises(ScenarioError, match="acceleration_limits must be > 0"):
+    with pytest.raises(
+        ScenarioError, match=r"robot_limits\.acceleration_limits\[1\]: expected a number > 0"
+    ):
         load_scenario(bad)
     bad.write_text(text.replace("[robot_limits]", "[robot_limits]\nspeed = 1"), encoding="utf-8")
     with pytest.raises(ScenarioError, match="unknown keys"):

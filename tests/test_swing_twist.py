@@ -361,12 +361,15 @@ def test_scenario_region_table():
     assert box.rotation == "swing_twist" and box.tilt_cone is None
     base = {"tracked": ["x", "y", "z"], "free": ["rz"]}
     for extra, match in (
-        ({"rotation": 1}, "rotation must be"),
-        ({"rotation": "quaternion"}, "rotation must be one of"),
-        ({"tilt_cone": "0.1"}, "tilt_cone must be a number"),
-        ({"tilt_cone": True}, "tilt_cone must be a number"),
+        ({"rotation": 1}, r"region\.rotation: expected one of 'rotation_vector'"),
+        ({"rotation": "quaternion"}, r"region\.rotation: expected one of .*got 'quaternion'"),
+        ({"tilt_cone": "0.1"}, r"region\.tilt_cone: expected a finite number"),
+        ({"tilt_cone": True}, r"region\.tilt_cone: expected a finite number"),
         ({"tilt_cone": 0.1}, "needs rotation='swing_twist'"),
-        ({"rotation": "swing_twist", "tilt_cone": -0.1}, r"in \(0, pi\)"),
+        (
+            {"rotation": "swing_twist", "tilt_cone": -0.1},
+            r"region\.tilt_cone: expected a number > 0",
+        ),
         ({"cone": 0.1}, "unknown keys"),
     ):
         with pytest.raises(ScenarioError, match=match):

@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from bfr_qp.exceptions import BfrError, MethodUnavailableError, UnknownNameError
+from bfr_qp.exceptions import BfrError, MethodUnavailableError
 
 __all__ = [
     "DEFAULT_OUTPUT",
@@ -111,10 +111,11 @@ def _check_methods(methods: list[str], scenarios: list[str], solver: str) -> Non
 
     Raises:
         MethodUnavailableError: A method cannot be imported or built (names which, where).
+        ScenarioError: A controller refuses the scenario's gains.
 
     """
     from .methods import build_method, check_method
-    from .scenarios import load_scenario
+    from .scenarios import ScenarioError, load_scenario
 
     for m in methods:
         check_method(m)
@@ -126,6 +127,9 @@ def _check_methods(methods: list[str], scenarios: list[str], solver: str) -> Non
                 build_method(m, robot, path, region, scenario.gains, solver)
             except MethodUnavailableError as exc:
                 raise MethodUnavailableError(f"scenario {scenario.name!r}: {exc}") from exc
+            except BfrError as exc:  # a gain the controllers refuse: the file's fault
+                where = scenario.source or scenario.name
+                raise ScenarioError(f"scenario file {str(where)!r}: gains: {exc}") from exc
 
 
 def _compare_request(args: argparse.Namespace) -> tuple[list[str], list[str]] | int:
@@ -163,6 +167,9 @@ def _compare_request(args: argparse.Namespace) -> tuple[list[str], list[str]] | 
     except MethodUnavailableError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except BfrError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     return scenarios, methods
 
 
@@ -243,12 +250,12 @@ def run_benchmark_command(args: argparse.Namespace, command: str) -> int:
         result = run_benchmark(
             args.scenario, args.states, args.rounds, solvers, not args.no_profile
         )
-    except UnknownNameError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     except MethodUnavailableError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except BfrError as exc:  # UnknownNameError, ScenarioError: a bad --scenario
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     md, _ = write_benchmark(result, args.output, command)
     print(f"{'method':18s} {'median us':>10s} {'ratio':>7s}")
     for n, e in result["entries"].items():

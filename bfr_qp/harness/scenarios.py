@@ -3,7 +3,10 @@
 A scenario names the robot and frame, the nominal path (a primitive of
 :mod:`bfr_qp.paths` with its parameters), region A, duration, step, gains, the start
 configuration and a ``note`` saying which joint the classic law drives near its limit
-and how near. Schema (every key is checked; unknown keys are errors)::
+and how near. The whole file is validated at load against the schema of
+:mod:`bfr_qp.harness.scenario_schema` (every key, type, range and length; unknown keys
+are errors; docs/scenarios.md lists them); an error is one line naming the file, the
+key and what was expected. An example::
 
     title = "Spray painting a panel"      # one line
     task = "spray painting"              # the real task the tolerances come from
@@ -74,6 +77,8 @@ from bfr_qp.physics import substeps
 from bfr_qp.region import Region, RegionBounds
 from bfr_qp.robots import Robot, load_robot
 
+from .scenario_schema import MAX_STEPS, first_error, scenario_schema, validate_table
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on 3.10 only
@@ -92,30 +97,13 @@ __all__ = [
 #: installed with the package as ``bfr_qp/harness/scenario_files``).
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenario_files"
 
-_TOP_KEYS = {
-    "title": True,
-    "task": True,
-    "robot": True,
-    "frame": True,
-    "frame_type": False,
-    "duration": True,
-    "dt": True,
-    "start": True,
-    "note": True,
-    "classic_joint": False,
-    "classic_min_margin": False,
-    "gains": True,
-    "path": True,
-    "region": True,
-    "physics_dt": False,
-    "robot_limits": False,
-}
-_ROBOT_LIMIT_KEYS = {"acceleration_limits", "jerk_limits"}
-_GAIN_KEYS = {"kp", "kn", "saturation", "damping"}
-
 
 class ScenarioError(InvalidParameterError):
-    """A scenario file is missing a key, has an unknown key or an invalid value."""
+    """A scenario file is missing a key, has an unknown key or an invalid value.
+
+    The message is one line: ``scenario file '<path>': <dotted key>: <what was
+    expected>, got <value>`` (``scenario '<name>'`` for a scenario built in memory).
+    """
 
 
 @dataclass
@@ -189,7 +177,8 @@ class Scenario:
     def build(self) -> tuple[Robot, bpaths.NominalPath, Region]:
         """Robot, nominal path (lasting ``duration``) and region A of the scenario."""
         robot = self.robot()
-        return robot, build_path(self.data["path"], robot, self), build_region(self.data["region"])
+        region = build_region(self.data["region"], _where(self.name, self.source))
+        return robot, build_path(self.data["path"], robot, self), region
 
     def describe(self) -> dict[str, Any]:
         """JSON-friendly summary of the scenario for the report."""
@@ -213,27 +202,26 @@ class Scenario:
         }
 
 
-def _fail(where: str, message: str) -> ScenarioError:
-    return ScenarioError(f"scenario {where}: {message}")
+def _where(name: str, source: Path | None) -> str:
+    return f"scenario file {str(source)!r}" if source is not None else f"scenario {name!r}"
 
 
-def _vector(value: Any, size: int, where: str, key: str) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise _fail(where, f"{key} must be a list of {size} numbers, got {value!r}") from exc
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)):
-        raise _fail(where, f"{key} must be a list of {size} finite numbers, got {value!r}")
+def _fail(where: str, key: str, message: str) -> ScenarioError:
+    """The one-line error ``<where>: <key>: <message>``."""
+    return ScenarioError(f"{where}: {key}: {message}".replace("\n", " "))
+
+
+def _check(line: str | None, where: str) -> None:
+    if line is not None:
+        raise ScenarioError(f"{where}: {line}")
+
+
+def _length(value: Any, size: int, where: str, key: str, what: str) -> np.ndarray:
+    """A validated list of numbers as an array of ``size`` entries (``what``: why ``size``)."""
+    arr = np.array(value, dtype=float)
+    if arr.shape != (size,):
+        raise _fail(where, key, f"expected {size} numbers ({what}), got {len(value)}")
     return arr
-
-
-def _check_keys(table: dict[str, Any], allowed: set[str], where: str, required=()) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise _fail(where, f"unknown keys {unknown}; allowed: {sorted(allowed)}")
-    missing = [k for k in required if k not in table]
-    if missing:
-        raise _fail(where, f"missing keys {missing}")
 
 
 def start_pose(robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -247,13 +235,15 @@ def start_pose(robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _rotation(table: dict[str, Any], R_start: np.ndarray, where: str) -> np.ndarray:
     given = [k for k in ("rotation", "rotvec", "matrix") if k in table]
     if len(given) != 1:
-        raise _fail(where, "give exactly one of rotation = 'start', rotvec or matrix")
+        raise _fail(
+            where,
+            "path.orientation",
+            f"expected exactly one of rotation = 'start', rotvec or matrix, got {given}",
+        )
     if "rotation" in table:
-        if table["rotation"] != "start":
-            raise _fail(where, f"rotation must be 'start', got {table['rotation']!r}")
         return R_start
     if "rotvec" in table:
-        return so3.exp(_vector(table["rotvec"], 3, where, "rotvec"))
+        return so3.exp(np.array(table["rotvec"], dtype=float))
     return np.array(table["matrix"], dtype=float)
 
 
@@ -261,102 +251,69 @@ def build_path(table: dict[str, Any], robot: Robot, scenario: Scenario) -> bpath
     """Nominal path of a scenario's ``[path]`` table (docs/conventions.md, section 7).
 
     Raises:
-        ScenarioError: Unknown primitive or parameter.
+        ScenarioError: A key of the table is invalid (the message names it).
 
     """
-    where = f"{scenario.name!r} [path]"
-    _check_keys(
-        table,
-        {"origin", "position", "orientation", "timing"},
-        where,
-        ("position", "orientation", "timing"),
-    )
+    where = _where(scenario.name, scenario.source)
+    _check(validate_table(table, "path"), where)
     R0, p0 = start_pose(robot, scenario.start)
-    origin = table.get("origin", "start")
-    if origin not in ("start", "world"):
-        raise _fail(where, f"origin must be 'start' or 'world', got {origin!r}")
-    offset = p0 if origin == "start" else np.zeros(3)
-    try:
-        position = _position_curve(dict(table["position"]), offset, scenario.name)
-        orientation = _orientation_curve(dict(table["orientation"]), R0, scenario.name)
-        timing = _timing(dict(table["timing"]), scenario)
-    except ScenarioError:
-        raise
-    except (BfrError, TypeError, ValueError) as exc:
-        raise _fail(where, str(exc)) from exc
-    return bpaths.NominalPath(position, orientation, timing)
+    offset = p0 if table.get("origin", "start") == "start" else np.zeros(3)
+    parts = (
+        ("position", lambda t: _position_curve(t, offset)),
+        ("orientation", lambda t: _orientation_curve(t, R0, where)),
+        ("timing", lambda t: _timing(t, scenario.duration)),
+    )
+    built: list[Any] = []
+    for key, make in parts:
+        try:
+            built.append(make(dict(table[key])))
+        except ScenarioError:
+            raise
+        except (BfrError, TypeError, ValueError) as exc:
+            raise _fail(where, f"path.{key}", str(exc)) from exc
+    return bpaths.NominalPath(*built)
 
 
-def _position_curve(pos: dict[str, Any], offset: np.ndarray, name: str) -> bpaths.PositionCurve:
-    """The ``[path.position]`` curve, shifted by ``offset`` (the path's origin)."""
-    kind = pos.pop("type", None)
-    pwhere = f"{name!r} [path.position]"
+def _position_curve(pos: dict[str, Any], offset: np.ndarray) -> bpaths.PositionCurve:
+    """The ``[path.position]`` curve (validated), shifted by ``offset`` (the path's origin)."""
+    kind = pos.pop("type")
     if kind == "line":
-        _check_keys(pos, {"start", "end"}, pwhere, ("start", "end"))
-        return bpaths.Line(
-            offset + _vector(pos["start"], 3, pwhere, "start"),
-            offset + _vector(pos["end"], 3, pwhere, "end"),
-        )
+        return bpaths.Line(offset + np.array(pos["start"]), offset + np.array(pos["end"]))
     if kind == "circle":
-        _check_keys(
-            pos,
-            {"center", "radius", "normal", "start_direction", "turns"},
-            pwhere,
-            ("center", "radius"),
-        )
         return bpaths.Circle(
-            offset + _vector(pos["center"], 3, pwhere, "center"),
+            offset + np.array(pos["center"], dtype=float),
             float(pos["radius"]),
             normal=pos.get("normal", (0.0, 0.0, 1.0)),
             start_direction=pos.get("start_direction", (1.0, 0.0, 0.0)),
             turns=float(pos.get("turns", 1.0)),
         )
     if kind == "waypoints":
-        _check_keys(pos, {"points"}, pwhere, ("points",))
         return bpaths.Waypoints(offset + np.array(pos["points"], dtype=float))
-    if kind == "fixed_point":
-        _check_keys(pos, {"point"}, pwhere)
-        return bpaths.FixedPoint(offset + _vector(pos.get("point", [0, 0, 0]), 3, pwhere, "point"))
-    raise _fail(pwhere, f"type must be line, circle, waypoints or fixed_point, got {kind!r}")
+    return bpaths.FixedPoint(offset + np.array(pos.get("point", [0, 0, 0]), dtype=float))
 
 
-def _orientation_curve(ori: dict[str, Any], R0: np.ndarray, name: str) -> bpaths.OrientationCurve:
-    """The ``[path.orientation]`` curve (``R0``: the start orientation)."""
-    okind = ori.pop("type", None)
-    owhere = f"{name!r} [path.orientation]"
-    if okind == "fixed":
-        _check_keys(ori, {"rotation", "rotvec", "matrix"}, owhere)
-        return bpaths.FixedOrientation(_rotation(ori, R0, owhere))
-    if okind == "rotation_about_axis":
-        _check_keys(
-            ori,
-            {"rotation", "rotvec", "matrix", "axis", "angle", "frame"},
-            owhere,
-            ("axis", "angle"),
-        )
-        rot: dict[str, Any] = {k: ori[k] for k in ("rotation", "rotvec", "matrix") if k in ori}
-        return bpaths.RotationAboutAxis(
-            _rotation(rot, R0, owhere),
-            _vector(ori["axis"], 3, owhere, "axis"),
-            float(ori["angle"]),
-            frame=ori.get("frame", "local"),
-        )
-    raise _fail(owhere, f"type must be fixed or rotation_about_axis, got {okind!r}")
+def _orientation_curve(ori: dict[str, Any], R0: np.ndarray, where: str) -> bpaths.OrientationCurve:
+    """The ``[path.orientation]`` curve (validated; ``R0``: the start orientation)."""
+    kind = ori.pop("type")
+    if kind == "fixed":
+        return bpaths.FixedOrientation(_rotation(ori, R0, where))
+    rot: dict[str, Any] = {k: ori[k] for k in ("rotation", "rotvec", "matrix") if k in ori}
+    return bpaths.RotationAboutAxis(
+        _rotation(rot, R0, where),
+        np.array(ori["axis"], dtype=float),
+        float(ori["angle"]),
+        frame=ori.get("frame", "local"),
+    )
 
 
-def _timing(tim: dict[str, Any], scenario: Scenario) -> bpaths.TimeScaling:
+def _timing(tim: dict[str, Any], duration: float) -> bpaths.TimeScaling:
     """The ``[path.timing]`` scaling over the scenario's duration."""
-    tkind = tim.pop("type", None)
-    twhere = f"{scenario.name!r} [path.timing]"
-    _check_keys(tim, set(), twhere)
-    if tkind == "linear":
-        return bpaths.LinearTiming(scenario.duration)
-    if tkind == "minimum_jerk":
-        return bpaths.MinimumJerkTiming(scenario.duration)
-    raise _fail(twhere, f"type must be linear or minimum_jerk, got {tkind!r}")
+    if tim["type"] == "linear":
+        return bpaths.LinearTiming(duration)
+    return bpaths.MinimumJerkTiming(duration)
 
 
-def build_region(table: dict[str, Any]) -> Region:
+def build_region(table: dict[str, Any], where: str = "scenario") -> Region:
     """Region A of a scenario's ``[region]`` table (:meth:`Region.from_axes`).
 
     A bounded axis given as a table ``{s, lo, hi, interpolation}`` has bounds that vary
@@ -366,48 +323,46 @@ def build_region(table: dict[str, Any]) -> Region:
     section 9) and ``tilt_cone`` (rad, with ``rotation = "swing_twist"``; ``rx`` and
     ``ry`` are then not named).
 
+    Args:
+        table: The ``[region]`` table.
+        where: Start of the error messages (the file).
+
     Raises:
-        ScenarioError: Unknown keys, or a value :meth:`Region.from_axes` refuses.
+        ScenarioError: A key the schema refuses, or a value :meth:`Region.from_axes`
+            refuses.
 
     """
-    _check_keys(table, {"tracked", "bounded", "free", "rotation", "tilt_cone"}, "[region]")
+    _check(validate_table(table, "region"), where)
     rotation = table.get("rotation", "rotation_vector")
-    if not isinstance(rotation, str):
-        raise ScenarioError(
-            f"scenario [region]: rotation must be 'rotation_vector' or 'swing_twist', "
-            f"got {rotation!r}"
-        )
-    tilt_cone = table.get("tilt_cone")
-    if tilt_cone is not None and (
-        isinstance(tilt_cone, bool) or not isinstance(tilt_cone, (int, float))
-    ):
-        raise ScenarioError(
-            f"scenario [region]: tilt_cone must be a number (rad), got {tilt_cone!r}"
-        )
     bounded: dict[str | int, tuple[float, float]] = {}
     knots: dict[str, tuple] = {}
     interpolation: dict[str, str] = {}
     for axis, value in table.get("bounded", {}).items():
         if isinstance(value, dict):
-            where = f"[region.bounded.{axis}]"
-            _check_keys(value, {"s", "lo", "hi", "interpolation"}, where, ("s", "lo", "hi"))
             interpolation[axis] = value.get("interpolation", "linear")
             knots[axis] = (value["s"], value["lo"], value["hi"])
             bounded[axis] = (-1.0, 1.0)  # a bounded axis; its knots are checked below
         else:
-            bounded[axis] = tuple(value)
+            bounded[axis] = (float(value[0]), float(value[1]))
     try:
         region = Region.from_axes(
             tracked=table.get("tracked", []),
             bounded=bounded,
             free=table.get("free", []),
             rotation=rotation,
-            tilt_cone=tilt_cone,
+            tilt_cone=table.get("tilt_cone"),
         )
     except BfrError as exc:
-        raise ScenarioError(f"scenario [region]: {exc}") from exc
+        raise _fail(where, "region", str(exc)) from exc
     if not knots:
         return region
+    return _knot_region(region, knots, interpolation, where)
+
+
+def _knot_region(
+    region: Region, knots: dict[str, tuple], interpolation: dict[str, str], where: str
+) -> Region:
+    """The time-varying region of bounds given at knots of the path parameter."""
     b = region.bounds()
     if region.tilt_cone is not None:  # the cone bounds rx, ry itself: free in the knots' box
         b = RegionBounds(b.lo.copy(), b.hi.copy())
@@ -416,84 +371,100 @@ def build_region(table: dict[str, Any]) -> Region:
         try:
             KnotBounds(b.lo, b.hi, {axis: knots[axis]}, interpolation[axis])
         except BfrError as exc:
-            raise ScenarioError(f"scenario [region.bounded.{axis}]: {exc}") from exc
+            raise _fail(where, f"region.bounded.{axis}", str(exc)) from exc
     kinds = set(interpolation.values())
     if len(kinds) > 1:
-        raise ScenarioError(
-            f"scenario [region.bounded]: every axis with knots needs the same interpolation, "
-            f"got {interpolation}"
+        raise _fail(
+            where,
+            "region.bounded",
+            f"every axis with knots needs the same interpolation, got {interpolation}",
         )
-    return KnotBounds(b.lo, b.hi, knots, kinds.pop()).region(rotation, region.tilt_cone)
+    return KnotBounds(b.lo, b.hi, knots, kinds.pop()).region(region.rotation, region.tilt_cone)
 
 
-def _physics_entries(
-    data: dict[str, Any], robot: Robot, where: str
-) -> tuple[float | None, dict[str, np.ndarray]]:
-    """The optional ``physics_dt`` and ``[robot_limits]`` entries, validated."""
+def _check_steps(duration: float, step: float, where: str, key: str) -> None:
+    """Refuse a run of more than :data:`MAX_STEPS` steps (each one is recorded)."""
+    steps = duration / step
+    if steps > MAX_STEPS:
+        raise _fail(
+            where,
+            "duration",
+            f"{duration:g} s at {key} = {step:g} s is {steps:.3g} steps; at most "
+            f"{MAX_STEPS} steps per run (shorten duration or lengthen {key})",
+        )
+
+
+def _timing_entries(data: dict[str, Any], where: str) -> tuple[float, float, float | None]:
+    """``duration``, ``dt`` and ``physics_dt`` (validated types), checked together."""
+    duration, dt = float(data["duration"]), float(data["dt"])
+    if not dt < duration:
+        raise _fail(where, "dt", f"expected dt < duration = {duration:g} s, got {dt:g}")
+    _check_steps(duration, dt, where, "dt")
+    kp = float(np.max(data["gains"]["kp"]))
+    if kp * dt > 1.0 + 1e-12:
+        raise _fail(where, "gains.kp", f"kp * dt must be <= 1, got kp={kp:g}, dt={dt:g}")
     physics_dt = data.get("physics_dt")
-    if physics_dt is not None:
-        try:
-            physics_dt = float(physics_dt)
-        except (TypeError, ValueError) as exc:
-            raise _fail(where, f"physics_dt must be a number, got {physics_dt!r}") from exc
-        if not physics_dt > 0 or float(np.max(data["gains"]["kp"])) * physics_dt > 1 + 1e-12:
-            raise _fail(where, f"physics_dt must be > 0 with kp * physics_dt <= 1: {physics_dt}")
-        try:
-            substeps(physics_dt)
-        except BfrError as exc:
-            raise _fail(where, f"physics_dt: {exc}") from exc
-    table = data.get("robot_limits", {})
-    if not isinstance(table, dict):
-        raise _fail(where, "[robot_limits] must be a table")
-    _check_keys(table, _ROBOT_LIMIT_KEYS, f"{where} [robot_limits]")
-    limits = {}
-    for key, value in table.items():
-        arr = _vector(value, robot.nv, f"{where} [robot_limits]", key)
-        if not np.all(arr > 0):
-            raise _fail(f"{where} [robot_limits]", f"{key} must be > 0, got {value!r}")
-        limits[key] = arr
-    return physics_dt, limits
+    if physics_dt is None:
+        return duration, dt, None
+    physics_dt = float(physics_dt)
+    if kp * physics_dt > 1 + 1e-12:
+        raise _fail(where, "physics_dt", f"kp * physics_dt must be <= 1, got {physics_dt:g}")
+    _check_steps(duration, physics_dt, where, "physics_dt")
+    try:
+        substeps(physics_dt)
+    except BfrError as exc:
+        raise _fail(where, "physics_dt", str(exc)) from exc
+    return duration, dt, physics_dt
+
+
+def _robot_entries(
+    data: dict[str, Any], where: str
+) -> tuple[Robot, np.ndarray, dict[str, np.ndarray]]:
+    """The robot, the start configuration and the ``[robot_limits]``, checked against it."""
+    try:
+        robot = load_robot(data["robot"])
+    except BfrError as exc:
+        raise _fail(where, "robot", str(exc)) from exc
+    if data["start"] == "home":
+        start = np.array(robot.home, dtype=float)
+    else:
+        start = _length(data["start"], robot.nq, where, "start", f"{data['robot']} nq")
+    limits = {
+        key: _length(value, robot.nv, where, f"robot_limits.{key}", f"{data['robot']} nv")
+        for key, value in data.get("robot_limits", {}).items()
+    }
+    joint = data.get("classic_joint")
+    if joint is not None and joint >= robot.nq:
+        raise _fail(where, "classic_joint", f"expected a qpos index < {robot.nq}, got {joint}")
+    return robot, start, limits
 
 
 def parse_scenario(data: dict[str, Any], name: str, source: Path | None = None) -> Scenario:
     """Validate a scenario table and build the :class:`Scenario` (builds path and region).
 
+    The table is checked against :func:`~bfr_qp.harness.scenario_schema.scenario_schema`
+    first, then the entries that depend on each other or on the robot.
+
     Raises:
-        ScenarioError: On any missing, unknown or invalid entry (the message says which).
+        ScenarioError: On any missing, unknown or invalid entry (one line naming the
+            file, the key and what was expected).
 
     """
-    where = repr(name)
-    required = [k for k, req in _TOP_KEYS.items() if req]
-    _check_keys(data, set(_TOP_KEYS), where, required)
-    try:
-        robot = load_robot(data["robot"])
-    except UnknownNameError as exc:
-        raise _fail(where, str(exc)) from exc
-    if data["start"] == "home":
-        start = np.array(robot.home, dtype=float)
-    else:
-        start = _vector(data["start"], robot.nq, where, "start")
-    gains = dict(data["gains"])
-    _check_keys(gains, _GAIN_KEYS, f"{where} [gains]", ("kp", "kn"))
-    duration, dt = float(data["duration"]), float(data["dt"])
-    if not (duration > 0 and dt > 0 and dt < duration):
-        raise _fail(where, f"need 0 < dt < duration, got dt={dt}, duration={duration}")
-    if float(np.max(gains["kp"])) * dt > 1.0 + 1e-12:
-        raise _fail(where, f"kp * dt must be <= 1, got kp={gains['kp']}, dt={dt}")
-    if not isinstance(data["note"], str) or not data["note"].strip():
-        raise _fail(where, "note must say which joint classic drives near its limit")
-    physics_dt, robot_limits = _physics_entries(data, robot, where)
+    where = _where(name, source)
+    _check(first_error(data, scenario_schema()), where)
+    duration, dt, physics_dt = _timing_entries(data, where)
+    robot, start, robot_limits = _robot_entries(data, where)
     scenario = Scenario(
         name=name,
-        title=str(data["title"]),
-        task=str(data["task"]),
-        robot_name=str(data["robot"]),
-        frame=str(data["frame"]),
-        frame_type=str(data.get("frame_type", "site")),
+        title=data["title"],
+        task=data["task"],
+        robot_name=data["robot"],
+        frame=data["frame"],
+        frame_type=data.get("frame_type", "site"),
         duration=duration,
         dt=dt,
         start=start,
-        gains=gains,
+        gains=dict(data["gains"]),
         note=data["note"].strip(),
         classic_joint=data.get("classic_joint"),
         classic_min_margin=data.get("classic_min_margin"),
@@ -505,9 +476,9 @@ def parse_scenario(data: dict[str, Any], name: str, source: Path | None = None) 
     try:
         robot = scenario.robot()
     except BfrError as exc:
-        raise _fail(where, str(exc)) from exc
+        raise _fail(where, "frame", str(exc)) from exc
     if not robot.is_within_limits(start):
-        raise _fail(where, "start configuration is outside the joint limits")
+        raise _fail(where, "start", "the start configuration is outside the joint limits")
     scenario.build()  # validates path and region
     return scenario
 
@@ -542,8 +513,10 @@ def load_scenario(name_or_path: str | Path | Scenario, folder: Path | None = Non
             )
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"scenario file {str(path)!r}: not valid TOML: {exc}") from exc
+    except OSError as exc:
+        raise ScenarioError(f"scenario file {str(path)!r}: cannot be read: {exc}") from exc
     return parse_scenario(data, path.stem, path)
 
 
