@@ -372,6 +372,52 @@ ROBOT_LIMITS = table(
     "limits the robot model lacks (each an assumption, documented in the file)",
 )
 
+_NAMES = {
+    "type": "array",
+    "items": {"type": "string", "pattern": r"\S"},
+    "uniqueItems": True,
+    "minItems": 1,
+    "x-expected": "a list of names",
+}
+OBSTACLE = table(
+    {
+        "name": string("geom name of the obstacle (unique in the model)"),
+        "type": string("kind of geom", ["box", "capsule", "plane"]),
+        "position": vector("world position of the centre (m)", 3),
+        "size": vector(
+            "box: 3 half-lengths; capsule: radius, half-length (along local z); plane: "
+            "2 half-extents drawn (m, > 0)",
+            min_items=2,
+            item={"type": "number", "exclusiveMinimum": 0},
+            expected="a list of 2 or 3 numbers > 0",
+        ),
+        "rotvec": vector("orientation, world from geom, as a rotation vector (rad)", 3),
+    },
+    ["name", "type", "position", "size"],
+    "a static obstacle in the world frame (bfr_qp.obstacles.Obstacle)",
+)
+SECONDARY = table(
+    {
+        "joint_limits": number("weight of the joint-limit potential (default 1)", minimum=0),
+        "clearance": number("weight of the clearance penalty (default 0)", minimum=0),
+        "manipulability": number("weight of -w, Yoshikawa's measure (default 0)", minimum=0),
+        "influence": number(
+            "influence distance of the clearance penalty (m, default 0.05)", exclusive_minimum=0
+        ),
+        "robot_bodies": {**_NAMES, "description": "robot bodies whose geoms are checked"},
+        "obstacles": {
+            **_NAMES,
+            "description": "obstacle names (default: every [[obstacles]] entry)",
+        },
+        "minimum_distance": number(
+            "hard minimum distance bfr-qp holds (m, mink.CollisionAvoidanceLimit)",
+            exclusive_minimum=0,
+        ),
+    },
+    (),
+    "the secondary objective of the methods (docs/objectives.md)",
+)
+
 #: Top-level keys: name -> (schema, required). ``robot`` is filled in at validation.
 TOP_LEVEL: dict[str, tuple[dict[str, Any], bool]] = {
     "title": (string("one-line title"), True),
@@ -408,6 +454,17 @@ TOP_LEVEL: dict[str, tuple[dict[str, Any], bool]] = {
         False,
     ),
     "robot_limits": (ROBOT_LIMITS, False),
+    "obstacles": (
+        {
+            "type": "array",
+            "items": OBSTACLE,
+            "minItems": 1,
+            "description": "static obstacles added to the robot's model ([[obstacles]])",
+            "x-expected": "a list of [[obstacles]] tables",
+        },
+        False,
+    ),
+    "secondary": (SECONDARY, False),
 }
 
 

@@ -73,11 +73,13 @@ from bfr_qp import so3
 from bfr_qp.deviation import Frame
 from bfr_qp.exceptions import BfrError, InvalidParameterError, UnknownNameError
 from bfr_qp.knot_bounds import KnotBounds
+from bfr_qp.obstacles import Obstacle, robot_with_obstacles
 from bfr_qp.physics import substeps
 from bfr_qp.region import Region, RegionBounds
 from bfr_qp.robots import Robot, load_robot
 
 from .scenario_schema import MAX_STEPS, first_error, scenario_schema, validate_table
+from .secondary import SecondarySetup
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -120,7 +122,9 @@ class Scenario:
         duration: Run length, s (also the path's duration).
         dt: Step, s.
         start: Start configuration, shape (nq,).
-        gains: ``kp``, ``kn`` and optional ``saturation``, ``damping``.
+        gains: ``kp``, ``kn`` and optional ``saturation``, ``damping``; with a
+            ``[secondary]`` table also ``"secondary"``, its
+            :class:`~bfr_qp.harness.secondary.SecondarySetup` (the methods read it).
         note: Which joint the classic law drives near its limit, and how near.
         classic_joint: qpos index named in the note, if given.
         classic_min_margin: Classic law's minimum margin quoted in the note, if given.
@@ -129,6 +133,8 @@ class Scenario:
             ``[robot_limits]`` table, applied to the robot with ``dataclasses.replace``.
         data: The raw TOML table.
         source: File the scenario was read from.
+        obstacles: The ``[[obstacles]]``, added to the robot's model.
+        secondary: The ``[secondary]`` setup (``None``: the joint-limit potential).
 
     """
 
@@ -149,6 +155,8 @@ class Scenario:
     source: Path | None = None
     physics_dt: float | None = None
     robot_limits: dict[str, np.ndarray] = field(default_factory=dict)
+    obstacles: tuple[Obstacle, ...] = ()
+    secondary: SecondarySetup | None = None
 
     def __post_init__(self) -> None:
         if self.physics_dt is None:
@@ -162,7 +170,11 @@ class Scenario:
         return robot
 
     def _base_robot(self) -> Robot:
-        base = load_robot(self.robot_name)
+        if self.obstacles:
+            bodies = () if self.secondary is None else self.secondary.robot_bodies
+            base = robot_with_obstacles(self.robot_name, self.obstacles, bodies)
+        else:
+            base = load_robot(self.robot_name)
         if base.frame_name == self.frame and base.frame_type == self.frame_type:
             return base
         return Robot.from_model(
@@ -190,7 +202,7 @@ class Scenario:
             "frame": self.frame,
             "duration": self.duration,
             "dt": self.dt,
-            "gains": dict(self.gains),
+            "gains": {k: v for k, v in self.gains.items() if k != "secondary"},
             "note": self.note,
             "classic_joint": self.classic_joint,
             "classic_min_margin": self.classic_min_margin,
@@ -199,6 +211,7 @@ class Scenario:
             "start": self.start.tolist(),
             "path": self.data["path"],
             "region": self.data["region"],
+            **{k: self.data[k] for k in ("obstacles", "secondary") if k in self.data},
         }
 
 
@@ -439,6 +452,48 @@ def _robot_entries(
     return robot, start, limits
 
 
+def _secondary_entries(
+    data: dict[str, Any], where: str
+) -> tuple[tuple[Obstacle, ...], SecondarySetup | None]:
+    """The ``[[obstacles]]`` and the ``[secondary]`` setup, checked against each other."""
+    obstacles = []
+    for k, entry in enumerate(data.get("obstacles", [])):
+        try:
+            obstacles.append(
+                Obstacle(
+                    entry["name"],
+                    entry["type"],
+                    entry["position"],
+                    entry["size"],
+                    entry.get("rotvec", [0.0, 0.0, 0.0]),
+                )
+            )
+        except BfrError as exc:
+            raise _fail(where, f"obstacles[{k}]", str(exc)) from exc
+    names = [ob.name for ob in obstacles]
+    if len(set(names)) != len(names):
+        raise _fail(where, "obstacles", f"obstacle names must be unique, got {names}")
+    table = data.get("secondary")
+    if table is None:
+        return tuple(obstacles), None
+    chosen = tuple(table.get("obstacles", names))
+    unknown = sorted(set(chosen) - set(names))
+    if unknown:
+        raise _fail(where, "secondary.obstacles", f"no [[obstacles]] named {unknown}")
+    if chosen and not table.get("robot_bodies"):
+        raise _fail(where, "secondary.robot_bodies", "expected the robot bodies to check")
+    setup = SecondarySetup(
+        joint_limits=float(table.get("joint_limits", 1.0)),
+        clearance=float(table.get("clearance", 0.0)),
+        manipulability=float(table.get("manipulability", 0.0)),
+        influence=float(table.get("influence", 0.05)),
+        robot_bodies=tuple(table.get("robot_bodies", ())),
+        obstacles=chosen,
+        minimum_distance=table.get("minimum_distance"),
+    )
+    return tuple(obstacles), setup
+
+
 def parse_scenario(data: dict[str, Any], name: str, source: Path | None = None) -> Scenario:
     """Validate a scenario table and build the :class:`Scenario` (builds path and region).
 
@@ -454,6 +509,10 @@ def parse_scenario(data: dict[str, Any], name: str, source: Path | None = None) 
     _check(first_error(data, scenario_schema()), where)
     duration, dt, physics_dt = _timing_entries(data, where)
     robot, start, robot_limits = _robot_entries(data, where)
+    obstacles, secondary = _secondary_entries(data, where)
+    gains = dict(data["gains"])
+    if secondary is not None:
+        gains["secondary"] = secondary
     scenario = Scenario(
         name=name,
         title=data["title"],
@@ -464,7 +523,7 @@ def parse_scenario(data: dict[str, Any], name: str, source: Path | None = None) 
         duration=duration,
         dt=dt,
         start=start,
-        gains=dict(data["gains"]),
+        gains=gains,
         note=data["note"].strip(),
         classic_joint=data.get("classic_joint"),
         classic_min_margin=data.get("classic_min_margin"),
@@ -472,6 +531,8 @@ def parse_scenario(data: dict[str, Any], name: str, source: Path | None = None) 
         source=source,
         physics_dt=physics_dt,
         robot_limits=robot_limits,
+        obstacles=obstacles,
+        secondary=secondary,
     )
     try:
         robot = scenario.robot()
