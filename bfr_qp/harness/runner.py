@@ -339,7 +339,7 @@ def run_scenario(
         plot_files = plot_scenario(scenario, trajectories, region, path, robot, Path(output))
     from .clearance_report import add_clearance  # matplotlib, like plots
 
-    figures = output if plots else None
+    figures = Path(output) if plots and output is not None else None
     add_clearance(scenario, robot, {m: runs[m][0] for m in results}, results, plot_files, figures)
     kept = {"trajectories": {m: runs[m][0] for m in results}} if keep_trajectories else {}
     return {

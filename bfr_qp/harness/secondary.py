@@ -94,7 +94,8 @@ class SecondarySetup:
             terms.append((self.clearance, clearance))
         if self.manipulability:
             frame = Frame(robot.model, robot.frame_name, robot.frame_type)
-            terms.append((self.manipulability, ManipulabilityObjective(frame, region.task)))
+            rows = [int(i) for i in region.task]
+            terms.append((self.manipulability, ManipulabilityObjective(frame, rows)))
         return WeightedSum(terms)
 
     def collision_limits(self, robot: Robot) -> list[mink.Limit]:
