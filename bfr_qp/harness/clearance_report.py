@@ -79,6 +79,8 @@ def clearance_section(name: str, res: dict[str, Any]) -> list[str]:
     if not rows:
         return []
     md = [
+        "Clearance to the obstacles (kinematic runs; below 0: in collision):",
+        "",
         "| method | min clearance (mm) | closest pair (robot / obstacle) | at t (s) "
         "| samples in collision |",
         "|---|---|---|---|---|",

@@ -35,6 +35,7 @@ __all__ = ["COLORS", "plot_scenario", "plot_summary"]
 COLORS = {
     "classic": "#7f7f7f",
     "bfr-analytic": "#1f77b4",
+    "bfr-analytic-dir": "#9467bd",
     "bfr-qp": "#d62728",
     "mink-soft": "#2ca02c",
     "mink-clamp": "#ff7f0e",
@@ -42,6 +43,7 @@ COLORS = {
 _STYLES = {
     "classic": ":",
     "bfr-analytic": "-",
+    "bfr-analytic-dir": "-",
     "bfr-qp": "--",
     "mink-soft": "-",
     "mink-clamp": "-.",
