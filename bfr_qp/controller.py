@@ -21,6 +21,7 @@ from .deviation import Deviation, Frame, compute_deviation, deviation_from_pose
 from .exceptions import InvalidParameterError, InvalidRegionError
 from .joint_limits import JointLimitPotential
 from .joint_selection import secondary_gains
+from .objectives.base import SecondaryObjective, check_objective, secondary_velocity
 from .paths import NominalPath, NominalPose
 from .region import BoundRates, Region, RegionBounds
 from .robots import Robot
@@ -97,6 +98,8 @@ class DeviationController:
         joints: Names of the joints to move (default: ``robot.joints``); the others
             are held still (:mod:`bfr_qp.joint_selection`). ``self.robot`` is then
             ``robot.with_joints(joints)``.
+        objective: The secondary objective ``H`` (:mod:`bfr_qp.objectives`); ``None``
+            is the joint-limit potential of docs/conventions.md, section 3.
 
     """
 
@@ -108,6 +111,7 @@ class DeviationController:
         kp: float | np.ndarray = 10.0,
         kn: float = 5.0,
         joints: Sequence[str] | None = None,
+        objective: SecondaryObjective | None = None,
     ):
         if not isinstance(robot, Robot):
             raise InvalidParameterError(f"robot must be a bfr_qp.Robot, got {type(robot)}")
@@ -138,6 +142,9 @@ class DeviationController:
         self._lower, self._upper = robot.lower, robot.upper
         self._holds_joints = not bool(robot.controlled.all())
         self._gains: tuple[float | None, np.ndarray] | None = None
+        self.secondary_objective: SecondaryObjective = (
+            self.potential if objective is None else check_objective(objective, robot.nv)
+        )
         self.configuration = mink.Configuration(robot.model)
         self._probe: mink.Configuration | None = None  # for delta_at
         # Swing-twist chart: the unwrapped twist of the last evaluation (docs/conventions.md,
@@ -292,9 +299,9 @@ class DeviationController:
         return self._gains[1]
 
     def secondary_velocity(self, q: np.ndarray, dt: float | None = None) -> np.ndarray:
-        """``qdot_n = -k_n grad H(q)`` (docs/conventions.md, section 3), per joint.
+        """``qdot_n = -k_n grad H(q)`` of the secondary objective (docs/conventions.md, section 3).
 
         With the step length ``dt`` each joint's pull is capped at
         :data:`~bfr_qp.joint_selection.MAX_PULL` of its range per step; held joints get 0.
         """
-        return self.potential.secondary_velocity(q, self.secondary_gains(dt))
+        return secondary_velocity(self.secondary_objective, q, self.secondary_gains(dt))

@@ -51,6 +51,7 @@ from ..controller import ControlStep, DeviationController, region_info
 from ..coordinates import coordinate_values
 from ..exceptions import InfeasibleError, InvalidParameterError
 from ..feedforward import check_feedforward
+from ..objectives.base import SecondaryObjective
 from ..paths import NominalPath
 from ..region import Region
 from ..robots import Robot
@@ -112,6 +113,10 @@ class QPController(DeviationController):
             on (:func:`bfr_qp.viability.region_deceleration`).
         joints: Names of the joints to move (default: ``robot.joints``); the others
             are held by a zero box (:mod:`bfr_qp.joint_selection`).
+        objective: Secondary objective ``H`` of ``qdot_n = -k_n grad H``, the same
+            object the law takes (:mod:`bfr_qp.objectives`); ``None``: the joint-limit
+            potential. A hard minimum distance to obstacles is one more limit,
+            ``extra_limits=[mink.CollisionAvoidanceLimit(...)]`` (docs/objectives.md).
 
     Attributes:
         backend: The solver backend.
@@ -158,8 +163,9 @@ class QPController(DeviationController):
         acceleration_limits: bool = True,
         braking_share: float = 0.5,
         joints: Sequence[str] | None = None,
+        objective: SecondaryObjective | None = None,
     ):
-        super().__init__(robot, path, region, kp, kn, joints)
+        super().__init__(robot, path, region, kp, kn, joints, objective)
         robot = self.robot
         share = as_positive_float(braking_share, "braking_share")
         if share > 1.0:
@@ -227,7 +233,7 @@ class QPController(DeviationController):
                 cache=self.cache,
                 feedforward=self.feedforward,
             )
-        self.objective = JointLimitObjective(self.potential, self.kn, weight)
+        self.objective = JointLimitObjective(self.secondary_objective, self.kn, weight)
         # Joint limits, built once (mink's solve_ik(limits=None) would rebuild them).
         self.configuration_limit = mink.ConfigurationLimit(
             model, gain=self.configuration_limit_gain
