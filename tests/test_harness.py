@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bfr_qp.harness.benchmark import ACCEL_OFF
 from bfr_qp.harness.cli import main_compare
 from bfr_qp.harness.methods import available_methods, get_method
 from bfr_qp.harness.scenarios import available_scenarios, load_scenario
@@ -175,6 +176,7 @@ def test_list():
 BROKEN_QP = """
 import sys
 sys.modules["bfr_qp.qp"] = None  # any import of bfr_qp.qp now raises ImportError
+from bfr_qp.harness.benchmark import ACCEL_OFF
 from bfr_qp.harness.cli import main_compare
 sys.exit(main_compare(sys.argv[1:]))
 """
@@ -244,13 +246,52 @@ def test_benchmark_profile_names_no_machine_path(tmp_path):
         "1",
         "--solvers",
         "daqp",
+        "--closed-loop",
+        "0.05",
         "--output",
         str(tmp_path),
     )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "benchmark.json").read_text())
-    profile = doc["profile_bfr_analytic"]
-    assert "bfr_qp/law.py" in profile
-    for line in profile.splitlines():
-        assert " /" not in line, line
-    assert set(doc["entries"]) >= {"plain-mink", "bfr-analytic", "bfr-qp[daqp]"}
+    for key, module in (("profile_bfr_analytic", "bfr_qp/law.py"), ("profile_bfr_qp", "bfr_qp/qp")):
+        profile = doc[key]
+        assert module in profile
+        for line in profile.splitlines():
+            assert " /" not in line, line
+    assert set(doc["entries"]) >= {"plain-mink", "bfr-analytic", "bfr-qp[daqp]", ACCEL_OFF}
+    # The issue's targets, each printed as met / not met in words.
+    targets = {n: e["target"] for n, e in doc["entries"].items() if e["target"] is not None}
+    assert targets == {"classic": 0.45, "bfr-analytic": 0.45, "bfr-qp[daqp]": 0.55, ACCEL_OFF: 0.45}
+    for n in targets:
+        line = next(ln for ln in proc.stdout.splitlines() if ln.startswith(n + " "))
+        assert "target <= " in line and ("x plain mink: met" in line or ": not met (" in line)
+    closed = doc["closed_loop"]
+    assert set(closed["scenarios"]) == set(available_scenarios())
+    assert closed["targets"] == {"ratio_to_classic": 1.0, "p99_over_median": 3.0}
+    assert "bfr-qp / classic: target <= 1 x classic: " in proc.stdout
+    assert "bfr-qp p99 / median: target <= 3 x median: " in proc.stdout
+
+
+@pytest.mark.parametrize("option", ["--states", "--rounds"])
+@pytest.mark.parametrize("value", ["0", "-3", "two"])
+def test_benchmark_refuses_empty_sizes(option, value):
+    proc = _run("-m", "bfr_qp.harness", "benchmark", option, value, "--no-profile")
+    assert proc.returncode == 2
+    assert f"argument {option}: must be an integer >= 1" in proc.stderr
+    assert "nan" not in proc.stdout.lower()
+
+
+def test_run_benchmark_refuses_zero_states():
+    from bfr_qp.exceptions import InvalidParameterError
+    from bfr_qp.harness.benchmark import run_benchmark
+
+    with pytest.raises(InvalidParameterError, match="states must be an integer >= 1"):
+        run_benchmark("planar3_polish", states=0)
+
+
+def test_target_words():
+    from bfr_qp.harness.benchmark_table import target_words
+
+    assert target_words(0.31, 0.45) == "target <= 0.45 x plain mink: met"
+    assert target_words(0.62, 0.45) == "target <= 0.45 x plain mink: not met (0.62)"
+    assert target_words(0.62, None) == "-"

@@ -1,19 +1,41 @@
 """Per-step compute time of each method against plain mink (docs/conventions.md, section 5, "cost").
 
-Plain mink is what any mink user runs every control step: ``Configuration.update``,
-a ``FrameTask`` target set to the nominal pose, a ``PostureTask`` towards mid-range and
-a prebuilt ``ConfigurationLimit``, solved by ``mink.solve_ik`` with daqp. Every method
-(``bfr-qp`` once per QP solver) is timed in this one process at the same states
-``(q, t)``, taken along a classic run of the scenario, interleaved round robin (the
-starting method rotating between states) so that cache and frequency effects hit all
-alike. Reported: the median step time of each and its ratio to plain mink's. Targets
-(Panda): ``bfr-qp`` (daqp) <= 1.2 x plain mink, ``bfr-analytic`` <= 0.6 x plain mink;
-a cProfile of the analytic law's steps says where its time goes.
+The composition is fixed (ratios depend on it; docs/comparison.md, "Benchmark"):
 
-The profile names files relative to the folder they were imported from (site-packages,
-the standard library or the project), never by an absolute path of the machine.
+- **Plain mink** is what any mink user runs every control step: ``Configuration.update``,
+  a ``FrameTask`` target set to the nominal pose, a ``PostureTask`` towards mid-range and
+  a prebuilt ``ConfigurationLimit``, solved by ``mink.solve_ik`` with daqp.
+- **Methods**: ``classic``, ``bfr-analytic``, ``mink-soft``, ``mink-clamp`` (daqp),
+  ``bfr-qp[daqp]`` with its defaults (acceleration limits on when the robot has them),
+  ``bfr-qp[daqp,accel-off]`` (``acceleration_limits=False``) and ``bfr-qp[SOLVER]`` for
+  every further solver (defaults).
+- **States**: ``states`` points ``(q, t)`` spread along one classic run of the scenario.
+  Every method is timed at every state; the methods of one state run interleaved round
+  robin, the starting method rotating from state to state (one shared rotation), so that
+  cache and frequency effects hit all alike; one untimed warm-up round, then ``rounds``
+  timed rounds.
+- **State of the QP controllers**: before each (untimed) ``bfr-qp`` step the controller is
+  ``reset(qdot=v)`` with ``v`` the classic run's velocity arriving at that state: its
+  acceleration limit measures from that velocity and it has no step memory, so every
+  step is checked by forward kinematics where it lands (as the first step of a run).
+  The law controllers and the mink baselines keep whatever state the last state left.
 
-Run: ``bfr-qp benchmark`` (or ``python -m bfr_qp.harness benchmark``).
+Targets (issue 11), as ratios of medians to plain mink's: ``classic``, ``bfr-analytic``
+and ``bfr-qp[daqp,accel-off]`` <= 0.45; ``bfr-qp[daqp]`` <= 0.55 with acceleration limits
+(0.45 on a robot without them).
+
+A closed-loop part runs ``classic`` and ``bfr-qp`` (daqp, defaults) in lockstep on every
+shipped scenario (:func:`~bfr_qp.harness.runner.simulate_interleaved`, kinematic, the
+scenario's ``dt``, the first ``closed_loop_duration`` seconds), as the comparison report
+does, and compares their step times: targets ``bfr-qp / classic`` median <= 1.0 and
+``bfr-qp`` p99 / its median <= 3 on every scenario.
+
+A cProfile of the analytic law's and of ``bfr-qp[daqp]``'s steps says where their time
+goes. The profile names files relative to the folder they were imported from
+(site-packages, the standard library or the project), never by an absolute path of the
+machine.
+
+Run: ``bfr-qp benchmark`` (or ``python -m bfr_qp.harness benchmark``, or ``make bench``).
 """
 
 from __future__ import annotations
@@ -33,17 +55,49 @@ from typing import Any
 import mink
 import numpy as np
 
+from bfr_qp.exceptions import InvalidParameterError
 from bfr_qp.simulation import simulate
 
 from .benchmark_table import attach_to_report, benchmark_lines
 from .methods import build_method, get_method
 from .report import versions
-from .scenarios import load_scenario
+from .runner import simulate_interleaved
+from .scenarios import available_scenarios, load_scenario
 
-__all__ = ["DEFAULT_SOLVERS", "PlainMink", "relative_paths", "run_benchmark", "write_benchmark"]
+__all__ = [
+    "ACCEL_OFF",
+    "CLOSED_LOOP_TARGETS",
+    "DEFAULT_SOLVERS",
+    "PlainMink",
+    "relative_paths",
+    "run_benchmark",
+    "run_closed_loop",
+    "step_targets",
+    "write_benchmark",
+]
 
 DEFAULT_SOLVERS = ("daqp", "quadprog", "proxqp", "osqp")
-TARGETS = {"bfr-qp[daqp]": 1.2, "bfr-analytic": 0.6}
+ACCEL_OFF = "bfr-qp[daqp,accel-off]"
+"""Name of the ``bfr-qp`` variant with ``acceleration_limits=False`` (daqp)."""
+
+STEP_TARGET = 0.45
+"""Largest ratio to plain mink's median of classic, bfr-analytic and bfr-qp (no acceleration limits)."""
+
+STEP_TARGET_ACCELERATION = 0.55
+"""Largest ratio to plain mink's median of bfr-qp with acceleration limits on."""
+
+CLOSED_LOOP_TARGETS = {"ratio_to_classic": 1.0, "p99_over_median": 3.0}
+"""Closed-loop targets: bfr-qp's median over classic's, bfr-qp's p99 over its median."""
+
+
+def step_targets(has_acceleration_limits: bool) -> dict[str, float]:
+    """The per-step targets (ratio of medians to plain mink's) of the module docstring."""
+    return {
+        "classic": STEP_TARGET,
+        "bfr-analytic": STEP_TARGET,
+        "bfr-qp[daqp]": STEP_TARGET_ACCELERATION if has_acceleration_limits else STEP_TARGET,
+        ACCEL_OFF: STEP_TARGET,
+    }
 
 
 class PlainMink:
@@ -86,11 +140,65 @@ class PlainMink:
 
 
 def _states(scenario: Any, robot: Any, path: Any, region: Any, count: int) -> list[tuple]:
-    """``count`` states ``(q, t)`` spread along a classic run of the scenario."""
+    """``count`` states ``(q, t, v)`` along a classic run; ``v`` the velocity arriving there."""
     classic = get_method("classic").factory(robot, path, region, scenario.gains, "daqp")
     traj = simulate(classic, scenario.start, scenario.dt, scenario.duration, keep_info=False)
     idx = np.linspace(0, len(traj.t) - 1, count).round().astype(int)
-    return [(traj.q[k].copy(), float(traj.t[k])) for k in idx]
+    out = []
+    for k in idx:
+        v = np.zeros(robot.nv) if k == 0 else (traj.q[k] - traj.q[k - 1]) / scenario.dt
+        out.append((traj.q[k].copy(), float(traj.t[k]), v))
+    return out
+
+
+def _entries(scenario: Any, robot: Any, path: Any, region: Any, solvers: tuple) -> dict:
+    """Every timed controller of the module docstring, by name (plain mink first)."""
+    from bfr_qp.qp import QPController
+
+    gains = scenario.gains
+    entries: dict[str, Any] = {"plain-mink": PlainMink(robot, path, gains["kp"], "daqp")}
+    for m in ("classic", "bfr-analytic", "mink-soft", "mink-clamp"):
+        entries[m] = build_method(m, robot, path, region, gains, "daqp")
+    for solver in solvers:
+        entries[f"bfr-qp[{solver}]"] = build_method("bfr-qp", robot, path, region, gains, solver)
+        if solver == "daqp":
+            entries[ACCEL_OFF] = QPController(
+                robot, path, region, kp=gains["kp"], kn=gains["kn"], acceleration_limits=False
+            )
+    return entries
+
+
+def _check_sizes(states: int, rounds: int) -> None:
+    """Raises InvalidParameterError unless ``states >= 1`` and ``rounds >= 1``."""
+    for name, value in (("states", states), ("rounds", rounds)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise InvalidParameterError(f"{name} must be an integer >= 1, got {value!r}")
+
+
+def _time_states(entries: dict[str, Any], points: list[tuple], dt: float, rounds: int) -> tuple:
+    """Step times and failures of every entry (module docstring: rotation, resets)."""
+    names = list(entries)
+    qp = {n for n in names if n.startswith("bfr-qp")}
+    times: dict[str, list[float]] = {n: [] for n in names}
+    failures: dict[str, int] = {n: 0 for n in names}
+    clock = time.perf_counter
+    for r in range(rounds + 1):
+        for i, (q, t, v) in enumerate(points):
+            shift = (i + r) % len(names)
+            for n in names[shift:] + names[:shift]:
+                controller = entries[n]
+                if n in qp:
+                    controller.reset(v)
+                start = clock()
+                try:
+                    controller.step(q, t, dt)
+                except Exception:
+                    failures[n] += 1
+                    continue
+                elapsed = clock() - start
+                if r > 0:
+                    times[n].append(elapsed)
+    return times, failures
 
 
 def run_benchmark(
@@ -99,85 +207,133 @@ def run_benchmark(
     rounds: int = 10,
     solvers: tuple[str, ...] = DEFAULT_SOLVERS,
     profile: bool = True,
+    closed_loop_duration: float | None = 2.0,
 ) -> dict[str, Any]:
     """Time every method's step against plain mink, interleaved, in this process.
 
     Args:
         scenario_name: Scenario giving robot, path, region, gains and the states.
-        states: Number of states along the classic run.
-        rounds: Passes over all states (each after one untimed warm-up pass).
+        states: Number of states along the classic run, >= 1.
+        rounds: Passes over all states (each after one untimed warm-up pass), >= 1.
         solvers: QP solvers of ``bfr-qp``.
-        profile: Profile the analytic law's steps (where its time goes).
+        profile: Profile the analytic law's and bfr-qp's steps (where the time goes).
+        closed_loop_duration: Seconds of each scenario's closed-loop run
+            (:func:`run_closed_loop`); ``None`` or 0 skips it.
 
     Returns:
-        ``{"entries": {name: {"median_s", "p95_s", "ratio_to_plain_mink", "target"}},
-        "profile": text or None, ...}``.
+        ``{"entries": {name: {"median_s", "p95_s", "ratio_to_plain_mink", "target",
+        "meets_target"}}, "closed_loop": ..., "profile_bfr_analytic": text or None, ...}``.
+
+    Raises:
+        InvalidParameterError: ``states`` or ``rounds`` below 1.
 
     """
+    _check_sizes(states, rounds)
     warnings.filterwarnings("ignore", message="Converted matrix")  # qpsolvers -> osqp
+    warnings.filterwarnings("ignore", message="OSQP exited with status")
     scenario = load_scenario(scenario_name)
     robot, path, region = scenario.build()
     dt = scenario.dt
-    gains = scenario.gains
-    entries: dict[str, Any] = {"plain-mink": PlainMink(robot, path, gains["kp"], "daqp")}
-    for m in ("classic", "bfr-analytic", "mink-soft", "mink-clamp"):
-        entries[m] = build_method(m, robot, path, region, gains, "daqp")
-    for solver in solvers:
-        entries[f"bfr-qp[{solver}]"] = build_method("bfr-qp", robot, path, region, gains, solver)
+    entries = _entries(scenario, robot, path, region, tuple(solvers))
     points = _states(scenario, robot, path, region, states)
-    names = list(entries)
-    times: dict[str, list[float]] = {n: [] for n in names}
-    failures: dict[str, int] = {n: 0 for n in names}
-    clock = time.perf_counter
-    for r in range(rounds + 1):
-        for i, (q, t) in enumerate(points):
-            shift = (i + r) % len(names)
-            for n in names[shift:] + names[:shift]:
-                start = clock()
-                try:
-                    entries[n].step(q, t, dt)
-                except Exception:
-                    failures[n] += 1
-                    continue
-                elapsed = clock() - start
-                if r > 0:
-                    times[n].append(elapsed)
+    times, failures = _time_states(entries, points, dt, rounds)
+    targets = step_targets(robot.acceleration_limits is not None)
     base = float(np.median(times["plain-mink"]))
     result: dict[str, Any] = {}
-    for n in names:
+    for n in entries:
         arr = np.array(times[n]) if times[n] else np.array([np.nan])
         med = float(np.median(arr))
+        target = targets.get(n)
         result[n] = {
             "median_s": med,
             "p95_s": float(np.percentile(arr, 95)),
+            "p99_s": float(np.percentile(arr, 99)),
             "samples": len(times[n]),
             "failures": failures[n],
             "ratio_to_plain_mink": med / base,
-            "target": TARGETS.get(n),
-            "meets_target": None if n not in TARGETS else bool(med / base <= TARGETS[n]),
+            "target": target,
+            "meets_target": None if target is None else bool(med / base <= target),
         }
-    prof_text = None
-    if profile and "bfr-analytic" in entries:
-        prof_text = _profile(entries["bfr-analytic"], points, dt)
+    profiles = {}
+    if profile:
+        profiles["bfr-analytic"] = _profile(entries["bfr-analytic"], points, dt, reset=False)
+        if "bfr-qp[daqp]" in entries:
+            profiles["bfr-qp[daqp]"] = _profile(entries["bfr-qp[daqp]"], points, dt, reset=True)
+    closed = None
+    if closed_loop_duration:
+        closed = run_closed_loop(closed_loop_duration)
     return {
         "scenario": scenario.name,
         "robot": scenario.robot_name,
         "dt": dt,
         "states": len(points),
         "rounds": rounds,
+        "acceleration_limits": robot.acceleration_limits is not None,
         "entries": result,
-        "profile_bfr_analytic": prof_text,
+        "closed_loop": closed,
+        "profile_bfr_analytic": profiles.get("bfr-analytic"),
+        "profile_bfr_qp": profiles.get("bfr-qp[daqp]"),
     }
 
 
-def _profile(controller: Any, points: list[tuple], dt: float, top: int = 18) -> str:
+def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict[str, Any]:
+    """``classic`` and ``bfr-qp`` (daqp) in lockstep on each scenario, step times compared.
+
+    Args:
+        duration: Seconds of each run (at most the scenario's duration), kinematic.
+        scenarios: Scenario names (default: every shipped scenario).
+
+    Returns:
+        ``{"duration_s", "targets", "scenarios": {name: {"classic_median_s",
+        "bfr_qp_median_s", "bfr_qp_p99_s", "ratio_to_classic", "p99_over_median",
+        "steps"}}, "worst_ratio_to_classic", "worst_p99_over_median", "meets_targets"}``.
+
+    """
+    rows: dict[str, Any] = {}
+    for name in scenarios or available_scenarios():
+        sc = load_scenario(name)
+        robot, path, region = sc.build()
+        controllers = {
+            m: build_method(m, robot, path, region, sc.gains, "daqp") for m in ("classic", "bfr-qp")
+        }
+        runs = simulate_interleaved(controllers, sc.start, sc.dt, min(duration, sc.duration))
+        classic, qp = runs["classic"][0].step_time, runs["bfr-qp"][0].step_time
+        qp_med = float(np.median(qp))
+        rows[sc.name] = {
+            "steps": int(qp.size),
+            "classic_median_s": float(np.median(classic)),
+            "bfr_qp_median_s": qp_med,
+            "bfr_qp_p99_s": float(np.percentile(qp, 99)),
+            "ratio_to_classic": qp_med / float(np.median(classic)),
+            "p99_over_median": float(np.percentile(qp, 99)) / qp_med,
+            "error": runs["bfr-qp"][1] or runs["classic"][1],
+        }
+    worst_ratio = max(r["ratio_to_classic"] for r in rows.values())
+    worst_tail = max(r["p99_over_median"] for r in rows.values())
+    targets = CLOSED_LOOP_TARGETS
+    return {
+        "duration_s": float(duration),
+        "targets": dict(targets),
+        "scenarios": rows,
+        "worst_ratio_to_classic": worst_ratio,
+        "worst_p99_over_median": worst_tail,
+        "meets_targets": {
+            "ratio_to_classic": bool(worst_ratio <= targets["ratio_to_classic"]),
+            "p99_over_median": bool(worst_tail <= targets["p99_over_median"]),
+        },
+    }
+
+
+def _profile(controller: Any, points: list[tuple], dt: float, reset: bool, top: int = 18) -> str:
     """cProfile of the controller's steps: top functions by cumulative and own time."""
     prof = cProfile.Profile()
-    prof.enable()
     for _ in range(3):
-        for q, t in points:
+        for q, t, v in points:
+            if reset:
+                controller.reset(v)
+            prof.enable()
             controller.step(q, t, dt)
-    prof.disable()
+            prof.disable()
     parts = []
     for key in ("cumulative", "tottime"):
         out = io.StringIO()
@@ -226,17 +382,18 @@ def write_benchmark(result: dict[str, Any], output: Path, command: str) -> tuple
     doc = dict(result, command=command, versions=versions("daqp"))
     (output / "benchmark.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
     md = ["# Per-step benchmark", "", f"Command: `{command}`  ", *benchmark_lines(result)]
-    if result["profile_bfr_analytic"]:
-        md += [
-            "",
-            "## Where the analytic law's time goes (cProfile)",
-            "",
-            "Profiling overhead inflates the absolute times; the shares are what matter.",
-            "",
-            "```",
-            result["profile_bfr_analytic"],
-            "```",
-        ]
+    for key, who in (("profile_bfr_analytic", "the analytic law"), ("profile_bfr_qp", "bfr-qp")):
+        if result.get(key):
+            md += [
+                "",
+                f"## Where {who}'s time goes (cProfile)",
+                "",
+                "Profiling overhead inflates the absolute times; the shares are what matter.",
+                "",
+                "```",
+                result[key],
+                "```",
+            ]
     (output / "benchmark.md").write_text("\n".join(md) + "\n", encoding="utf-8")
     attach_to_report(doc, output)
     return output / "benchmark.md", output / "benchmark.json"

@@ -10,7 +10,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-__all__ = ["attach_to_report", "benchmark_lines"]
+__all__ = [
+    "attach_to_report",
+    "benchmark_lines",
+    "benchmark_summary",
+    "closed_loop_lines",
+    "target_words",
+]
 
 _SECTION = "## Per-step benchmark"
 
@@ -29,27 +35,103 @@ def attach_to_report(result: dict[str, Any], output: Path) -> None:
         f"Command: `{result.get('command', '')}`  ",
         *benchmark_lines(result),
     ]
-    lines.append("Details and the profile of the analytic law: [benchmark.md](benchmark.md).")
+    lines.append(
+        "Details and the profiles of bfr-analytic and bfr-qp: [benchmark.md](benchmark.md)."
+    )
     report.write_text(text + "\n" + "\n".join(lines) + "\n", encoding="utf-8")
 
 
+def target_words(value: float, target: float | None, unit: str = "x plain mink") -> str:
+    """``"target <= 0.45 x plain mink: met"`` or ``"... not met (0.62)"``; ``"-"`` without target."""
+    if target is None:
+        return "-"
+    met = "met" if value <= target else f"not met ({value:.2f})"
+    return f"target <= {target:g} {unit}: {met}"
+
+
 def benchmark_lines(result: dict[str, Any]) -> list[str]:
-    """Markdown description and table of a benchmark result."""
+    """Markdown description and tables of a benchmark result."""
+    accel = "on" if result.get("acceleration_limits", True) else "off (the robot has none)"
     md = [
         f"Scenario `{result['scenario']}` (robot `{result['robot']}`, dt = {result['dt']} s): "
         f"{result['states']} states along a classic run, {result['rounds']} timed rounds, "
-        "all methods interleaved round robin in one process. Plain mink = FrameTask + "
-        "PostureTask + prebuilt ConfigurationLimit, daqp, `mink.solve_ik`.",
+        "all methods interleaved round robin in one process (one rotation for all); each "
+        "bfr-qp step starts from `reset(qdot=v)`, `v` the classic run's velocity there. "
+        "Plain mink = FrameTask + PostureTask + prebuilt ConfigurationLimit, daqp, "
+        f"`mink.solve_ik`. `bfr-qp[daqp]` is the default controller (acceleration limits "
+        f"{accel}); `bfr-qp[daqp,accel-off]` has `acceleration_limits=False`.",
         "",
-        "| method | median [µs] | p95 [µs] | ratio to plain mink | target | met |",
+        "| method | median [µs] | p95 [µs] | p99 [µs] | ratio to plain mink | target |",
         "|---|---|---|---|---|---|",
     ]
     for n, e in result["entries"].items():
-        target = "-" if e["target"] is None else f"<= {e['target']}"
-        met = "-" if e["meets_target"] is None else ("yes" if e["meets_target"] else "**no**")
+        p99 = e.get("p99_s", float("nan"))
         md.append(
-            f"| {n} | {e['median_s'] * 1e6:.1f} | {e['p95_s'] * 1e6:.1f} "
-            f"| {e['ratio_to_plain_mink']:.2f} | {target} | {met} |"
+            f"| {n} | {e['median_s'] * 1e6:.1f} | {e['p95_s'] * 1e6:.1f} | {p99 * 1e6:.1f} "
+            f"| {e['ratio_to_plain_mink']:.2f} "
+            f"| {target_words(e['ratio_to_plain_mink'], e['target'])} |"
         )
     md.append("")
+    md += closed_loop_lines(result.get("closed_loop"))
     return md
+
+
+def closed_loop_lines(closed: dict[str, Any] | None) -> list[str]:
+    """Markdown of the closed-loop part (``[]`` when it was skipped)."""
+    if not closed:
+        return []
+    targets = closed["targets"]
+    md = [
+        f"Closed loop: `classic` and `bfr-qp` (daqp, defaults) in lockstep, the first "
+        f"{closed['duration_s']:g} s of every scenario (kinematic, the scenario's dt), one "
+        "process.",
+        "",
+        "| scenario | steps | classic median [µs] | bfr-qp median [µs] | bfr-qp p99 [µs] "
+        "| bfr-qp / classic | bfr-qp p99 / median |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, r in closed["scenarios"].items():
+        md.append(
+            f"| {name} | {r['steps']} | {r['classic_median_s'] * 1e6:.1f} "
+            f"| {r['bfr_qp_median_s'] * 1e6:.1f} | {r['bfr_qp_p99_s'] * 1e6:.1f} "
+            f"| {r['ratio_to_classic']:.2f} | {r['p99_over_median']:.2f} |"
+        )
+    ratio = target_words(
+        closed["worst_ratio_to_classic"], targets["ratio_to_classic"], "x classic (worst scenario)"
+    )
+    tail = target_words(
+        closed["worst_p99_over_median"], targets["p99_over_median"], "x median (worst scenario)"
+    )
+    md += ["", f"- bfr-qp / classic: {ratio}", f"- bfr-qp p99 / median: {tail}", ""]
+    return md
+
+
+def benchmark_summary(result: dict[str, Any]) -> list[str]:
+    """Plain-text lines of the result for the terminal: medians, ratios, targets in words."""
+    lines = [f"{'method':24s} {'median us':>10s} {'ratio':>6s}  target"]
+    for n, e in result["entries"].items():
+        words = target_words(e["ratio_to_plain_mink"], e["target"])
+        lines.append(
+            f"{n:24s} {e['median_s'] * 1e6:10.1f} {e['ratio_to_plain_mink']:6.2f}  "
+            f"{'' if words == '-' else words}".rstrip()
+        )
+    closed = result.get("closed_loop")
+    if closed:
+        lines.append(f"closed loop ({closed['duration_s']:g} s of each scenario, kinematic):")
+        for name, r in closed["scenarios"].items():
+            lines.append(
+                f"  {name:24s} bfr-qp / classic {r['ratio_to_classic']:5.2f}   "
+                f"bfr-qp p99 / median {r['p99_over_median']:5.2f}"
+            )
+        targets = closed["targets"]
+        lines.append(
+            "  bfr-qp / classic: "
+            + target_words(
+                closed["worst_ratio_to_classic"], targets["ratio_to_classic"], "x classic"
+            )
+        )
+        lines.append(
+            "  bfr-qp p99 / median: "
+            + target_words(closed["worst_p99_over_median"], targets["p99_over_median"], "x median")
+        )
+    return lines

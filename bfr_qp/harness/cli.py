@@ -15,7 +15,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from bfr_qp.exceptions import BfrError, MethodUnavailableError, UnknownNameError
+from bfr_qp.exceptions import (
+    BfrError,
+    InvalidParameterError,
+    MethodUnavailableError,
+    UnknownNameError,
+)
 
 __all__ = [
     "DEFAULT_OUTPUT",
@@ -211,6 +216,17 @@ def run_compare(args: argparse.Namespace, command: str) -> int:
     return compare_outputs.write_outputs(args, trajectories, scenarios)
 
 
+def _at_least_one(text: str) -> int:
+    """An integer >= 1 (argparse type: anything else exits 2 with the reason)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
 def add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the ``benchmark`` command."""
     from .benchmark import DEFAULT_SOLVERS
@@ -220,8 +236,20 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
         default="panda_spray",
         help="scenario giving robot, path and states (default: panda_spray)",
     )
-    parser.add_argument("--states", type=int, default=200, help="states along the run")
-    parser.add_argument("--rounds", type=int, default=10, help="timed passes over the states")
+    parser.add_argument(
+        "--states", type=_at_least_one, default=200, help="states along the run (>= 1)"
+    )
+    parser.add_argument(
+        "--rounds", type=_at_least_one, default=10, help="timed passes over the states (>= 1)"
+    )
+    parser.add_argument(
+        "--closed-loop",
+        type=float,
+        default=2.0,
+        metavar="SECONDS",
+        help="seconds of the closed-loop classic/bfr-qp runs on every scenario (0: skip; "
+        "default 2)",
+    )
     parser.add_argument(
         "--solvers", nargs="+", default=list(DEFAULT_SOLVERS), help="QP solvers of bfr-qp"
     )
@@ -237,23 +265,30 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
 def run_benchmark_command(args: argparse.Namespace, command: str) -> int:
     """Run the ``benchmark`` command from parsed arguments and print the table."""
     from .benchmark import run_benchmark, write_benchmark
+    from .benchmark_table import benchmark_summary
 
     solvers = tuple(s for v in args.solvers for s in v.split(",") if s)
+    if not args.closed_loop >= 0.0:
+        print(f"error: --closed-loop must be >= 0, got {args.closed_loop}", file=sys.stderr)
+        return 2
     try:
         result = run_benchmark(
-            args.scenario, args.states, args.rounds, solvers, not args.no_profile
+            args.scenario,
+            args.states,
+            args.rounds,
+            solvers,
+            not args.no_profile,
+            args.closed_loop,
         )
-    except UnknownNameError as exc:
+    except (UnknownNameError, InvalidParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except MethodUnavailableError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     md, _ = write_benchmark(result, args.output, command)
-    print(f"{'method':18s} {'median us':>10s} {'ratio':>7s}")
-    for n, e in result["entries"].items():
-        flag = "" if e["meets_target"] is None else (" ok" if e["meets_target"] else " MISSES")
-        print(f"{n:18s} {e['median_s'] * 1e6:10.1f} {e['ratio_to_plain_mink']:7.2f}{flag}")
+    for line in benchmark_summary(result):
+        print(line)
     print(f"benchmark: {md}")
     return 0
 
