@@ -195,17 +195,10 @@ def region_deceleration(
     if J.shape[0] > 1 and hold.any():
         # Coordinate k brakes while the tracked rows and the other held coordinates keep
         # their rates (a corner of the region: several may have to brake at once).
-        U = np.empty_like(J)
-        for k in range(J.shape[0]):
-            others = hold.copy()
-            others[k] = False
-            held = J[others]
-            if JA is not None:
-                held = np.vstack([JA, held])
-            U[k] = J[k] - (J[k] @ np.linalg.pinv(held, rcond=1e-10)) @ held
+        U = _held_null_space_rows(J, JA, hold)
     elif JA is not None:
         # u = N_A J_k^T for every k at once: J - (J JA^+) JA.
-        U = J - (J @ np.linalg.pinv(JA, rcond=1e-10)) @ JA
+        U = J - _row_space_part(J, JA)
     else:
         U = J
     norm_sq = np.einsum("ij,ij->i", U, U)
@@ -217,6 +210,42 @@ def region_deceleration(
         # their m braking changes dv_k is in the box (it is convex), so each gets 1/m.
         alpha = alpha / (1.0 + hold.sum() - hold)
     return float(share) * alpha
+
+
+_RCOND = 1e-10
+"""Relative cut-off of the singular values of the held rows (as ``pinv(rcond=1e-10)``)."""
+
+
+def _row_space_part(J: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """``J H^+ H``: the part of each row of ``J`` in the row space of ``H``.
+
+    ``H^+ H = V_r V_r^T`` with ``V_r`` the right singular vectors of ``H`` whose singular
+    values exceed ``_RCOND`` times the largest (the projector ``pinv(H, rcond) @ H``).
+    """
+    _, sv, vt = np.linalg.svd(H, full_matrices=False)
+    vr = vt[sv > _RCOND * sv.max(initial=0.0)]
+    return (J @ vr.T) @ vr
+
+
+def _held_null_space_rows(J: np.ndarray, JA: np.ndarray | None, hold: np.ndarray) -> np.ndarray:
+    """Row ``k``: ``J_k`` projected onto the null space of ``[JA; J_others(k)]``.
+
+    ``others(k)`` are the held rows but ``k``. One batched SVD for every ``k``: the
+    matrix of ``k`` has the rows ``J_j`` of the coordinates not held (and its own) set to
+    0, which adds only zero singular values (cut like ``pinv``'s ``rcond``).
+    """
+    m, nv = J.shape
+    k_a = 0 if JA is None else JA.shape[0]
+    stack = np.zeros((m, k_a + m, nv))
+    if JA is not None:
+        stack[:, :k_a] = JA
+    others = np.logical_and(hold[None, :], ~np.eye(m, dtype=bool))
+    stack[:, k_a:] = J[None, :, :] * others[:, :, None]
+    _, sv, vt = np.linalg.svd(stack, full_matrices=False)
+    keep = sv > _RCOND * sv.max(axis=1, keepdims=True)
+    vr = vt * keep[:, :, None]
+    coefficients = np.einsum("kn,kin->ki", J, vr)
+    return J - np.einsum("ki,kin->kn", coefficients, vr)
 
 
 def joint_deceleration(
