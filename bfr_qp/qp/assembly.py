@@ -24,7 +24,7 @@ limit's ``|dq - qdot_prev dt| <= a_max dt^2``) is one more :class:`JointBox` par
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mink
 import numpy as np
@@ -282,10 +282,23 @@ class ProblemAssembler:
         self.extra_tasks = tuple(extra_tasks)
         self.extra_limits = tuple(extra_limits)
 
-    def assemble(self, configuration: mink.Configuration, dt: float) -> StepProblem:
-        """The QP at the configuration's ``q`` (pieces' times and ``dt`` already set)."""
+    def assemble(
+        self,
+        configuration: mink.Configuration,
+        dt: float,
+        region: mink.Constraint | None = None,
+    ) -> StepProblem:
+        """The QP at the configuration's ``q`` (pieces' times and ``dt`` already set).
+
+        Args:
+            configuration: mink configuration, forward kinematics up to date.
+            dt: Step length, s.
+            region: The region rows, if the caller built them (``RegionLimit.rows_at``);
+                default: ``region_limit.compute_qp_inequalities``.
+
+        """
         H, c = self.objective_terms(configuration)
-        blocks = self.row_blocks(configuration, dt)
+        blocks = self.row_blocks(configuration, dt, region)
         n_region = blocks[0].h.size if blocks and blocks[0].name == "region" else 0
         A = b = None
         if self.tracking is not None:
@@ -313,16 +326,45 @@ class ProblemAssembler:
                 c = c - We @ Wj
         return H, c
 
-    def row_blocks(self, configuration: mink.Configuration, dt: float) -> list[RowBlock]:
+    def resolved(
+        self, problem: StepProblem, region: mink.Constraint, b: np.ndarray | None
+    ) -> StepProblem:
+        """``problem`` with new region rows and tracked right-hand side ``b``; the rest reused.
+
+        A step solved again from the same state (the landing check of
+        :class:`~bfr_qp.qp.QPController`) changes only what its prediction error enters:
+        the objective, the tracked rows' Jacobian, the joint box and the extra limits'
+        rows are those of ``problem``.
+        """
+        blocks = [blk for blk in problem.blocks if blk.name != "region"]
+        region_block = _region_block(region)
+        if region_block is not None:
+            blocks.insert(0, region_block)
+        n_region = 0 if region_block is None else region_block.h.size
+        return replace(problem, blocks=blocks, n_region=n_region, b=b)
+
+    def row_blocks(
+        self,
+        configuration: mink.Configuration,
+        dt: float,
+        region: mink.Constraint | None = None,
+    ) -> list[RowBlock]:
         """The region rows, then each extra limit's rows (inactive ones left out)."""
-        blocks = []
-        region = self.region_limit.compute_qp_inequalities(configuration, dt)
-        if not region.inactive:
-            assert region.G is not None and region.h is not None
-            blocks.append(RowBlock("region", region.G, region.h))
+        if region is None:
+            region = self.region_limit.compute_qp_inequalities(configuration, dt)
+        region_block = _region_block(region)
+        blocks = [] if region_block is None else [region_block]
         for k, limit in enumerate(self.extra_limits):
             ineq = limit.compute_qp_inequalities(configuration, dt)
             if not ineq.inactive:
                 assert ineq.G is not None and ineq.h is not None
                 blocks.append(RowBlock(f"extra_limits[{k}]", ineq.G, ineq.h))
         return blocks
+
+
+def _region_block(region: mink.Constraint) -> RowBlock | None:
+    """The region rows as the block ``"region"`` (``None`` when inactive)."""
+    if region.inactive:
+        return None
+    assert region.G is not None and region.h is not None
+    return RowBlock("region", region.G, region.h)

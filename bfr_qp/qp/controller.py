@@ -41,6 +41,7 @@ at most as fast as its velocity limit allows (the box is clipped to stay non-emp
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import mink
@@ -49,10 +50,11 @@ import numpy as np
 from .._validation import as_finite_array, as_nonnegative_float, as_positive_float
 from ..controller import ControlStep, DeviationController, region_info
 from ..coordinates import coordinate_values
+from ..deviation import Deviation
 from ..exceptions import InfeasibleError, InvalidParameterError
 from ..feedforward import check_feedforward
-from ..paths import NominalPath
-from ..region import Region
+from ..paths import NominalPath, NominalPose
+from ..region import Region, RegionBounds
 from ..robots import Robot
 from .acceleration_limit import AccelerationLimit
 from .assembly import JointBox, ProblemAssembler, StepProblem
@@ -307,8 +309,14 @@ class QPController(DeviationController):
         return result
 
     def _checked_landing(self, q: np.ndarray, t: float, dt: float) -> ControlStep:
-        """:meth:`_solve_step`, re-solved while the step lands outside A (see :meth:`step`)."""
-        result = self._solve_step(q, t, dt)
+        """:meth:`_solve_step`, re-solved while the step lands outside A (see :meth:`step`).
+
+        A re-solve changes only the right-hand sides the prediction error enters (the
+        region rows, whose viability caps and tilt-cone rows depend on it, and the
+        tracked rows' ``b``): the kinematics, the objective, the joint box and the other
+        rows of the first solve are reused (:meth:`_resolve`).
+        """
+        result, state = self._solve_step(q, t, dt)
         if not (self.curvature_correction and self.region.bounded.size and self._last is not None):
             return result
         for attempt in range(_LANDING_SOLVES + 1):
@@ -319,7 +327,7 @@ class QPController(DeviationController):
             if attempt == _LANDING_SOLVES or self._landed_inside(landed):
                 return result
             # Solve again with this step's own curvature error (a fixed-point iteration).
-            result = self._solve_step(q, t, dt, correction=landed - predicted)
+            result = self._resolve(state, q_next - state.q, landed - predicted)
             if self._last is None:
                 return result
         return result
@@ -358,17 +366,13 @@ class QPController(DeviationController):
         """Estimated miss of this step's first-order prediction (see :mod:`bfr_qp.qp.memory`)."""
         return self.memory.margin(dq)
 
-    def _solve_step(
-        self, q: np.ndarray, t: float, dt: float, correction: np.ndarray | None = None
-    ) -> ControlStep:
+    def _solve_step(self, q: np.ndarray, t: float, dt: float) -> tuple[ControlStep, _StepState]:
         """One solve of the step's QP through the fallback chain.
 
         Args:
             q: Joint configuration, shape (nq,).
             t: Time on the path, s.
             dt: Step length, s (``Kp dt <= 1``).
-            correction: Prediction error fed into the region rows (default: the
-                previous step's, :meth:`prediction_error`).
 
         Returns:
             The joint velocity ``dq / dt`` with ``info`` keys ``status`` (one of
@@ -377,7 +381,8 @@ class QPController(DeviationController):
             read: ``region``: row names such as ``"z<=hi"``; ``joint_position`` /
             ``joint_velocity``: joint names), ``solver``, ``slack`` (stage 3 only), and
             ``inside`` / ``excess`` (:func:`bfr_qp.controller.region_info`: how far the
-            step's own ``q`` is outside A at ``t``, in bound widths).
+            step's own ``q`` is outside A at ``t``, in bound widths); and the step's
+            state, for :meth:`_resolve`.
 
         Raises:
             InfeasibleError: Every stage of the fallback chain failed.
@@ -386,13 +391,58 @@ class QPController(DeviationController):
         q = self.check_step_arguments(q, t, dt)
         nominal, dev, bounds = self.evaluate(q, t)
         self.cache.store(self.configuration, t, nominal, dev)
-        if correction is None:
-            correction = self.prediction_error(q, t, dev.delta)
-            self.memory.observe(correction)
+        correction = self.prediction_error(q, t, dev.delta)
+        self.memory.observe(correction)
+        self._set_pieces(t, dt, correction)
+        ff = self.cache.feedforward(
+            self.configuration, t, dt, self.feedforward, self.region.rotation
+        )
+        state = _StepState(q, t, dt, nominal, dev, bounds, self.region_limit.bounds_after(dt), ff)
+        region = self._region_rows(state, dev, correction)
+        state.problem = self.assembler.assemble(self.configuration, dt, region)
+        state.region_info = region_info(self.region, dev.delta, bounds)
+        return self._solve(state, dev, correction), state
+
+    def _resolve(self, state: _StepState, guess: np.ndarray, correction: np.ndarray) -> ControlStep:
+        """Solve ``state``'s problem again with the rows aimed by ``correction``.
+
+        ``guess`` is the displacement of the step being corrected: a tilt cone's row is
+        the tangent where that step landed (:attr:`~bfr_qp.deviation.Deviation.step_guess`).
+
+        Raises:
+            InfeasibleError: Every stage of the fallback chain failed.
+
+        """
+        dev = state.deviation._replace(step_guess=guess)
+        self.region_limit.set_prediction_error(correction)
+        b = None
+        if self.tracking_task is not None:
+            self.tracking_task.set_prediction_error(correction)
+            b = self.tracking_task.target_displacement(self.configuration)
+        region = self._region_rows(state, dev, correction)
+        assert state.problem is not None
+        state.problem = self.assembler.resolved(state.problem, region, b)
+        return self._solve(state, dev, correction)
+
+    def _region_rows(
+        self, state: _StepState, dev: Deviation, correction: np.ndarray | None
+    ) -> mink.Constraint:
+        """The region rows at the step's state, the prediction corrected by ``correction``."""
+        rate = (
+            state.feedforward if correction is None else state.feedforward + correction / state.dt
+        )
+        return self.region_limit.rows_at(dev, rate, state.bounds, state.bounds_next, state.dt)
+
+    def _solve(
+        self, state: _StepState, dev: Deviation, correction: np.ndarray | None
+    ) -> ControlStep:
+        """Run the fallback chain on ``state.problem``; the step and its prediction."""
+        problem = state.problem
+        assert problem is not None
+        t, dt = state.t, state.dt
         self.memory.applied_correction = correction
         self.forget_prediction()
         self.last_qdot = None
-        problem = self._assemble(t, dt, correction)
         chain = self.chain.run(problem)
         if chain.v is None:
             raise InfeasibleError(
@@ -404,19 +454,18 @@ class QPController(DeviationController):
         chain.v = np.minimum(np.maximum(chain.v, box.lb / dt), box.ub / dt)
         x = chain.v * dt
         info = self._info(chain, problem, x)
-        info.update(region_info(self.region, dev.delta, bounds))
+        info.update(state.region_info)
         if self.curvature_correction:
-            ff = self.cache.feedforward(
-                self.configuration, t, dt, self.feedforward, self.region.rotation
-            )
-            predicted = dev.delta + dev.jacobian @ x + ff * dt
-            self.remember_prediction(q + x, t + dt, predicted)
+            predicted = dev.delta + dev.jacobian @ x + state.feedforward * dt
+            self.remember_prediction(state.q + x, t + dt, predicted)
             self.memory.record_step(x)
         self.last_qdot = chain.v
-        return ControlStep(qdot=chain.v, deviation=dev, nominal=nominal, bounds=bounds, info=info)
+        return ControlStep(
+            qdot=chain.v, deviation=dev, nominal=state.nominal, bounds=state.bounds, info=info
+        )
 
-    def _assemble(self, t: float, dt: float, correction: np.ndarray | None) -> StepProblem:
-        """Set the pieces' time, step length and prediction correction; assemble the QP."""
+    def _set_pieces(self, t: float, dt: float, correction: np.ndarray | None) -> None:
+        """Set the pieces' time, step length and prediction correction."""
         if dt != self._dt_set or self.objective.dt != dt:
             self.objective.set_dt(dt)
             if self.tracking_task is not None:
@@ -430,7 +479,6 @@ class QPController(DeviationController):
         if self.tracking_task is not None:
             self.tracking_task.set_time(t)
             self.tracking_task.set_prediction_error(correction)
-        return self.assembler.assemble(self.configuration, dt)
 
     def _info(self, chain: ChainResult, problem: StepProblem, x: np.ndarray) -> dict[str, Any]:
         """The step's ``info`` (active constraints computed when read)."""
@@ -456,6 +504,22 @@ class QPController(DeviationController):
         if self.acceleration_limit is not None:
             info["joint_box_clipped"] = [self.joint_names[j] for j in problem.box.clipped]
         return info
+
+
+@dataclass
+class _StepState:
+    """What one step's solves share: the state, its kinematics and the assembled problem."""
+
+    q: np.ndarray
+    t: float
+    dt: float
+    nominal: NominalPose
+    deviation: Deviation
+    bounds: RegionBounds
+    bounds_next: RegionBounds
+    feedforward: np.ndarray
+    problem: StepProblem | None = None
+    region_info: dict[str, Any] = field(default_factory=dict)
 
 
 class _LazyRowNames(Sequence[str]):

@@ -52,7 +52,7 @@ from ..coordinates import (
     coordinate_bounds,
     coordinate_values,
 )
-from ..deviation import Frame, deviation_from_pose
+from ..deviation import Deviation, Frame, deviation_from_pose
 from ..exceptions import InvalidParameterError
 from ..feedforward import check_feedforward
 from ..paths import NominalPath
@@ -321,7 +321,37 @@ class RegionLimit(mink.Limit):
         rate = self.cache.feedforward(configuration, self.t, dt, self.feedforward, chart)
         if self.prediction_error is not None:
             rate = rate + self.prediction_error / dt
-        coordinates = bounded_coordinates(self.region, dev, rate, dt, bounds, bounds_next)
+        return self.rows_at(dev, rate, bounds, bounds_next, dt)
+
+    def rows_at(
+        self,
+        deviation: Deviation,
+        rate: np.ndarray,
+        bounds: RegionBounds,
+        bounds_next: RegionBounds,
+        dt: float,
+    ) -> mink.Constraint:
+        """The rows of :meth:`compute_qp_inequalities` from an evaluated deviation.
+
+        What :meth:`compute_qp_inequalities` does once it has the deviation (without the
+        memory's guess): :class:`~bfr_qp.qp.QPController` evaluates the kinematics
+        itself and calls this, once per solve of a step.
+
+        Args:
+            deviation: Deviation at the current ``(q, t)`` (its ``step_guess`` aims a
+                tilt cone's row).
+            rate: Feedforward rate of ``delta`` over the step, with any prediction-error
+                correction folded in (``error / dt``).
+            bounds: Region bounds at ``t``.
+            bounds_next: Region bounds at ``t + dt`` (:meth:`bounds_after`).
+            dt: Step length, s.
+
+        Returns:
+            ``mink.Constraint(G, h)`` in displacement units, or ``mink.Constraint()``.
+
+        """
+        self._tracked_jacobian = deviation.jacobian[self.region.tracked]
+        coordinates = bounded_coordinates(self.region, deviation, rate, dt, bounds, bounds_next)
         return self.constraint(coordinates, dt)
 
     def constraint_at_guess(
