@@ -99,12 +99,18 @@ def max_viable_displacement(d: np.ndarray | float, c: np.ndarray | float) -> np.
         raise InvalidParameterError(f"d must not be NaN, got {d!r}")
     if np.any(~(c >= 0.0)):
         raise InvalidParameterError(f"c (a dt^2) must be >= 0, got {c!r}")
+    return _step_max(d, c)
+
+
+def _step_max(d: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """:func:`max_viable_displacement` of checked float arrays (no NaN, ``c >= 0``)."""
     dd = np.maximum(d, 0.0)
     positive = c > 0.0
-    c_safe = np.where(positive & np.isfinite(c), c, 1.0)
+    infinite = np.isinf(c)
+    c_safe = np.where(positive & ~infinite, c, 1.0)
     n = _steps(dd, c_safe)
     out = dd / (n + 1.0) + c_safe * n / 2.0
-    out = np.where(np.isinf(c), dd, out)
+    out = np.where(infinite, dd, out)
     out = np.where(positive, out, 0.0)
     return np.where(d < 0.0, d, np.minimum(out, dd))
 
@@ -137,10 +143,15 @@ def joint_viable_box(
     c = np.asarray(acceleration, dtype=float) * dt * dt
     d_up = np.asarray(upper, dtype=float) - q
     d_lo = q - np.asarray(lower, dtype=float)
+    if np.isnan(d_up.sum() + d_lo.sum()) or not (c >= 0.0).all():
+        max_viable_displacement(np.concatenate((d_up, d_lo)), c)  # raises with the reason
+    # Both sides in one evaluation (the same numbers as two).
+    n = d_up.size
+    d = np.concatenate((d_up, d_lo))
+    ok = np.isfinite(d) & (d >= 0.0)
     with np.errstate(invalid="ignore"):
-        ub = np.where(np.isfinite(d_up) & (d_up >= 0.0), max_viable_displacement(d_up, c), np.inf)
-        lb = np.where(np.isfinite(d_lo) & (d_lo >= 0.0), -max_viable_displacement(d_lo, c), -np.inf)
-    return lb, ub
+        step = _step_max(d, np.concatenate((c, c)))
+    return np.where(ok[n:], -step[n:], -np.inf), np.where(ok[:n], step[:n], np.inf)
 
 
 def region_deceleration(
@@ -314,17 +325,17 @@ def region_viable_rows(
     """
     c = np.asarray(deceleration, dtype=float) * dt * dt
     x = coordinates.value
-    d_up = coordinates.hi - x
-    d_lo = x - coordinates.lo
+    m = x.size
     with np.errstate(invalid="ignore"):
         move_hi = _bound_motion(coordinates.hi, coordinates.hi_next, coordinates.hi_rate, dt)
         move_lo = _bound_motion(coordinates.lo, coordinates.lo_next, coordinates.lo_rate, dt)
-        up_ok = np.isfinite(d_up) & (d_up >= 0.0)
-        lo_ok = np.isfinite(d_lo) & (d_lo >= 0.0)
-        up = np.where(
-            up_ok, max_viable_displacement(np.where(up_ok, d_up, 0.0), c) + move_hi, np.inf
-        )
-        down = np.where(
-            lo_ok, -max_viable_displacement(np.where(lo_ok, d_lo, 0.0), c) + move_lo, -np.inf
-        )
+        # Both sides in one evaluation (the same numbers as two).
+        d = np.concatenate((coordinates.hi - x, x - coordinates.lo))
+        ok = np.isfinite(d) & (d >= 0.0)
+        cc = np.concatenate((c, c))
+        if not (cc >= 0.0).all():
+            max_viable_displacement(d, cc)  # raises with the reason
+        step = _step_max(np.where(ok, d, 0.0), cc)
+        up = np.where(ok[:m], step[:m] + move_hi, np.inf)
+        down = np.where(ok[m:], -step[m:] + move_lo, -np.inf)
     return down, up
