@@ -90,6 +90,7 @@ class DaqpBackend(SolverBackend):
         super().__init__(options)
         if _daqp is None:  # pragma: no cover - daqp is a runtime dependency
             raise UnknownNameError("solver 'daqp' needs the daqp package, which is not installed")
+        self._cache: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
         bad = sorted(_QPSOLVERS_ONLY_OPTIONS & set(self.options))
         if bad:
             raise InvalidParameterError(
@@ -98,26 +99,69 @@ class DaqpBackend(SolverBackend):
             )
 
     def solve(self, problem: QPProblem) -> np.ndarray | None:
-        """Solve with ``daqp.solve``; ``None`` unless DAQP's exit flag is positive."""
+        """Solve with ``daqp.solve``; ``None`` unless DAQP's exit flag is positive.
+
+        DAQP takes one stacked row matrix with two-sided bounds: the box first (simple
+        bounds), then ``G`` (lower bound ``-inf``), then ``A`` (sense 5: equality). The
+        stacked arrays are kept per problem shape and filled in place each call.
+        """
         p = problem
         if (p.G is None) != (p.h is None) or (p.A is None) != (p.b is None):
             raise ValueError("incomplete constraint pair (G, h) or (A, b)")
         ms = p.ub.size
         mineq = 0 if p.G is None else p.G.shape[0]
         meq = 0 if p.A is None else p.A.shape[0]
-        blower = np.empty(ms + mineq + meq)
+        Atot, bupper, blower, sense = self._buffers(ms, mineq, meq, p.c.size)
+        end = ms + mineq
+        bupper[:ms] = p.ub
         blower[:ms] = p.lb
+        if p.G is not None:
+            Atot[:mineq] = p.G
+            bupper[ms:end] = p.h
+        if p.A is not None:
+            Atot[mineq:] = p.A
+            bupper[end:] = p.b
         blower[ms:] = -_DAQP_INF
-        sense = np.zeros(ms + mineq + meq, dtype=_SENSE_DTYPE)
-        rows = [M for M in (p.G, p.A) if M is not None]
-        rhs = [v for v in (p.h, p.b) if v is not None]
-        Atot: np.ndarray = np.concatenate(rows) if rows else np.zeros((0, p.c.size))
-        bupper: np.ndarray = np.concatenate([p.ub, *rhs])
-        sense[ms + mineq :] = 5
+        sense[:end] = 0  # DAQP marks its working set in sense: reset every call
+        sense[end:] = 5
         x, _, exitflag, _ = _daqp.solve(
             p.H, p.c, Atot, bupper, blower, sense, primal_start=None, **self.options
         )
         return x if exitflag > 0 else None
+
+    def _buffers(self, ms: int, mineq: int, meq: int, n: int) -> tuple[np.ndarray, ...]:
+        """``(A, bupper, blower, sense)`` arrays for this problem shape (kept between calls)."""
+        key = (ms, mineq, meq, n)
+        cached = self._cache.get(key)
+        if cached is None:
+            m = ms + mineq + meq
+            cached = (
+                np.zeros((mineq + meq, n)),
+                np.empty(m),
+                np.empty(m),
+                np.zeros(m, dtype=_SENSE_DTYPE),
+            )
+            if len(self._cache) > 16:
+                self._cache.clear()
+            self._cache[key] = cached
+        return cached
+
+
+SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
+    "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
+}
+"""Default options of the iterative qpsolvers solvers (user ``options`` override them).
+
+Every stage's solution must pass the fallback chain's check, ``1e-6 (1 + |rhs|)`` per
+row in velocity units (:data:`~bfr_qp.qp.fallback.CHECK_TOLERANCE`). ProxQP's and OSQP's
+own default tolerances are coarser (absolute 1e-5 and 1e-3 in qpsolvers' defaults):
+their solutions then failed the check, the chain moved on to its relaxed stages and to
+:class:`~bfr_qp.exceptions.InfeasibleError` (in the benchmark, 12 of 40 Panda states
+with ProxQP, 22 of 40 with OSQP), and the iterations on those ill-conditioned stages are
+where ProxQP's steps of seconds came from. With 1e-9 absolute both pass the check on
+every benchmark state.
+"""
 
 
 class QpsolversBackend(SolverBackend):
@@ -125,12 +169,13 @@ class QpsolversBackend(SolverBackend):
 
     Args:
         solver: qpsolvers solver name (``qpsolvers.available_solvers``).
-        options: Keyword options passed to ``qpsolvers.solve_problem``.
+        options: Keyword options passed to ``qpsolvers.solve_problem``, on top of the
+            solver's :data:`SOLVER_DEFAULTS`.
 
     """
 
     def __init__(self, solver: str, options: Mapping[str, Any] | None = None):
-        super().__init__(options)
+        super().__init__({**SOLVER_DEFAULTS.get(solver, {}), **(options or {})})
         self.solver = solver
         self.name = QPSOLVERS_PREFIX + solver
 

@@ -181,6 +181,7 @@ class RegionLimit(mink.Limit):
         self.last_braking = np.zeros(0, dtype=bool)
         self.previous_velocity: np.ndarray | None = None
         self._tracked_jacobian: np.ndarray | None = None
+        self._deceleration_memo: tuple | None = None
         self.t = 0.0
         self.prediction_error: np.ndarray | None = None
         self.memory = PredictionMemory()
@@ -479,19 +480,42 @@ class RegionLimit(mink.Limit):
         if self.acceleration_limits is not None:
             if tracked_jacobian is None:
                 tracked_jacobian = self._tracked_jacobian
-            alpha = region_deceleration(
-                coordinates.jacobian,
-                self.acceleration_limits,
-                tracked_jacobian,
-                self.braking_share,
-                hold_others=self._approaching(coordinates),
-            )
+            alpha = self._deceleration(coordinates, tracked_jacobian)
             down, up = region_viable_rows(coordinates, alpha, dt)
             cap = np.where(sign > 0.0, up[k], -down[k])
             self.last_braking = cap < h
             h = np.minimum(h, cap)
         G = coordinates.jacobian[k] * sign[:, None]
         return mink.Constraint(G=G, h=h - sign * coordinates.feedforward[k] * dt)
+
+    def _deceleration(
+        self, coordinates: BoundedCoordinates, tracked_jacobian: np.ndarray | None
+    ) -> np.ndarray:
+        """:func:`~bfr_qp.viability.region_deceleration` of the coordinates (memoised).
+
+        A step solved again from the same state (the landing check) has the same
+        Jacobians and usually the same coordinates approaching a bound: the last value
+        is reused when all three are equal.
+        """
+        assert self.acceleration_limits is not None
+        hold = self._approaching(coordinates)
+        memo = self._deceleration_memo
+        if (
+            memo is not None
+            and np.array_equal(memo[2], hold)
+            and np.array_equal(memo[0], coordinates.jacobian)
+            and (memo[1] is tracked_jacobian or np.array_equal(memo[1], tracked_jacobian))
+        ):
+            return memo[3]
+        alpha = region_deceleration(
+            coordinates.jacobian,
+            self.acceleration_limits,
+            tracked_jacobian,
+            self.braking_share,
+            hold_others=hold,
+        )
+        self._deceleration_memo = (coordinates.jacobian, tracked_jacobian, hold, alpha)
+        return alpha
 
     def set_previous_velocity(self, qdot: np.ndarray | None) -> None:
         """The joint velocity of the last step (``None``: unknown, treated as rest).
