@@ -9,7 +9,8 @@ JOBS ?= 2
 # arm's real period. `make report PHYSICS=` skips it (kinematic runs only, faster).
 PHYSICS ?= --physics
 # The benchmark's size in the report targets (the defaults, 200 states x 10 rounds, take
-# minutes while bfr-qp[proxqp] has steps of seconds: see comparisons/reports/reference).
+# minutes on 2 busy cores); it also runs 2 s of classic and bfr-qp closed loop on every
+# scenario (--closed-loop 0 skips that). docs/comparison.md, "Benchmark".
 BENCH_ARGS ?= --states 40 --rounds 3
 
 .PHONY: setup lock property-search report reference check test lint typecheck format bench \
@@ -87,7 +88,7 @@ format: $(STAMP)
 	$(VENV)/bin/ruff check --fix .
 	$(VENV)/bin/ruff format .
 
-## Per-step timing against plain mink (medians and ratios).
+## Per-step timing against plain mink: medians, ratios and issue 11's targets (met / not met).
 bench: $(STAMP)
 	$(VENV)/bin/bfr-qp benchmark --output $(REPORT) $(BENCH_ARGS)
 

@@ -224,39 +224,40 @@ def region_deceleration(
 
 
 _RCOND = 1e-10
-"""Relative cut-off of the singular values of the held rows (as ``pinv(rcond=1e-10)``)."""
+"""Relative cut-off of the singular values in the projections (``pinv(rcond=1e-10)``)."""
 
 
 def _row_space_part(J: np.ndarray, H: np.ndarray) -> np.ndarray:
-    """``J H^+ H``: the part of each row of ``J`` in the row space of ``H``.
-
-    ``H^+ H = V_r V_r^T`` with ``V_r`` the right singular vectors of ``H`` whose singular
-    values exceed ``_RCOND`` times the largest (the projector ``pinv(H, rcond) @ H``).
-    """
-    _, sv, vt = np.linalg.svd(H, full_matrices=False)
-    vr = vt[sv > _RCOND * sv.max(initial=0.0)]
-    return (J @ vr.T) @ vr
+    """``(J H^+) H``: the part of each row of ``J`` in the row space of ``H``."""
+    return (J @ np.linalg.pinv(H, rcond=_RCOND)) @ H
 
 
 def _held_null_space_rows(J: np.ndarray, JA: np.ndarray | None, hold: np.ndarray) -> np.ndarray:
-    """Row ``k``: ``J_k`` projected onto the null space of ``[JA; J_others(k)]``.
+    """Row ``k``: ``J_k - (J_k H_k^+) H_k`` with ``H_k = [JA; J_others(k)]``.
 
-    ``others(k)`` are the held rows but ``k``. One batched SVD for every ``k``: the
-    matrix of ``k`` has the rows ``J_j`` of the coordinates not held (and its own) set to
-    0, which adds only zero singular values (cut like ``pinv``'s ``rcond``).
+    ``others(k)`` are the held rows but ``k``. The pseudo-inverses of the ``H_k`` of one
+    shape are computed as one stack (``pinv`` of a stack is, matrix by matrix, the
+    ``pinv`` of each, to the bit), so a region with ``m`` coordinates takes one or two
+    ``pinv`` calls instead of ``m``.
     """
-    m, nv = J.shape
-    k_a = 0 if JA is None else JA.shape[0]
-    stack = np.zeros((m, k_a + m, nv))
-    if JA is not None:
-        stack[:, :k_a] = JA
-    others = np.logical_and(hold[None, :], ~np.eye(m, dtype=bool))
-    stack[:, k_a:] = J[None, :, :] * others[:, :, None]
-    _, sv, vt = np.linalg.svd(stack, full_matrices=False)
-    keep = sv > _RCOND * sv.max(axis=1, keepdims=True)
-    vr = vt * keep[:, :, None]
-    coefficients = np.einsum("kn,kin->ki", J, vr)
-    return J - np.einsum("ki,kin->kn", coefficients, vr)
+    m = J.shape[0]
+    held = []
+    for k in range(m):
+        others = hold.copy()
+        others[k] = False
+        rows = J[others]
+        held.append(rows if JA is None else np.vstack([JA, rows]))
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for k, rows in enumerate(held):
+        groups.setdefault(rows.shape, []).append(k)
+    U = J.copy()
+    for shape, ks in groups.items():
+        if shape[0] == 0:
+            continue  # nothing held: J_k itself
+        pinvs = np.linalg.pinv(np.stack([held[k] for k in ks]), rcond=_RCOND)
+        for P, k in zip(pinvs, ks):
+            U[k] = J[k] - (J[k] @ P) @ held[k]
+    return U
 
 
 def joint_deceleration(

@@ -54,7 +54,7 @@ def benchmark_lines(result: dict[str, Any]) -> list[str]:
     accel = "on" if result.get("acceleration_limits", True) else "off (the robot has none)"
     md = [
         f"Scenario `{result['scenario']}` (robot `{result['robot']}`, dt = {result['dt']} s): "
-        f"{result['states']} states along a classic run, {result['rounds']} timed rounds, "
+        f"{result['states']} states along a classic run, {result['rounds']} timed round(s), "
         "all methods interleaved round robin in one process (one rotation for all); each "
         "bfr-qp step starts from `reset(qdot=v)`, `v` the classic run's velocity there. "
         "Plain mink = FrameTask + PostureTask + prebuilt ConfigurationLimit, daqp, "

@@ -64,16 +64,18 @@ class CurvatureEstimate:
         self.kappa: np.ndarray | None = None
         self.applied_correction: np.ndarray | None = None
         self._last_dq_sq = 0.0
+        self._miss: np.ndarray | None = None  # the last error on the bounded coordinates
 
     def observe(self, error: np.ndarray | None) -> None:
         """Record the prediction error of the last step (``None``: no estimate)."""
         self.last_error = error
         if error is None:
-            self.kappa = None
+            self.kappa = self._miss = None
             return
         # A bound on the error of each bounded coordinate (exact for a box axis; the
         # coordinates are 1-Lipschitz in delta).
-        kappa = coordinate_values(self.region, np.abs(error)) / max(self._last_dq_sq, 1e-300)
+        self._miss = coordinate_values(self.region, np.abs(error))
+        kappa = self._miss / max(self._last_dq_sq, 1e-300)
         if self.kappa is not None:
             kappa = np.maximum(kappa, KAPPA_DECAY * self.kappa)
         self.kappa = kappa
@@ -89,10 +91,9 @@ class CurvatureEstimate:
         ``kappa |dq|^2 + |e|``; the margin is twice that. ``None`` without an estimate
         (first step of a run, after a jump): the landing is then always checked.
         """
-        if self.kappa is None or self.last_error is None:
+        if self.kappa is None or self.last_error is None or self._miss is None:
             return None
-        miss = coordinate_values(self.region, np.abs(self.last_error))
-        return 2.0 * (self.kappa * float(dq @ dq) + miss)
+        return 2.0 * (self.kappa * float(dq @ dq) + self._miss)
 
 
 @dataclass
