@@ -78,6 +78,13 @@ def check_gain(value: float, name: str) -> float:
     return g
 
 
+def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    """Whether two optional arrays are both ``None`` or equal."""
+    if a is None or b is None:
+        return a is b
+    return a is b or np.array_equal(a, b)
+
+
 def _row_list(idx: np.ndarray, sign: np.ndarray) -> list[tuple[int, int]]:
     return [(int(i), int(sg)) for i, sg in zip(idx, sign)]
 
@@ -504,7 +511,7 @@ class RegionLimit(mink.Limit):
             memo is not None
             and np.array_equal(memo[2], hold)
             and np.array_equal(memo[0], coordinates.jacobian)
-            and (memo[1] is tracked_jacobian or np.array_equal(memo[1], tracked_jacobian))
+            and _same(memo[1], tracked_jacobian)
         ):
             return memo[3]
         alpha = region_deceleration(
