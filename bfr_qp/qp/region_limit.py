@@ -52,7 +52,7 @@ from ..coordinates import (
     coordinate_bounds,
     coordinate_values,
 )
-from ..deviation import Frame, deviation_from_pose
+from ..deviation import Deviation, Frame, deviation_from_pose
 from ..exceptions import InvalidParameterError
 from ..feedforward import check_feedforward
 from ..paths import NominalPath
@@ -76,6 +76,13 @@ def check_gain(value: float, name: str) -> float:
     if not (0.0 < g <= 1.0):
         raise InvalidParameterError(f"{name} must be in (0, 1], got {value!r}")
     return g
+
+
+def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    """Whether two optional arrays are both ``None`` or equal."""
+    if a is None or b is None:
+        return a is b
+    return a is b or np.array_equal(a, b)
 
 
 def _row_list(idx: np.ndarray, sign: np.ndarray) -> list[tuple[int, int]]:
@@ -181,6 +188,7 @@ class RegionLimit(mink.Limit):
         self.last_braking = np.zeros(0, dtype=bool)
         self.previous_velocity: np.ndarray | None = None
         self._tracked_jacobian: np.ndarray | None = None
+        self._deceleration_memo: tuple | None = None
         self.t = 0.0
         self.prediction_error: np.ndarray | None = None
         self.memory = PredictionMemory()
@@ -333,7 +341,37 @@ class RegionLimit(mink.Limit):
         rate = self.cache.feedforward(configuration, self.t, dt, self.feedforward, chart)
         if self.prediction_error is not None:
             rate = rate + self.prediction_error / dt
-        coordinates = bounded_coordinates(self.region, dev, rate, dt, bounds, bounds_next)
+        return self.rows_at(dev, rate, bounds, bounds_next, dt)
+
+    def rows_at(
+        self,
+        deviation: Deviation,
+        rate: np.ndarray,
+        bounds: RegionBounds,
+        bounds_next: RegionBounds,
+        dt: float,
+    ) -> mink.Constraint:
+        """The rows of :meth:`compute_qp_inequalities` from an evaluated deviation.
+
+        What :meth:`compute_qp_inequalities` does once it has the deviation (without the
+        memory's guess): :class:`~bfr_qp.qp.QPController` evaluates the kinematics
+        itself and calls this, once per solve of a step.
+
+        Args:
+            deviation: Deviation at the current ``(q, t)`` (its ``step_guess`` aims a
+                tilt cone's row).
+            rate: Feedforward rate of ``delta`` over the step, with any prediction-error
+                correction folded in (``error / dt``).
+            bounds: Region bounds at ``t``.
+            bounds_next: Region bounds at ``t + dt`` (:meth:`bounds_after`).
+            dt: Step length, s.
+
+        Returns:
+            ``mink.Constraint(G, h)`` in displacement units, or ``mink.Constraint()``.
+
+        """
+        self._tracked_jacobian = deviation.jacobian[self.region.tracked]
+        coordinates = bounded_coordinates(self.region, deviation, rate, dt, bounds, bounds_next)
         return self.constraint(coordinates, dt)
 
     def constraint_at_guess(
@@ -461,19 +499,42 @@ class RegionLimit(mink.Limit):
         if self.acceleration_limits is not None:
             if tracked_jacobian is None:
                 tracked_jacobian = self._tracked_jacobian
-            alpha = region_deceleration(
-                coordinates.jacobian,
-                self.acceleration_limits,
-                tracked_jacobian,
-                self.braking_share,
-                hold_others=self._approaching(coordinates),
-            )
+            alpha = self._deceleration(coordinates, tracked_jacobian)
             down, up = region_viable_rows(coordinates, alpha, dt)
             cap = np.where(sign > 0.0, up[k], -down[k])
             self.last_braking = cap < h
             h = np.minimum(h, cap)
         G = coordinates.jacobian[k] * sign[:, None]
         return mink.Constraint(G=G, h=h - sign * coordinates.feedforward[k] * dt)
+
+    def _deceleration(
+        self, coordinates: BoundedCoordinates, tracked_jacobian: np.ndarray | None
+    ) -> np.ndarray:
+        """:func:`~bfr_qp.viability.region_deceleration` of the coordinates (memoised).
+
+        A step solved again from the same state (the landing check) has the same
+        Jacobians and usually the same coordinates approaching a bound: the last value
+        is reused when all three are equal.
+        """
+        assert self.acceleration_limits is not None
+        hold = self._approaching(coordinates)
+        memo = self._deceleration_memo
+        if (
+            memo is not None
+            and np.array_equal(memo[2], hold)
+            and np.array_equal(memo[0], coordinates.jacobian)
+            and _same(memo[1], tracked_jacobian)
+        ):
+            return memo[3]
+        alpha = region_deceleration(
+            coordinates.jacobian,
+            self.acceleration_limits,
+            tracked_jacobian,
+            self.braking_share,
+            hold_others=hold,
+        )
+        self._deceleration_memo = (coordinates.jacobian, tracked_jacobian, hold, alpha)
+        return alpha
 
     def set_previous_velocity(self, qdot: np.ndarray | None) -> None:
         """The joint velocity of the last step (``None``: unknown, treated as rest).
