@@ -29,7 +29,9 @@ from .swing_twist import TwistMemory
 INSIDE_TOLERANCE = 1e-6
 
 
-def region_info(region: Region, delta: np.ndarray, bounds: RegionBounds) -> dict[str, Any]:
+def region_info(
+    region: Region, delta: np.ndarray, bounds: RegionBounds, values: np.ndarray | None = None
+) -> dict[str, Any]:
     """The ``inside`` and ``excess`` entries of every controller step's ``info``.
 
     Measured at the step's own ``(q, t)``: ``delta`` is the step's deviation and
@@ -39,6 +41,8 @@ def region_info(region: Region, delta: np.ndarray, bounds: RegionBounds) -> dict
         region: Region A.
         delta: Deviation at the step's ``q``, shape (6,).
         bounds: Region bounds at the step's ``t``.
+        values: The bounded coordinates' values at ``delta`` if the caller has them
+            (:attr:`~bfr_qp.coordinates.BoundedCoordinates.value`).
 
     Returns:
         ``{"inside": bool, "excess": array}``: ``excess`` per bounded coordinate (in
@@ -47,8 +51,9 @@ def region_info(region: Region, delta: np.ndarray, bounds: RegionBounds) -> dict
         ``<= INSIDE_TOLERANCE``.
 
     """
-    excess = coordinate_excess(region, delta, bounds)
-    return {"inside": bool(np.all(excess <= INSIDE_TOLERANCE)), "excess": excess}
+    excess = coordinate_excess(region, delta, bounds, values)
+    inside = all(e <= INSIDE_TOLERANCE for e in excess.tolist())
+    return {"inside": inside, "excess": excess}
 
 
 @dataclass
@@ -139,7 +144,7 @@ class DeviationController:
 
         """
         q_arr = np.asarray(q, dtype=float) if isinstance(q, np.ndarray) else None
-        if q_arr is None or q_arr.shape != self._q_shape or not math.isfinite(q_arr.sum()):
+        if q_arr is None or q_arr.shape != self._q_shape or not math.isfinite(sum(q_arr.tolist())):
             q_arr = self.robot.check_configuration(q, "q")  # Raises with a clear message.
         if not (isinstance(dt, float) and 0.0 < dt < math.inf):
             dt = as_positive_float(dt, "dt")
@@ -159,27 +164,37 @@ class DeviationController:
         evaluation's (re-evaluating the same ``(q, t)`` gives the same twist); a new run
         (``t`` going back) or a jump restarts it (:class:`~bfr_qp.swing_twist.TwistMemory`).
         """
+        q = np.asarray(q, dtype=float)
         self.configuration.update(q)
         nominal = self.path.sample(t)
+        guess = self._step_guess(q, t)
         chart = self.region.rotation
         if chart == "swing_twist":
             reference = self._twist.reference(t)
             deviation = compute_deviation(
-                self.frame, self.configuration.data, nominal, chart, reference
+                self.frame, self.configuration.data, nominal, chart, reference, guess
             )
             deviation.delta[3:] = self._twist.update(t, deviation.delta[3:])
         else:
-            deviation = compute_deviation(self.frame, self.configuration.data, nominal)
-        # Where this step will likely go: a checked step from this very state being
-        # solved again (delta_at saw it land), else the last step's displacement.
+            deviation = compute_deviation(
+                self.frame, self.configuration.data, nominal, step_guess=guess
+            )
+        self._evaluated = (q.copy() if type(q) is np.ndarray else np.array(q, dtype=float), t)
+        return nominal, deviation, self.region.bounds(t, nominal.s)
+
+    def _step_guess(self, q: np.ndarray, t: float) -> np.ndarray | None:
+        """Where this step will likely go (:attr:`~bfr_qp.deviation.Deviation.step_guess`).
+
+        A checked step from this very state being solved again (delta_at saw it land),
+        else the last step's displacement; ``None`` at the start of a run.
+        """
         landing, self._landing = self._landing, None
         last = self._evaluated
         if landing is not None and landing[1] == t and np.array_equal(landing[0], q):
-            deviation = deviation._replace(step_guess=landing[2])
-        elif last is not None and last[1] < t and last[0].shape == np.shape(q):
-            deviation = deviation._replace(step_guess=q - last[0])
-        self._evaluated = (np.array(q, dtype=float), t)
-        return nominal, deviation, self.region.bounds(t, nominal.s)
+            return landing[2]
+        if last is not None and last[1] < t and last[0].shape == q.shape:
+            return q - last[0]
+        return None
 
     def bound_rates(self, t: float) -> BoundRates:
         """Bounds at ``t`` and their rates along the path (:meth:`Region.bound_rates`)."""
@@ -244,7 +259,9 @@ class DeviationController:
         if last is None:
             return None
         q_next, t_next, predicted = last
-        if abs(t - t_next) > 1e-9 or not np.abs(q - q_next).max() <= 1e-12:
+        if abs(t - t_next) > 1e-9:
+            return None
+        if q is not q_next and not all(-1e-12 <= d <= 1e-12 for d in (q - q_next).tolist()):
             return None
         return delta - predicted
 

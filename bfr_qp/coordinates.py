@@ -34,6 +34,7 @@ of outer approximation.
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -81,6 +82,57 @@ class BoundedCoordinates:
         return int(self.value.size)
 
 
+class _Layout:
+    """What :func:`bounded_coordinates` needs of a region that does not change per step.
+
+    Caches the selector of the bounded axes (a slice where they are consecutive, cheaper
+    than an index array) and the last bounds seen with their per-coordinate ``lo``,
+    ``hi`` and widths, so that a constant region's are computed once. The cached arrays
+    are read-only: every step shares them.
+    """
+
+    def __init__(self, region: Region):
+        X = region.bounded
+        consecutive = X.size > 0 and bool(np.all(np.diff(X) == 1))
+        self.rows: slice | np.ndarray = slice(int(X[0]), int(X[-1]) + 1) if consecutive else X
+        self.names = tuple(AXIS_NAMES[i] for i in X)
+        self.zero = _read_only(np.zeros(X.size))
+        self._bounds: RegionBounds | None = None
+        self._cached: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._region = weakref.ref(region)
+
+    def select(self, values: np.ndarray) -> np.ndarray:
+        """The bounded axes' entries (rows) of ``values``, as a new array."""
+        rows = self.rows
+        return values[rows].copy() if isinstance(rows, slice) else values[rows]
+
+    def bounds(self, bounds: RegionBounds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(lo, hi, width)`` of the bounded coordinates for ``bounds`` (read-only)."""
+        if bounds is not self._bounds or self._cached is None:
+            region = self._region()
+            assert region is not None
+            lo, hi = _coordinate_bounds(region, bounds)
+            width = _widths(lo, hi)
+            self._cached = (_read_only(lo), _read_only(hi), _read_only(width))
+            self._bounds = bounds
+        return self._cached
+
+
+_LAYOUTS: weakref.WeakKeyDictionary[Region, _Layout] = weakref.WeakKeyDictionary()
+
+
+def _layout(region: Region) -> _Layout:
+    layout = _LAYOUTS.get(region)
+    if layout is None:
+        layout = _LAYOUTS[region] = _Layout(region)
+    return layout
+
+
+def _read_only(arr: np.ndarray) -> np.ndarray:
+    arr.setflags(write=False)
+    return arr
+
+
 def bounded_coordinates(
     region: Region,
     deviation: Deviation,
@@ -109,6 +161,23 @@ def bounded_coordinates(
 
     """
     X = region.bounded
+    layout = _layout(region)
+    if region.tilt_cone is None:
+        lo, hi, _ = layout.bounds(bounds)
+        lo_next, hi_next = (lo, hi) if bounds_next is None else layout.bounds(bounds_next)[:2]
+        return BoundedCoordinates(
+            names=layout.names,
+            axes=X,
+            value=layout.select(deviation.delta),
+            jacobian=layout.select(deviation.jacobian),
+            feedforward=layout.select(np.asarray(rate)),
+            lo=lo,
+            hi=hi,
+            lo_next=lo_next,
+            hi_next=hi_next,
+            lo_rate=layout.zero if rates is None else rates.lo_rate[X],
+            hi_rate=layout.zero if rates is None else rates.hi_rate[X],
+        )
     nxt = bounds if bounds_next is None else bounds_next
     zero = np.zeros(X.size)
     coordinates = BoundedCoordinates(
@@ -124,8 +193,6 @@ def bounded_coordinates(
         lo_rate=zero if rates is None else rates.lo_rate[X],
         hi_rate=zero.copy() if rates is None else rates.hi_rate[X],
     )
-    if region.tilt_cone is None:
-        return coordinates
     return _with_tilt(coordinates, region.tilt_cone, deviation, np.asarray(rate), dt)
 
 
@@ -252,9 +319,9 @@ def coordinate_values(region: Region, delta: np.ndarray) -> np.ndarray:
 
     """
     delta = np.asarray(delta)
-    values = delta[..., region.bounded]
     if region.tilt_cone is None:
-        return values
+        return _layout(region).select(delta) if delta.ndim == 1 else delta[..., region.bounded]
+    values = delta[..., region.bounded]
     X = region.bounded
     values = values[..., X != 4].copy()
     values[..., int(np.searchsorted(X, 3))] = np.hypot(delta[..., 3], delta[..., 4])
@@ -266,6 +333,11 @@ def coordinate_bounds(region: Region, bounds: RegionBounds) -> tuple[np.ndarray,
 
     A tilt cone's coordinate has the bounds ``[-inf, theta_max]``.
     """
+    lo, hi = _coordinate_bounds(region, bounds)
+    return lo.copy(), hi.copy()
+
+
+def _coordinate_bounds(region: Region, bounds: RegionBounds) -> tuple[np.ndarray, np.ndarray]:
     X = region.bounded
     lo, hi = bounds.lo[X], bounds.hi[X]
     if region.tilt_cone is None:
@@ -276,7 +348,9 @@ def coordinate_bounds(region: Region, bounds: RegionBounds) -> tuple[np.ndarray,
     return lo, hi
 
 
-def coordinate_excess(region: Region, delta: np.ndarray, bounds: RegionBounds) -> np.ndarray:
+def coordinate_excess(
+    region: Region, delta: np.ndarray, bounds: RegionBounds, values: np.ndarray | None = None
+) -> np.ndarray:
     """How far each bounded coordinate is outside its bounds, in bound widths (0 inside).
 
     The width of a one-sided coordinate is the distance of its finite bound from 0.
@@ -285,13 +359,18 @@ def coordinate_excess(region: Region, delta: np.ndarray, bounds: RegionBounds) -
         region: Region A.
         delta: Deviation, shape (6,).
         bounds: Region bounds at the same instant.
+        values: The coordinates' values at ``delta`` when already known
+            (:attr:`BoundedCoordinates.value`), else computed (:func:`coordinate_values`).
 
     Returns:
         Shape (m,), in :func:`bounded_coordinates` order.
 
     """
-    lo, hi = coordinate_bounds(region, bounds)
-    return excess_in_widths(coordinate_values(region, delta), lo, hi)
+    layout = _layout(region)
+    if not layout.zero.size:
+        return layout.zero
+    lo, hi, width = layout.bounds(bounds)
+    return _excess(coordinate_values(region, delta) if values is None else values, lo, hi, width)
 
 
 def excess_in_widths(value: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -301,8 +380,16 @@ def excess_in_widths(value: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.nd
     Works on any leading shape (e.g. a predicted landing, shape (m,), or a recorded
     run, shape (N, m)).
     """
+    return _excess(value, lo, hi, _widths(lo, hi))
+
+
+def _widths(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Bound widths: ``hi - lo``, or the finite bound's distance from 0 (one-sided)."""
     width = hi - lo
-    width = np.where(np.isfinite(width), width, np.where(np.isfinite(hi), hi, -lo))
-    with np.errstate(invalid="ignore"):
-        over = np.maximum(np.maximum(value - hi, lo - value), 0.0)
-    return over / width
+    return np.where(np.isfinite(width), width, np.where(np.isfinite(hi), hi, -lo))
+
+
+def _excess(value: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """``|value - clip(value, lo, hi)| / width``: the excess of :func:`excess_in_widths`."""
+    over = value - np.minimum(np.maximum(value, lo), hi)
+    return np.abs(over, out=over) / width

@@ -175,8 +175,11 @@ def moving_bounds(
 
 
 def dead_zone(x: np.ndarray, e_lo: np.ndarray, e_hi: np.ndarray) -> np.ndarray:
-    """Eq. 8: ``x - e_hi`` above ``e_hi``, ``x - e_lo`` below ``e_lo``, 0 in between."""
-    return np.where(x > e_hi, x - e_hi, np.where(x < e_lo, x - e_lo, 0.0))
+    """Eq. 8: ``x - e_hi`` above ``e_hi``, ``x - e_lo`` below ``e_lo``, 0 in between.
+
+    Computed as ``x - clip(x, e_lo, e_hi)`` (``e_lo <= e_hi``), which is exactly that.
+    """
+    return x - np.minimum(np.maximum(x, e_lo), e_hi)
 
 
 def saturate(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray) -> np.ndarray:

@@ -22,6 +22,7 @@ about its axis z: ``delta_r = (swing_x, swing_y, twist)``, with the twist unwrap
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import mujoco
@@ -132,6 +133,8 @@ class Frame:
         self.frame_type = frame_type
         self.id = int(frame_id)
         self._jac = np.zeros((6, model.nv))
+        self._jac_p, self._jac_w = self._jac[:3], self._jac[3:]
+        self._views: tuple[mujoco.MjData, np.ndarray, np.ndarray] | None = None
 
     def pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """World ``(R, p)`` of the frame (copies); needs ``mj_kinematics`` on ``data``."""
@@ -139,21 +142,37 @@ class Frame:
         return R.copy(), p.copy()
 
     def _pose_views(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        if self.frame_type == "site":
-            return data.site_xmat[self.id].reshape(3, 3), data.site_xpos[self.id]
-        return data.xmat[self.id].reshape(3, 3), data.xpos[self.id]
+        """Views of the frame's pose in ``data`` (kept for the last ``data``: they stay valid)."""
+        views = self._views
+        if views is None or views[0] is not data:
+            if self.frame_type == "site":
+                R, p = data.site_xmat[self.id].reshape(3, 3), data.site_xpos[self.id]
+            else:
+                R, p = data.xmat[self.id].reshape(3, 3), data.xpos[self.id]
+            views = self._views = (data, R, p)
+        return views[1], views[2]
 
     def jacobian(self, data: mujoco.MjData) -> np.ndarray:
         """World-aligned ``[J_p; J_w]`` (6, nv); needs ``mj_kinematics`` and ``mj_comPos``."""
         return self._jacobian_buffer(data).copy()
 
     def _jacobian_buffer(self, data: mujoco.MjData) -> np.ndarray:
-        jac = self._jac
         if self.frame_type == "site":
-            mujoco.mj_jacSite(self.model, data, jac[:3], jac[3:], self.id)
+            mujoco.mj_jacSite(self.model, data, self._jac_p, self._jac_w, self.id)
         else:
-            mujoco.mj_jacBody(self.model, data, jac[:3], jac[3:], self.id)
-        return jac
+            mujoco.mj_jacBody(self.model, data, self._jac_p, self._jac_w, self.id)
+        return self._jac
+
+
+def _rotation_part(
+    E: so3.Mat3, chart: str, twist_reference: float | None, rate: bool = True
+) -> tuple[Sequence[float], so3.Mat3 | None]:
+    """``delta_r`` of ``E = R_d^T R`` (row-major) and, with ``rate``, its ``M(delta_r)``."""
+    if chart == "swing_twist":
+        chi = swing_twist.chart(np.array(E).reshape(3, 3), twist_reference)
+        return chi.tolist(), (so3.mat9(swing_twist.rate_matrix(chi)) if rate else None)
+    phi = so3.log9(E)
+    return phi, (so3.right_jacobian_inverse9(*phi) if rate else None)
 
 
 def deviation_from_pose(
@@ -169,9 +188,12 @@ def deviation_from_pose(
     coordinates with the twist unwrapped against ``twist_reference``
     (:func:`rotation_deviation`).
     """
-    return np.concatenate(
-        [nominal.R.T @ (p - nominal.p), rotation_deviation(nominal.R.T @ R, chart, twist_reference)]
-    )
+    Rd = so3.mat9(nominal.R)
+    px, py, pz = p.tolist()
+    dx, dy, dz = nominal.p.tolist()
+    delta_p = so3.mat_t_vec(Rd, (px - dx, py - dy, pz - dz))
+    delta_r, _ = _rotation_part(so3.mat_t_mul(Rd, so3.mat9(R)), chart, twist_reference, False)
+    return np.array([*delta_p, *delta_r])
 
 
 def compute_deviation(
@@ -180,6 +202,7 @@ def compute_deviation(
     nominal: NominalPose,
     chart: str = "rotation_vector",
     twist_reference: float | None = None,
+    step_guess: np.ndarray | None = None,
 ) -> Deviation:
     """Deviation, its Jacobian and its time derivative (docs/conventions.md, sections 1 and 9).
 
@@ -190,6 +213,7 @@ def compute_deviation(
         chart: Chart of the rotational part (:data:`ROTATION_CHARTS`).
         twist_reference: Swing-twist chart: the twist the result is unwrapped against
             (the previous step's in a run; ``None`` at its start).
+        step_guess: :attr:`Deviation.step_guess` of the result.
 
     Returns:
         The :class:`Deviation` at this state.
@@ -197,19 +221,34 @@ def compute_deviation(
     """
     R, p = frame._pose_views(data)
     jac = frame._jacobian_buffer(data)
-    Rd_T = nominal.R.T
-    dp = p - nominal.p
-    delta = np.empty(6)
-    delta[:3] = Rd_T @ dp
-    delta[3:] = rotation_deviation(Rd_T @ R, chart, twist_reference)
-    jr_inv_RT = rotation_rate_matrix(delta[3:], chart) @ R.T
-    J = np.empty((6, jac.shape[1]))
-    np.matmul(Rd_T, jac[:3], out=J[:3])
-    np.matmul(jr_inv_RT, jac[3:], out=J[3:])
-    dt_delta = np.empty(6)
-    dt_delta[:3] = Rd_T @ (nominal.v + so3.cross(nominal.w, dp))
-    dt_delta[3:] = jr_inv_RT @ nominal.w
-    np.negative(dt_delta, out=dt_delta)
-    return Deviation(
-        delta=delta, jacobian=J, time_derivative=dt_delta, R=R.copy(), p=p.copy(), chart=chart
-    )
+    # 3-vectors and 3x3 matrices in scalar arithmetic (bfr_qp.so3), row-major.
+    Rw = so3.mat9(R)
+    Rd = so3.mat9(nominal.R)
+    px, py, pz = p.tolist()
+    npx, npy, npz = nominal.p.tolist()
+    dp = (px - npx, py - npy, pz - npz)
+    delta_p = so3.mat_t_vec(Rd, dp)
+    delta_r, M = _rotation_part(so3.mat_t_mul(Rd, Rw), chart, twist_reference)
+    assert M is not None
+    MRt = so3.mat_mul_t(M, Rw)  # M(delta_r) R^T
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = Rd
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = MRt
+    # J_delta = blockdiag(R_d^T, M R^T) [J_p; J_w]: one matrix product.
+    T = np.array(
+        [
+            *(r0, r3, r6, 0.0, 0.0, 0.0, r1, r4, r7, 0.0, 0.0, 0.0),
+            *(r2, r5, r8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m0, m1, m2),
+            *(0.0, 0.0, 0.0, m3, m4, m5, 0.0, 0.0, 0.0, m6, m7, m8),
+        ]
+    ).reshape(6, 6)
+    # d_t(delta) = -[R_d^T (v_d + w_d x (p - p_d)); M R^T w_d]
+    wx, wy, wz = w = nominal.w.tolist()
+    vx, vy, vz = nominal.v.tolist()
+    cx, cy, cz = so3.cross3(wx, wy, wz, *dp)
+    tp = so3.mat_t_vec(Rd, (vx + cx, vy + cy, vz + cz))
+    tr = so3.mat_vec(MRt, w)
+    delta = np.array([*delta_p, *delta_r])
+    J = T.dot(jac)
+    rate = np.array([-tp[0], -tp[1], -tp[2], -tr[0], -tr[1], -tr[2]])
+    R, p = R.copy(), p.copy()
+    return Deviation(delta, J, rate, R, p, chart, step_guess)

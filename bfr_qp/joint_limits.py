@@ -45,6 +45,10 @@ class JointLimitPotential:
         self.middle = 0.5 * (self.upper + self.lower)
         self.width = widths
         self.nv = model.nv
+        # Every joint limited, in qpos order: no scatter into a zero vector needed.
+        self._all_joints = bool(np.array_equal(self.indices, np.arange(model.nv)))
+        self._gain: float | None = None
+        self._factor = np.zeros(0)
 
     def value(self, q: np.ndarray) -> float:
         """``H(q)``."""
@@ -58,8 +62,15 @@ class JointLimitPotential:
         return g
 
     def secondary_velocity(self, q: np.ndarray, gain: float) -> np.ndarray:
-        """``qdot_n = -k_n grad H(q)``."""
-        return -gain * self.gradient(q)
+        """``qdot_n = -k_n grad H(q)``: ``-2 k_n (q_j - m_j) / (q_max_j - q_min_j)^2``."""
+        if gain != self._gain:
+            self._factor = -2.0 * gain / self.width**2
+            self._gain = gain
+        if self._all_joints:
+            return (q - self.middle) * self._factor
+        qdot = np.zeros(self.nv)
+        qdot[self.indices] = (q[self.indices] - self.middle) * self._factor
+        return qdot
 
     def margins(self, q: np.ndarray) -> np.ndarray:
         """Normalised margins ``mu_j`` of the limited joints (negative beyond a limit)."""

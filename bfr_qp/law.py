@@ -148,6 +148,42 @@ class AnalyticController(DeviationController):
             self._constant_limits = self._limits(lo, hi, coordinate_axes(region))
         vmax = robot.velocity_limits
         self._inv_vmax = None if vmax is None else 1.0 / np.asarray(vmax, dtype=float)
+        # Per-step constants of the task rows [tracked axes; bounded coordinates]. A
+        # tracked row is a bounded row with a dead zone and saturation limits of width 0
+        # (eqs. 8, 10 then reduce to eq. 6): one formula serves every row.
+        A, axes = region.tracked, coordinate_axes(region)
+        rows = np.concatenate((A, axes))
+        self._neg_kp_rows = -self.kp[rows]
+        self._zero_tracked = np.zeros(A.size)
+        self._task_rows: slice | np.ndarray | None = None  # the rows in delta, if they are
+        if region.tilt_cone is None:
+            consecutive = rows.size > 0 and np.array_equal(rows, np.arange(rows[0], rows[-1] + 1))
+            self._task_rows = slice(int(rows[0]), int(rows[-1]) + 1) if consecutive else rows
+        self._constant_row_limits: tuple[np.ndarray, ...] | None = None
+        if self._constant_limits is not None:
+            self._constant_row_limits = self._stack_tracked(self._constant_limits)
+        elif not X.size:
+            self._constant_row_limits = (self._zero_tracked,) * 4
+
+    def _stack_tracked(self, limits: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+        """Limits of the bounded rows with the tracked rows' zeros in front."""
+        return tuple(np.concatenate((self._zero_tracked, x)) for x in limits)
+
+    def _row_limits(
+        self, coords: BoundedCoordinates, t: float, dt: float
+    ) -> tuple[np.ndarray, ...]:
+        """``(v_lo, v_hi, e_lo, e_hi)`` of every task row (0 on the tracked rows)."""
+        if self._constant_row_limits is not None:
+            return self._constant_row_limits
+        if not coords.size:
+            return (self._zero_tracked,) * 4
+        return self._stack_tracked(self._coordinate_limits(coords, t, dt))
+
+    def _task_values(self, per_axis: np.ndarray, bounded: np.ndarray) -> np.ndarray:
+        """A quantity on the task rows: tracked axes of ``per_axis``, then ``bounded``."""
+        if self._task_rows is not None:  # Box coordinates are deviation axes.
+            return per_axis[self._task_rows]
+        return np.concatenate((per_axis[self.region.tracked], bounded))
 
     def reset(self, qdot: np.ndarray | None = None) -> None:
         """Start a new run: the previous command is ``qdot`` (default: at rest).
@@ -185,19 +221,21 @@ class AnalyticController(DeviationController):
         scale, task_scale = 1.0, 1.0
         vmax = self.robot.velocity_limits
         speed = self.limit_speed and vmax is not None
-        if speed and float(np.max(np.abs(qdot) * self._inv_vmax)) > 1.0:
+        peak = max((np.abs(qdot) * self._inv_vmax).tolist()) if speed else 0.0
+        if peak > 1.0:
             assert vmax is not None
             # Scale the secondary part first: eq. 12 still holds the bounds.
             scale = secondary_scale(task, secondary, -vmax, vmax)
         info["speed_scale"] = scale
         if self.limit_acceleration:
             scale = self._acceleration_scale(task, secondary, scale, dt, info)
-        qdot = task + scale * secondary
-        if speed:
-            peak = float(np.max(np.abs(qdot) * self._inv_vmax))
-            if peak > 1.0:  # The task part alone is too fast: the bounds may be lost.
-                task_scale = 1.0 / peak
-                qdot = qdot * task_scale
+        if scale != 1.0:
+            qdot = task + scale * secondary
+            if speed:
+                peak = max((np.abs(qdot) * self._inv_vmax).tolist())
+        if peak > 1.0:  # The task part alone is too fast: the bounds may be lost.
+            task_scale = 1.0 / peak
+            qdot = qdot * task_scale
         info["task_speed_scale"] = task_scale
         self._qdot_prev = qdot
         return qdot, scale, task_scale
@@ -291,6 +329,10 @@ class AnalyticController(DeviationController):
         )
         return self._limits(coords.lo, coords.hi, coords.axes, r_lo, r_hi, t)
 
+    def _task_jacobian(self, dev: Deviation, coords: BoundedCoordinates) -> np.ndarray:
+        """``J``: the rows of ``J_delta`` of the tracked axes, then the bounded coordinates'."""
+        return self._task_values(dev.jacobian, coords.jacobian)
+
     def step(self, q: np.ndarray, t: float, dt: float) -> ControlStep:
         """Joint velocity of eq. 5 with the task velocity of eq. 10.
 
@@ -330,46 +372,43 @@ class AnalyticController(DeviationController):
         if self.region.is_time_varying:
             rates, bounds_next = self.bound_rates(t), self.bounds_after(t, dt)
         coords = bounded_coordinates(self.region, dev, applied, dt, bounds, bounds_next, rates)
-        J_A = dev.jacobian[A]
-        J = np.concatenate((J_A, coords.jacobian)) if coords.size else J_A
+        J = self._task_jacobian(dev, coords)
         J_pinv = DampedLeastSquares(J, self.damping, self.damping_threshold)
         info: dict = {"damping_squared": J_pinv.lambda_squared}
         # Task part: tracked rows (eq. 6) and the dead-zone feedback of the bounded rows
         # (eqs. 8, 12), each with the feedforward. Secondary part: the null-space motion
         # and the saturated term of eq. 10 (eqs. 9, 11). qdot = task + secondary (eq. 5).
-        u_task = np.empty(J.shape[0])
-        u_task[:n_A] = -self.kp[A] * dev.delta[A] - applied[A]
-        u_secondary = np.zeros(J.shape[0])
+        x = self._task_values(dev.delta, coords.value)
+        rate = self._task_values(applied, coords.feedforward)
+        v_lo, v_hi, e_lo, e_hi = self._row_limits(coords, t, dt)
+        dz = dead_zone(x, e_lo, e_hi)  # eqs. 8, 12 (on a tracked row: x itself)
+        u_task = self._neg_kp_rows * dz - rate  # eqs. 6, 10
+        J_qn = J.dot(qn)
+        u_secondary = self._zero_tracked
         if coords.size:
             # Cauchy interlacing: s_min(J_A) >= s_min(J), so J_A needs no damping
-            # (and no eigenvalue computation) whenever J needs none.
-            known = np.inf if J_pinv.lambda_squared == 0.0 else None
-            J_A_pinv = DampedLeastSquares(J_A, self.damping, self.damping_threshold, known)
-            qn_A = qn - J_A_pinv.apply(J_A @ qn)  # (I - J_A^# J_A) qdot_n
-            xdot_A = J @ qn_A  # eq. 9
-            v_lo, v_hi, e_lo, e_hi = self._coordinate_limits(coords, t, dt)
-            dz = dead_zone(coords.value, e_lo, e_hi)  # eqs. 8, 12
-            xdot_xi = xdot_A[n_A:]
-            sat = saturate(xdot_xi, v_lo, v_hi)  # eq. 11
-            u_task[n_A:] = -self.kp[coords.axes] * dz - coords.feedforward  # eq. 10
-            u_secondary[n_A:] = sat
+            # whenever J needs none (and then shares J's factorisation).
+            J_A_pinv = J_pinv.leading(n_A)
+            qn_A = qn - J_A_pinv.apply(J_qn[:n_A])  # (I - J_A^# J_A) qdot_n
+            xdot_A = J.dot(qn_A)  # eq. 9
+            u_secondary = saturate(xdot_A, v_lo, v_hi)  # eq. 11 (0 on the tracked rows)
             info["xdot_A"] = xdot_A
-            info["dead_zone_active"] = dz != 0.0
-            info["saturated"] = sat != xdot_xi
+            info["dead_zone_active"] = dz[n_A:] != 0.0
+            info["saturated"] = u_secondary[n_A:] != xdot_A[n_A:]
         task = J_pinv.apply(u_task)
-        secondary = qn + J_pinv.apply(u_secondary - J @ qn)
+        secondary = qn + J_pinv.apply(u_secondary - J_qn)
         qdot, scale, task_scale = self._meet_limits(task, secondary, dt, info)
-        info.update(region_info(self.region, dev.delta, bounds))
+        info.update(region_info(self.region, dev.delta, bounds, coords.value))
         info["damping_cost"] = 0.0
         if coords.size and J_pinv.lambda_squared > 0.0:
             asked = task_scale * (u_task[n_A:] + scale * u_secondary[n_A:])
             info["damping_cost"] = _damping_cost(coords, qdot, asked, dt)
         info["damping_costs_bounds"] = info["damping_cost"] > DAMPING_COST_TOLERANCE
-        if not math.isfinite(float(qdot @ qdot)):
+        if not math.isfinite(float(qdot.dot(qdot))):
             raise NumericalError(f"the law produced a non-finite joint velocity at t={t}")
         if self.drift_correction:
             # Prediction without the correction term: the next error measures the drift.
-            predicted = dev.delta + (dev.jacobian @ qdot + ff) * dt
+            predicted = dev.delta + (dev.jacobian.dot(qdot) + ff) * dt
             self.remember_prediction(q + qdot * dt, t + dt, predicted)
         return ControlStep(qdot=qdot, deviation=dev, nominal=nominal, bounds=bounds, info=info)
 

@@ -22,6 +22,15 @@ from .exceptions import InvalidPathError
 _TIME_TOLERANCE = 1e-9
 
 
+def _read_only(arr: np.ndarray) -> np.ndarray:
+    """``arr`` made read-only: curves return it to every caller without copying it."""
+    arr.setflags(write=False)
+    return arr
+
+
+_ZERO3 = _read_only(np.zeros(3))
+
+
 class NominalPose(NamedTuple):
     """Nominal pose on the path at one instant.
 
@@ -93,11 +102,11 @@ class FixedPoint(PositionCurve):
     """A position that does not move."""
 
     def __init__(self, point: Sequence[float] | np.ndarray):
-        self.point = as_finite_array(point, "point", (3,), InvalidPathError)
+        self.point = _read_only(as_finite_array(point, "point", (3,), InvalidPathError))
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(p_d(s), dp_d/ds)``."""
-        return self.point.copy(), np.zeros(3)
+        """Return ``(p_d(s), dp_d/ds)`` (read-only arrays, shared between calls)."""
+        return self.point, _ZERO3
 
 
 class Line(PositionCurve):
@@ -106,11 +115,13 @@ class Line(PositionCurve):
     def __init__(self, start: Sequence[float] | np.ndarray, end: Sequence[float] | np.ndarray):
         self.start = as_finite_array(start, "start", (3,), InvalidPathError)
         self.end = as_finite_array(end, "end", (3,), InvalidPathError)
+        self._d = _read_only(self.end - self.start)
+        self._scalars = (*self.start.tolist(), *self._d.tolist())
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(p_d(s), dp_d/ds)``."""
-        d = self.end - self.start
-        return self.start + s * d, d
+        """Return ``(p_d(s), dp_d/ds)`` (``dp_d/ds`` read-only, shared between calls)."""
+        x, y, z, dx, dy, dz = self._scalars  # start + s d, in scalar arithmetic
+        return np.array([x + s * dx, y + s * dy, z + s * dz]), self._d
 
 
 class Circle(PositionCurve):
@@ -143,15 +154,20 @@ class Circle(PositionCurve):
         if turns_f == 0.0:
             raise InvalidPathError(f"turns must be finite and nonzero, got {turns!r}")
         self.turns = turns_f
+        self._scalars = (*self.center.tolist(), *self.e1.tolist(), *self.e2.tolist())
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(p_d(s), dp_d/ds)``."""
         span = 2.0 * math.pi * self.turns
         a = span * s
         c, si = math.cos(a), math.sin(a)
-        p = self.center + (self.radius * c) * self.e1 + (self.radius * si) * self.e2
+        # center + (r c) e1 + (r si) e2 and its derivative, in scalar arithmetic.
+        cx, cy, cz, ax, ay, az, bx, by, bz = self._scalars
+        rc, rs = self.radius * c, self.radius * si
         k = self.radius * span
-        dp = (-k * si) * self.e1 + (k * c) * self.e2
+        kc, ks = k * c, -k * si
+        p = np.array([cx + rc * ax + rs * bx, cy + rc * ay + rs * by, cz + rc * az + rs * bz])
+        dp = np.array([ks * ax + kc * bx, ks * ay + kc * by, ks * az + kc * bz])
         return p, dp
 
 
@@ -190,11 +206,11 @@ class FixedOrientation(OrientationCurve):
     """An orientation that does not change."""
 
     def __init__(self, rotation: np.ndarray):
-        self.rotation = as_rotation_matrix(rotation, "rotation", InvalidPathError)
+        self.rotation = _read_only(as_rotation_matrix(rotation, "rotation", InvalidPathError))
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(R_d(s), w_s)``."""
-        return self.rotation.copy(), np.zeros(3)
+        """Return ``(R_d(s), w_s)`` (read-only arrays, shared between calls)."""
+        return self.rotation, _ZERO3
 
 
 class RotationAboutAxis(OrientationCurve):
@@ -269,17 +285,19 @@ class NominalPath:
             InvalidPathError: If ``t`` is not finite or lies outside ``[0, duration]``.
 
         """
-        if not np.isfinite(t) or t < -_TIME_TOLERANCE or t > self.duration + _TIME_TOLERANCE:
-            raise InvalidPathError(f"t={t!r} is outside the path's time range [0, {self.duration}]")
-        t = min(max(float(t), 0.0), self.duration)
-        return self.timing.evaluate(t)
+        duration = self.timing.duration
+        if not -_TIME_TOLERANCE <= t <= duration + _TIME_TOLERANCE:  # also NaN
+            raise InvalidPathError(f"t={t!r} is outside the path's time range [0, {duration}]")
+        t = float(t)
+        return self.timing.evaluate(0.0 if t < 0.0 else duration if t > duration else t)
 
     def sample(self, t: float) -> NominalPose:
         """Nominal pose and world velocities at time ``t`` (chain rule through ``s(t)``)."""
         s, sdot = self.parameter(t)
         p, dp = self.position.evaluate(s)
         R, w_s = self.orientation.evaluate(s)
-        return NominalPose(float(t), s, R, p, dp * sdot, w_s * sdot)
+        w = w_s if w_s is _ZERO3 else w_s * sdot  # a fixed orientation: w_d = 0
+        return NominalPose(float(t), s, R, p, dp * sdot, w)
 
 
 def _unit(v: Sequence[float] | np.ndarray, name: str) -> np.ndarray:

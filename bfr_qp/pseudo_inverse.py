@@ -5,12 +5,19 @@ a full-row-rank ``J``. With a ``threshold > 0`` the damping is adaptive (Nakamur
 Hanafusa): ``lambda^2 = damping^2 (1 - (s_min / threshold)^2)`` when the smallest
 singular value ``s_min`` of ``J`` falls below ``threshold``, zero otherwise, so the
 result is exact away from singularities. With ``threshold = 0`` it is constant.
+Whether ``s_min`` is below ``threshold`` is decided by one Cholesky factorisation of
+``J J^T - threshold^2 I`` (:func:`exceeds_threshold`); ``s_min`` itself (an eigenvalue
+computation) is needed only when it is, near a singularity.
 """
 
 from __future__ import annotations
 
+import functools
+
 import mujoco
 import numpy as np
+
+_TINY = float(np.finfo(float).tiny)
 
 
 def damping_squared(s_min_squared: float, damping: float, threshold: float) -> float:
@@ -21,6 +28,26 @@ def damping_squared(s_min_squared: float, damping: float, threshold: float) -> f
         return damping**2
     ratio = s_min_squared / threshold**2
     return damping**2 * (1.0 - ratio) if ratio < 1.0 else 0.0
+
+
+def exceeds_threshold(M: np.ndarray, threshold_squared: float) -> bool:
+    """Whether the smallest eigenvalue of the symmetric ``M`` is above ``threshold_squared``.
+
+    ``M - threshold_squared I`` is positive definite exactly then, which one Cholesky
+    factorisation decides: every pivot positive. A pivot that is not (above the
+    smallest normal number) means the smallest eigenvalue is at or below the threshold,
+    up to rounding; the caller then computes it (adaptive damping, module docstring).
+    """
+    m = M.shape[0]
+    shifted = M - _scaled_identity(m, threshold_squared)
+    return int(mujoco.mju_cholFactor(shifted, _TINY)) == m
+
+
+@functools.lru_cache(maxsize=64)
+def _scaled_identity(m: int, c: float) -> np.ndarray:
+    out = c * np.eye(m)
+    out.setflags(write=False)
+    return out
 
 
 class DampedLeastSquares:
@@ -43,22 +70,48 @@ class DampedLeastSquares:
         s_min_squared: float | None = None,
     ):
         self.J = J
+        self.damping, self.threshold = damping, threshold
         m = J.shape[0]
-        M = J @ J.T
+        M = J.dot(J.T)
         if damping > 0.0 and threshold > 0.0 and s_min_squared is None and m:
-            s_min_squared = float(np.linalg.eigvalsh(M)[0])
+            # One Cholesky factorisation decides the adaptive damping (docs/theory.md,
+            # "Speed"): away from singularities no eigenvalue is computed.
+            if exceeds_threshold(M, threshold**2):
+                s_min_squared = threshold**2
+            else:
+                s_min_squared = float(np.linalg.eigvalsh(M)[0])
         self.lambda_squared = damping_squared(
             s_min_squared if s_min_squared is not None else 0.0, damping, threshold
         )
         if self.lambda_squared > 0.0:
             M.flat[:: m + 1] += self.lambda_squared
         self._chol = M
-        mindiag = 1e-12 * float(M.diagonal().max()) if m else 0.0
+        mindiag = 1e-12 * max(M.diagonal().tolist()) if m else 0.0
         self._rank = mujoco.mju_cholFactor(M, mindiag) if m else 0
         self._pinv: np.ndarray | None = None
         if self._rank < m:  # Rank deficient and undamped: use the SVD-based inverse.
             self._pinv = pseudo_inverse(J, np.sqrt(self.lambda_squared))
         self._x = np.empty(m)
+
+    def leading(self, k: int) -> DampedLeastSquares:
+        """The same pseudo-inverse for the first ``k`` rows of ``J``, ``J_k^#``.
+
+        When ``J`` is undamped and of full row rank, so is ``J_k`` (Cauchy interlacing:
+        ``s_min(J_k) >= s_min(J)``), and the Cholesky factor of ``J_k J_k^T`` is the
+        leading ``k x k`` block of that of ``J J^T``: it is reused, nothing is
+        factorised again. Otherwise ``J_k`` gets its own factorisation (and damping).
+        """
+        if self.lambda_squared > 0.0 or self._pinv is not None:
+            return DampedLeastSquares(self.J[:k], self.damping, self.threshold)
+        out = DampedLeastSquares.__new__(DampedLeastSquares)
+        out.J = self.J[:k]
+        out.damping, out.threshold = self.damping, self.threshold
+        out.lambda_squared = 0.0
+        out._chol = self._chol[:k, :k].copy()
+        out._rank = k
+        out._pinv = None
+        out._x = np.empty(k)
+        return out
 
     def apply(self, y: np.ndarray) -> np.ndarray:
         """``J^# y``, shape (n,)."""
@@ -67,7 +120,7 @@ class DampedLeastSquares:
         if y.size == 0:
             return np.zeros(self.J.shape[1])
         mujoco.mju_cholSolve(self._x, self._chol, np.ascontiguousarray(y, dtype=float))
-        return self.J.T @ self._x
+        return self._x.dot(self.J)
 
 
 def pseudo_inverse(J: np.ndarray, damping: float = 0.0, threshold: float = 0.0) -> np.ndarray:
