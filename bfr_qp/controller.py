@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import mink
+import mujoco
 import numpy as np
 
 from ._validation import as_finite_array, as_gain_vector, as_nonnegative_float, as_positive_float
@@ -125,6 +126,7 @@ class DeviationController:
         self.frame = Frame(robot.model, robot.frame_name, robot.frame_type)
         self.potential = JointLimitPotential(robot.model)
         self.configuration = mink.Configuration(robot.model)
+        self._qpos = self.configuration.data.qpos  # a view, for _forward_kinematics
         self._probe: mink.Configuration | None = None  # for delta_at
         # Swing-twist chart: the unwrapped twist of the last evaluation (docs/conventions.md,
         # section 9), the reference of the next one and of delta_at.
@@ -165,7 +167,7 @@ class DeviationController:
         (``t`` going back) or a jump restarts it (:class:`~bfr_qp.swing_twist.TwistMemory`).
         """
         q = np.asarray(q, dtype=float)
-        self.configuration.update(q)
+        self._forward_kinematics(q)
         nominal = self.path.sample(t)
         guess = self._step_guess(q, t)
         chart = self.region.rotation
@@ -181,6 +183,15 @@ class DeviationController:
             )
         self._evaluated = (q.copy() if type(q) is np.ndarray else np.array(q, dtype=float), t)
         return nominal, deviation, self.region.bounds(t, nominal.s)
+
+    def _forward_kinematics(self, q: np.ndarray) -> None:
+        """``self.configuration.update(q)``: the same MuJoCo calls, without its lookups."""
+        config = self.configuration
+        self._qpos[:] = q
+        mujoco.mj_kinematics(config.model, config.data)
+        mujoco.mj_comPos(config.model, config.data)
+        if config.model.neq > 0:
+            mujoco.mj_makeConstraint(config.model, config.data)
 
     def _step_guess(self, q: np.ndarray, t: float) -> np.ndarray | None:
         """Where this step will likely go (:attr:`~bfr_qp.deviation.Deviation.step_guess`).

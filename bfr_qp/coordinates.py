@@ -34,7 +34,6 @@ of outer approximation.
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -99,18 +98,27 @@ class _Layout:
         self.zero = _read_only(np.zeros(X.size))
         self._bounds: RegionBounds | None = None
         self._cached: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._region = weakref.ref(region)
+        self._empty: BoundedCoordinates | None = None
+
+    def empty(self, nv: int) -> BoundedCoordinates:
+        """The (shared, read-only) coordinates of a region without bounded axes."""
+        if self._empty is None or self._empty.jacobian.shape[1] != nv:
+            z = self.zero
+            self._empty = BoundedCoordinates(
+                (), z, z, _read_only(np.zeros((0, nv))), z, z, z, z, z, z, z
+            )
+        return self._empty
 
     def select(self, values: np.ndarray) -> np.ndarray:
         """The bounded axes' entries (rows) of ``values``, as a new array."""
         rows = self.rows
         return values[rows].copy() if isinstance(rows, slice) else values[rows]
 
-    def bounds(self, bounds: RegionBounds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(lo, hi, width)`` of the bounded coordinates for ``bounds`` (read-only)."""
+    def bounds(
+        self, region: Region, bounds: RegionBounds
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(lo, hi, width)`` of ``region``'s bounded coordinates for ``bounds`` (read-only)."""
         if bounds is not self._bounds or self._cached is None:
-            region = self._region()
-            assert region is not None
             lo, hi = _coordinate_bounds(region, bounds)
             width = _widths(lo, hi)
             self._cached = (_read_only(lo), _read_only(hi), _read_only(width))
@@ -118,14 +126,19 @@ class _Layout:
         return self._cached
 
 
-_LAYOUTS: weakref.WeakKeyDictionary[Region, _Layout] = weakref.WeakKeyDictionary()
-
-
 def _layout(region: Region) -> _Layout:
-    layout = _LAYOUTS.get(region)
+    layout = region._coordinates_cache
     if layout is None:
-        layout = _LAYOUTS[region] = _Layout(region)
+        layout = region._coordinates_cache = _Layout(region)
     return layout
+
+
+def _coordinates(**fields: object) -> BoundedCoordinates:
+    """A :class:`BoundedCoordinates` built without the frozen dataclass's per-field
+    ``__setattr__`` (several times faster; the instance is the same)."""
+    out = object.__new__(BoundedCoordinates)
+    out.__dict__.update(fields)
+    return out
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:
@@ -162,10 +175,12 @@ def bounded_coordinates(
     """
     X = region.bounded
     layout = _layout(region)
+    if not X.size:
+        return layout.empty(deviation.jacobian.shape[1])
     if region.tilt_cone is None:
-        lo, hi, _ = layout.bounds(bounds)
-        lo_next, hi_next = (lo, hi) if bounds_next is None else layout.bounds(bounds_next)[:2]
-        return BoundedCoordinates(
+        lo, hi, _ = layout.bounds(region, bounds)
+        lo_next, hi_next = (lo, hi) if bounds_next is None else layout.bounds(region, bounds_next)[:2]
+        return _coordinates(
             names=layout.names,
             axes=X,
             value=layout.select(deviation.delta),
@@ -369,7 +384,7 @@ def coordinate_excess(
     layout = _layout(region)
     if not layout.zero.size:
         return layout.zero
-    lo, hi, width = layout.bounds(bounds)
+    lo, hi, width = layout.bounds(region, bounds)
     return _excess(coordinate_values(region, delta) if values is None else values, lo, hi, width)
 
 

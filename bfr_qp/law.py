@@ -381,7 +381,7 @@ class AnalyticController(DeviationController):
         x = self._task_values(dev.delta, coords.value)
         rate = self._task_values(applied, coords.feedforward)
         v_lo, v_hi, e_lo, e_hi = self._row_limits(coords, t, dt)
-        dz = dead_zone(x, e_lo, e_hi)  # eqs. 8, 12 (on a tracked row: x itself)
+        dz = dead_zone(x, e_lo, e_hi) if coords.size else x  # eqs. 8, 12 (tracked rows: x)
         u_task = self._neg_kp_rows * dz - rate  # eqs. 6, 10
         J_qn = J.dot(qn)
         u_secondary = self._zero_tracked

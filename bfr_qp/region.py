@@ -260,6 +260,7 @@ class Region:
         self.task = np.array([i for i, k in enumerate(self.kinds) if k is not AxisKind.FREE], int)
         for arr in (self.tracked, self.bounded, self.free, self.task):
             arr.setflags(write=False)
+        self._coordinates_cache: Any = None  # bfr_qp.coordinates' per-region constants
 
     def _cone_box(self, lo: object, hi: object, where: str) -> tuple[Any, Any]:
         """``(lo, hi)`` with ``rx``, ``ry`` set to the cone's box; they must come free."""

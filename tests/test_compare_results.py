@@ -115,3 +115,15 @@ def test_unreadable_input_exits_2(tmp_path: Path) -> None:
     )
     assert out.returncode == 2
     assert "cannot read input" in out.stderr
+
+
+def test_index_changed_at_a_tie_passes_but_is_listed(tmp_path: Path, reference: dict) -> None:
+    new = copy.deepcopy(reference)
+    acc = _method(new)["motion"]["acceleration"]
+    acc["peak_step"] += 2  # the same peak value reached at another step
+    out = _run(tmp_path, reference, new)
+    assert out.returncode == 0, out.stdout
+    assert "tie" in out.stdout and "peak_step" in out.stdout
+    acc["peak"] *= 1 + 1e-3  # now the value moved too: both fail
+    moves = [m for m in compare_results.compare(reference, new) if not m.tie]
+    assert {m.path.rsplit("/", 1)[-1] for m in moves} == {"peak", "peak_step"}

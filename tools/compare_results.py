@@ -35,6 +35,13 @@ by the metric's key (docs/conventions.md, section 5 defines the metrics):
   dt = 1 ms), so an absolute tolerance would be either meaningless or too tight;
 * integers (counts, joint and step indices), booleans, strings and ``None``: exact;
 * any other number (scenario settings, new metrics): relative 1e-9 (abs 1e-12).
+
+Ties. An index that says *where* a maximum or minimum is (``peak_step``, ``peak_joint``,
+``peak_ratio_step``, ``peak_ratio_joint``, ``min_margin_joint``,
+``min_margin_time_index``, ``peak_speed_joint``, ``worst_axis``) can change by rounding
+alone when several samples share the extreme value (an acceleration held exactly at
+its limit). When the value it locates did not move beyond its tolerance, a changed
+index is listed as a tie and does not fail the comparison.
 """
 
 from __future__ import annotations
@@ -43,7 +50,7 @@ import argparse
 import json
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -94,6 +101,18 @@ TOLERANCES: dict[str, tuple[float, float]] = {
     "max_tracked_speed": RATE,
 }
 
+#: Index keys and the value whose extreme they locate (see "Ties" above).
+LOCATES = {
+    "peak_step": "peak",
+    "peak_joint": "peak",
+    "peak_ratio_step": "peak_ratio",
+    "peak_ratio_joint": "peak_ratio",
+    "min_margin_joint": "min_margin",
+    "min_margin_time_index": "min_margin",
+    "peak_speed_joint": "peak_speed",
+    "worst_axis": "worst_ratio",
+}
+
 
 @dataclass(frozen=True)
 class Move:
@@ -104,9 +123,12 @@ class Move:
     new: Any
     difference: float | None
     tolerance: float | None
+    tie: bool = False
 
     def line(self) -> str:
         """One human-readable line: path, old, new, difference and tolerance."""
+        if self.tie:
+            return f"{self.path}: {self.old!r} -> {self.new!r} (tie: its value did not move)"
         if self.difference is None:
             return f"{self.path}: {self.old!r} -> {self.new!r}"
         return (
@@ -175,7 +197,11 @@ def compare(old: Any, new: Any, path: str = "", key: str = "") -> list[Move]:
         for k in list(old) + [k for k in new if k not in old]:
             if _ignored(k):
                 continue
-            moves += compare(old.get(k, _MISSING), new.get(k, _MISSING), f"{path}/{k}", k)
+            found = compare(old.get(k, _MISSING), new.get(k, _MISSING), f"{path}/{k}", k)
+            value = LOCATES.get(k)
+            if found and value in old and value in new and _is_tie(old, new, value, path):
+                found = [replace(m, tie=True) for m in found]
+            moves += found
         return moves
     if isinstance(old, list) and isinstance(new, list):
         if len(old) != len(new):
@@ -190,6 +216,12 @@ def compare(old: Any, new: Any, path: str = "", key: str = "") -> list[Move]:
     return [] if move is None else [move]
 
 
+def _is_tie(old: dict, new: dict, value: str, path: str) -> bool:
+    """Whether the located value is present in both and did not move (a tie-break)."""
+    a, b = old[value], new[value]
+    return _is_number(a) and _is_number(b) and not compare(a, b, f"{path}/{value}", value)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: compare two files, print the moved metrics, return the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -202,7 +234,13 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, json.JSONDecodeError) as exc:
         print(f"compare_results: cannot read input: {exc}", file=sys.stderr)
         return 2
-    moves = compare(old, new)
+    found = compare(old, new)
+    ties = [m for m in found if m.tie]
+    moves = [m for m in found if not m.tie]
+    if ties:
+        print(f"{len(ties)} index(es) changed at a tie (not a moved result):")
+        for move in ties:
+            print("  " + move.line())
     if not moves:
         print(f"No metric moved beyond its tolerance ({args.old} vs {args.new}).")
         return 0
