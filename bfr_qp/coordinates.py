@@ -134,8 +134,10 @@ def _layout(region: Region) -> _Layout:
 
 
 def _coordinates(**fields: object) -> BoundedCoordinates:
-    """A :class:`BoundedCoordinates` built without the frozen dataclass's per-field
-    ``__setattr__`` (several times faster; the instance is the same)."""
+    """A :class:`BoundedCoordinates`, built without the frozen dataclass's ``__setattr__``.
+
+    Several times faster than the generated ``__init__``; the instance is the same.
+    """
     out = object.__new__(BoundedCoordinates)
     out.__dict__.update(fields)
     return out
@@ -179,7 +181,9 @@ def bounded_coordinates(
         return layout.empty(deviation.jacobian.shape[1])
     if region.tilt_cone is None:
         lo, hi, _ = layout.bounds(region, bounds)
-        lo_next, hi_next = (lo, hi) if bounds_next is None else layout.bounds(region, bounds_next)[:2]
+        lo_next, hi_next = (
+            (lo, hi) if bounds_next is None else layout.bounds(region, bounds_next)[:2]
+        )
         return _coordinates(
             names=layout.names,
             axes=X,

@@ -259,6 +259,14 @@ class PhysicsPlant:
         self._tau = np.zeros(model.nv)
         self.q_ref = q.copy()
         self._neg_limits = None if self.limits is None else -self.limits
+        # Views of the state in data (each attribute read would build a new array object).
+        d = self.data
+        self._qpos, self._qvel, self._bias, self._applied = (
+            d.qpos,
+            d.qvel,
+            d.qfrc_bias,
+            d.qfrc_applied,
+        )
         self.t = 0.0
         self._controller = controller
         self._frame = (
@@ -280,24 +288,24 @@ class PhysicsPlant:
     @property
     def q(self) -> np.ndarray:
         """Measured configuration (a copy)."""
-        return self.data.qpos.copy()
+        return self._qpos.copy()
 
     @property
     def qvel(self) -> np.ndarray:
         """Measured joint velocity (a copy)."""
-        return self.data.qvel.copy()
+        return self._qvel.copy()
 
     def command_torque(self, qdot_command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Servo torque asked for at the current state, and which joints the limits clip.
 
         Needs ``mj_step1`` (or ``mj_forward``) on :attr:`data` at the current state.
         """
-        d, acc = self.data, self._acc
-        np.subtract(self.q_ref, d.qpos, out=acc)
+        acc = self._acc
+        np.subtract(self.q_ref, self._qpos, out=acc)
         acc *= self.kp
-        acc += self.kd * (qdot_command - d.qvel)
-        mujoco.mj_mulM(self.model, d, self._tau, acc)
-        tau = self._tau + d.qfrc_bias if self.servo.gravity_compensation else self._tau.copy()
+        acc += self.kd * (qdot_command - self._qvel)
+        mujoco.mj_mulM(self.model, self.data, self._tau, acc)
+        tau = self._tau + self._bias if self.servo.gravity_compensation else self._tau.copy()
         if self.limits is None:
             return tau, np.zeros(tau.shape, dtype=bool)
         return tau, np.abs(tau) > self.limits
@@ -305,21 +313,21 @@ class PhysicsPlant:
     def step(self, qdot_command: np.ndarray) -> np.ndarray:
         """One physics step ``h`` under the held command; returns the clipped-joint flags."""
         qdot_command = np.asarray(qdot_command, dtype=float)
-        d = self.data
+        d, applied = self.data, self._applied
         mujoco.mj_step1(self.model, d)
         tau, saturated = self.command_torque(qdot_command)
         if self.limits is None or self._neg_limits is None:
-            d.qfrc_applied[:] = tau
+            applied[:] = tau
         else:
-            np.minimum(tau, self.limits, out=d.qfrc_applied)
-            np.maximum(d.qfrc_applied, self._neg_limits, out=d.qfrc_applied)
+            np.minimum(tau, self.limits, out=applied)
+            np.maximum(applied, self._neg_limits, out=applied)
         mujoco.mj_step2(self.model, d)
         self.q_ref += qdot_command * self.step_length
         self.t += self.step_length
         s = self._samples
         s["t"].append(self.t)
-        s["q"].append(d.qpos.copy())
-        s["qvel"].append(d.qvel.copy())
+        s["q"].append(self._qpos.copy())
+        s["qvel"].append(self._qvel.copy())
         s["qdot_command"].append(qdot_command.copy())
         s["tau"].append(tau)
         s["saturated"].append(saturated)
@@ -328,7 +336,7 @@ class PhysicsPlant:
 
     def advance(self, qdot_command: np.ndarray, n: int) -> int:
         """``n`` physics steps under one held command; returns how many clipped a torque."""
-        return sum(bool(np.any(self.step(qdot_command))) for _ in range(n))
+        return sum(bool(self.step(qdot_command).any()) for _ in range(n))
 
     def _record_deviation(self) -> None:
         """Deviation and bounds at the current sample, when a controller was given."""
