@@ -166,7 +166,8 @@ class DeviationController:
         evaluation's (re-evaluating the same ``(q, t)`` gives the same twist); a new run
         (``t`` going back) or a jump restarts it (:class:`~bfr_qp.swing_twist.TwistMemory`).
         """
-        q = np.asarray(q, dtype=float)
+        if type(q) is not np.ndarray or q.dtype != np.float64:
+            q = np.asarray(q, dtype=float)
         self._forward_kinematics(q)
         nominal = self.path.sample(t)
         guess = self._step_guess(q, t)

@@ -60,9 +60,10 @@ def step_feedforward(
 
     """
     t_next = t + dt
-    if form == "derivative" or t_next > path.duration + _END_TOLERANCE:
+    duration = path.duration
+    if form == "derivative" or t_next > duration + _END_TOLERANCE:
         return deviation.time_derivative
-    nominal_next = path.sample(min(t_next, path.duration))
+    nominal_next = path.sample(t_next if t_next < duration else duration)
     # The swing-twist chart's twist at t + dt is unwrapped against this step's twist.
     delta_next = deviation_from_pose(
         deviation.R, deviation.p, nominal_next, deviation.chart, float(deviation.delta[5])

@@ -148,6 +148,7 @@ class AnalyticController(DeviationController):
             self._constant_limits = self._limits(lo, hi, coordinate_axes(region))
         vmax = robot.velocity_limits
         self._inv_vmax = None if vmax is None else 1.0 / np.asarray(vmax, dtype=float)
+        self._time_varying = region.is_time_varying
         # Per-step constants of the task rows [tracked axes; bounded coordinates]. A
         # tracked row is a bounded row with a dead zone and saturation limits of width 0
         # (eqs. 8, 10 then reduce to eq. 6): one formula serves every row.
@@ -369,7 +370,7 @@ class AnalyticController(DeviationController):
         qn = self.secondary_velocity(q)
         ff, applied = self._feedforward(q, t, dt, dev)
         rates = bounds_next = None
-        if self.region.is_time_varying:
+        if self._time_varying:
             rates, bounds_next = self.bound_rates(t), self.bounds_after(t, dt)
         coords = bounded_coordinates(self.region, dev, applied, dt, bounds, bounds_next, rates)
         J = self._task_jacobian(dev, coords)
@@ -388,8 +389,7 @@ class AnalyticController(DeviationController):
         if coords.size:
             # Cauchy interlacing: s_min(J_A) >= s_min(J), so J_A needs no damping
             # whenever J needs none (and then shares J's factorisation).
-            J_A_pinv = J_pinv.leading(n_A)
-            qn_A = qn - J_A_pinv.apply(J_qn[:n_A])  # (I - J_A^# J_A) qdot_n
+            qn_A = qn - J_pinv.apply_leading(n_A, J_qn[:n_A])  # (I - J_A^# J_A) qdot_n
             xdot_A = J.dot(qn_A)  # eq. 9
             u_secondary = saturate(xdot_A, v_lo, v_hi)  # eq. 11 (0 on the tracked rows)
             info["xdot_A"] = xdot_A

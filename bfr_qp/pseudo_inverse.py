@@ -93,6 +93,17 @@ class DampedLeastSquares:
             self._pinv = pseudo_inverse(J, np.sqrt(self.lambda_squared))
         self._x = np.empty(m)
 
+    def apply_leading(self, k: int, y: np.ndarray) -> np.ndarray:
+        """``J_k^# y`` for the first ``k`` rows ``J_k`` of ``J`` (:meth:`leading`).
+
+        Undamped and of full rank, it solves with the leading block of this factor directly.
+        """
+        if self.lambda_squared > 0.0 or self._pinv is not None or k == 0:
+            return self.leading(k).apply(y)
+        x = np.empty(k)
+        mujoco.mju_cholSolve(x, self._chol[:k, :k].copy(), np.ascontiguousarray(y, dtype=float))
+        return x.dot(self.J[:k])
+
     def leading(self, k: int) -> DampedLeastSquares:
         """The same pseudo-inverse for the first ``k`` rows of ``J``, ``J_k^#``.
 

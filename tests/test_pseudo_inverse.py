@@ -99,3 +99,38 @@ def test_empty_rows() -> None:
     J = np.zeros((0, 4))
     assert pseudo_inverse(J).shape == (4, 0)
     np.testing.assert_array_equal(DampedLeastSquares(J).apply(np.zeros(0)), np.zeros(4))
+
+
+def test_cholesky_decides_the_adaptive_damping_as_the_eigenvalue_does() -> None:
+    from bfr_qp.pseudo_inverse import exceeds_threshold
+
+    rng = np.random.default_rng(11)
+    decided = {True: 0, False: 0}
+    for _ in range(300):
+        J = rng.normal(size=(5, 7)) * rng.uniform(0.01, 1.0, size=(5, 1))
+        M = J @ J.T
+        threshold = float(rng.uniform(0.01, 0.6))
+        s2 = float(np.linalg.eigvalsh(M)[0])
+        if abs(s2 - threshold**2) < 1e-9:
+            continue
+        assert exceeds_threshold(M, threshold**2) == (s2 > threshold**2)
+        decided[s2 > threshold**2] += 1
+        dls = DampedLeastSquares(J, 0.05, threshold)
+        assert dls.lambda_squared == pytest.approx(damping_squared(s2, 0.05, threshold), abs=1e-15)
+    assert min(decided.values()) > 20  # both sides of the threshold were exercised
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.05])
+def test_leading_rows_share_the_factorisation(damping: float) -> None:
+    rng = np.random.default_rng(12)
+    for scale in (1.0, 0.02):  # undamped, then damped near a singularity
+        J = rng.normal(size=(5, 7))
+        J[4] = J[3] + scale * 1e-2 * rng.normal(size=7)
+        dls = DampedLeastSquares(J, damping, 0.05)
+        for k in (0, 2, 4, 5):
+            y = rng.normal(size=k)
+            own = DampedLeastSquares(J[:k], damping, 0.05)
+            np.testing.assert_allclose(dls.leading(k).apply(y), own.apply(y), atol=1e-10)
+            np.testing.assert_allclose(dls.apply_leading(k, y), own.apply(y), atol=1e-10)
+            if damping == 0.0 and k:
+                np.testing.assert_allclose(own.apply(y), np.linalg.pinv(J[:k]) @ y, atol=1e-8)

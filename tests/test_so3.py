@@ -165,3 +165,32 @@ def test_right_jacobian_inverse_finite_near_pi() -> None:
         J = so3.right_jacobian_inverse(phi)
         assert np.all(np.isfinite(J))
         assert np.abs(J - expected).max() < 1e-9
+
+
+def test_log_matches_the_quaternion_route_of_mujoco() -> None:
+    import mujoco
+
+    rng = np.random.default_rng(RNG_SEED + 1)
+    angles = list(rng.uniform(0.0, np.pi, size=200)) + [0.0, 1e-9, np.pi - 1e-9, np.pi]
+    for theta in angles:
+        R = so3.exp(theta * random_unit(rng))
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, R.reshape(9))
+        quat = -quat if quat[0] < 0.0 else quat
+        expected = np.empty(3)
+        mujoco.mju_quat2Vel(expected, quat, 1.0)
+        if theta > np.pi - 1e-6:  # at pi, phi and -phi are the same rotation
+            assert np.abs(so3.exp(so3.log(R)) - R).max() < 1e-12
+            continue
+        np.testing.assert_allclose(so3.log(R), expected, atol=1e-12)
+
+
+def test_scalar_forms_match_numpy() -> None:
+    rng = np.random.default_rng(RNG_SEED + 2)
+    A, B, v = rng.normal(size=(3, 3)), rng.normal(size=(3, 3)), rng.normal(size=3)
+    a9, b9 = so3.mat9(A), so3.mat9(B)
+    np.testing.assert_allclose(so3.mat_t_mul(a9, b9), (A.T @ B).ravel(), atol=1e-14)
+    np.testing.assert_allclose(so3.mat_mul_t(a9, b9), (A @ B.T).ravel(), atol=1e-14)
+    np.testing.assert_allclose(so3.mat_vec(a9, v), A @ v, atol=1e-14)
+    np.testing.assert_allclose(so3.mat_t_vec(a9, v), A.T @ v, atol=1e-14)
+    np.testing.assert_allclose(so3.cross3(*v, *A[0]), np.cross(v, A[0]), atol=1e-14)
