@@ -177,12 +177,14 @@ def moving_bounds(
 def dead_zone(x: np.ndarray, e_lo: np.ndarray, e_hi: np.ndarray) -> np.ndarray:
     """Eq. 8: ``x - e_hi`` above ``e_hi``, ``x - e_lo`` below ``e_lo``, 0 in between.
 
+    Computed as ``x - clip(x, e_lo, e_hi)`` (``e_lo <= e_hi``), which is exactly that.
+
     Raises:
         InvalidParameterError: ``x`` holds NaN (it is neither inside nor outside).
     """
     if np.isnan(np.sum(x)):
         raise InvalidParameterError(f"dead_zone: x must not be NaN, got {x!r}")
-    return np.where(x > e_hi, x - e_hi, np.where(x < e_lo, x - e_lo, 0.0))
+    return x - np.minimum(np.maximum(x, e_lo), e_hi)
 
 
 def saturate(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray) -> np.ndarray:

@@ -45,6 +45,8 @@ class JointLimitPotential:
         self.middle = 0.5 * (self.upper + self.lower)
         self.width = widths
         self.nv = model.nv
+        # Every joint limited, in qpos order: no scatter into a zero vector needed.
+        self._all_joints = bool(np.array_equal(self.indices, np.arange(model.nv)))
 
     def value(self, q: np.ndarray) -> float:
         """``H(q)``."""
