@@ -197,6 +197,19 @@ def saturate(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray) -> np.ndarray:
 SECONDARY_CLIPS = ("axis", "direction")
 
 
+def check_secondary_clip(mode: object) -> str:
+    """``mode`` if it is one of :data:`SECONDARY_CLIPS` (see :func:`clip_secondary`).
+
+    Raises:
+        InvalidParameterError: Any other value.
+    """
+    if mode not in SECONDARY_CLIPS:
+        raise InvalidParameterError(
+            f"secondary_clip must be one of {SECONDARY_CLIPS}, got {mode!r}"
+        )
+    return str(mode)
+
+
 def direction_scale(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray) -> float:
     """Largest ``c`` in ``[0, 1]`` with ``a_min <= c a <= a_max`` (``a_min < 0 < a_max``).
 

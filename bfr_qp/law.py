@@ -30,7 +30,7 @@ from .coordinates import (
     excess_in_widths,
 )
 from .dead_zone import (
-    SECONDARY_CLIPS,
+    check_secondary_clip,
     clip_secondary,
     dead_zone,
     dead_zone_limits,
@@ -126,11 +126,7 @@ class AnalyticController(DeviationController):
     ):
         super().__init__(robot, path, region, kp, kn, joints, objective)
         robot = self.robot
-        if secondary_clip not in SECONDARY_CLIPS:
-            raise InvalidParameterError(
-                f"secondary_clip must be one of {SECONDARY_CLIPS}, got {secondary_clip!r}"
-            )
-        self.secondary_clip = secondary_clip
+        self.secondary_clip = check_secondary_clip(secondary_clip)
         self.limit_acceleration = bool(limit_acceleration)
         if self.limit_acceleration and robot.acceleration_limits is None:
             raise InvalidParameterError(
