@@ -21,11 +21,9 @@ unless ``--no-video`` or ``--no-plots``; it writes
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
 import os
 import time
 from collections.abc import Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,6 +34,7 @@ from bfr_qp.exceptions import InvalidParameterError, UnknownNameError
 from bfr_qp.simulation import Trajectory
 
 from .scenarios import Scenario, load_scenario
+from .workers import worker_pool
 
 __all__ = [
     "CLIP_FORMATS",
@@ -219,9 +218,8 @@ def render_report_clips(
     ]
     if not tasks:
         return {}
-    ctx = multiprocessing.get_context("spawn")
     with _offscreen_environment():
-        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=ctx) as pool:
+        with worker_pool(min(jobs, len(tasks))) as pool:  # Ctrl-C ends the renderers
             done = list(pool.map(_render_task, tasks))
     return {
         name: str(Path(path).relative_to(output))

@@ -5,14 +5,20 @@
 Both write into ``./bfr_qp_report`` unless ``--output`` says otherwise.
 
 Exit status: 0 on success; 2 for bad arguments (unknown scenario, method or solver: the
-message lists the valid names); 1 when a requested method cannot be imported or built,
-or stops before its first step (a comparison never silently drops a method).
+message lists the valid names; a scenario file the schema refuses; an output folder
+that is a file, read-only or in use), always one line on stderr; 1 when a requested
+method cannot be imported or built, or stops before its first step (a comparison never
+silently drops a method; the previous report stays); 130 after Ctrl-C; 141 when stdout's
+reader has gone.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from bfr_qp.exceptions import BfrError, MethodUnavailableError
@@ -145,9 +151,8 @@ def _compare_request(args: argparse.Namespace) -> tuple[list[str], list[str]] | 
     try:
         for m in methods:
             get_method(m)
-        for s in scenarios:
-            load_scenario(s)
-    except BfrError as exc:  # UnknownNameError among them
+        loaded = [load_scenario(s) for s in scenarios]
+    except BfrError as exc:  # UnknownNameError, ScenarioError among them
         print(f"error: {exc}", file=sys.stderr)
         return 2
     import qpsolvers
@@ -162,6 +167,15 @@ def _compare_request(args: argparse.Namespace) -> tuple[list[str], list[str]] | 
     if args.duration is not None and not args.duration > 0:
         print("error: --duration must be > 0", file=sys.stderr)
         return 2
+    for sc in loaded if args.duration is not None else []:
+        step = max(sc.dt, sc.physics_dt or 0.0) if args.physics else sc.dt
+        if args.duration < step:
+            print(
+                f"error: --duration {args.duration:g} s is shorter than one step of scenario "
+                f"{sc.name!r} ({step:g} s)",
+                file=sys.stderr,
+            )
+            return 2
     try:
         _check_methods(methods, scenarios, args.solver)
     except MethodUnavailableError as exc:
@@ -174,17 +188,54 @@ def _compare_request(args: argparse.Namespace) -> tuple[list[str], list[str]] | 
 
 
 def run_compare(args: argparse.Namespace, command: str) -> int:
-    """Run the ``compare`` command from parsed arguments."""
-    from . import compare_outputs
-    from .export import pop_trajectories
-    from .report import write_report
-    from .runner import RunOptions, run_comparison
+    """Run the ``compare`` command from parsed arguments.
+
+    The report is built in a staging folder beside ``--output`` and moved in when the
+    run succeeds (:class:`~bfr_qp.harness.report_folder.ReportFolder`): a failed or
+    interrupted run leaves the previous report whole; a second run into a folder in use
+    is refused.
+    """
+    from .report_folder import OutputFolderError, ReportFolder
 
     if args.list:
         return _list()
     request = _compare_request(args)
     if isinstance(request, int):
         return request
+    folder = ReportFolder(args.output)
+    try:
+        staging = folder.__enter__()
+    except OutputFolderError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        status, shown = _compare_into(args, command, request, staging)
+        if status == 0:
+            folder.commit()
+    finally:
+        folder.__exit__(None, None, None)
+    # the lines printed while the report was built name the staging folder
+    sys.stdout.write(shown.replace(str(staging), str(folder.target)))
+    if status == 1:
+        print(
+            f"error: no report written to {str(folder.target)!r} (a previous one stays whole)",
+            file=sys.stderr,
+        )
+    return status
+
+
+def _compare_into(
+    args: argparse.Namespace, command: str, request: tuple[list[str], list[str]], staging: Path
+) -> tuple[int, str]:
+    """Run the comparison and write its report into ``staging``; (exit status, stdout)."""
+    import contextlib
+    import io
+
+    from . import compare_outputs
+    from .export import pop_trajectories
+    from .report import write_report
+    from .runner import RunOptions, run_comparison
+
     scenarios, methods = request
     options = RunOptions(
         scenarios=scenarios,
@@ -192,7 +243,7 @@ def run_compare(args: argparse.Namespace, command: str) -> int:
         solver=args.solver,
         duration=args.duration,
         jobs=args.jobs,
-        output=args.output,
+        output=staging,
         plots=not args.no_plots,
         progress=not args.quiet,
         physics=args.physics,
@@ -202,10 +253,12 @@ def run_compare(args: argparse.Namespace, command: str) -> int:
         results = run_comparison(options)
     except MethodUnavailableError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return 1, ""
     trajectories = pop_trajectories(results)  # the report stays as it was
-    files = write_report(results, args.output, command)
-    print(f"report: {files['report']}")
+    shown = io.StringIO()
+    with contextlib.redirect_stdout(shown):
+        files = write_report(results, staging, command)
+        print(f"report: {files['report']}")
     dropped = [
         f"{name}: {m} ({why})"
         for name, res in results["scenarios"].items()
@@ -214,8 +267,11 @@ def run_compare(args: argparse.Namespace, command: str) -> int:
     for line in dropped:
         print(f"error: method missing from the report, {line}", file=sys.stderr)
     if dropped:
-        return 1
-    return compare_outputs.write_outputs(args, trajectories, scenarios)
+        return 1, ""
+    staged = argparse.Namespace(**{**vars(args), "output": staging})
+    with contextlib.redirect_stdout(shown):
+        status = compare_outputs.write_outputs(staged, trajectories, scenarios)
+    return status, shown.getvalue()
 
 
 def add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
@@ -265,17 +321,47 @@ def run_benchmark_command(args: argparse.Namespace, command: str) -> int:
     return 0
 
 
+def _guarded(run: Callable[[], int], console: bool) -> int:
+    """Exit status of ``run()``: 130 on Ctrl-C, 141 when stdout's reader has gone.
+
+    Args:
+        run: The command.
+        console: Called as the console script (``argv`` from ``sys.argv``): after a
+            Ctrl-C a further one is ignored while the process exits.
+
+    """
+    try:
+        return run()
+    except KeyboardInterrupt:
+        if console:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # e.g. `bfr-qp compare --list | head`: stop quietly
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes
+        except (OSError, ValueError):
+            pass
+        return 141
+
+
 def main_compare(argv: list[str] | None = None, prog: str = "python -m comparisons") -> int:
     """Entry point of ``python -m comparisons`` (the ``compare`` command)."""
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     add_compare_arguments(parser)
+    console = argv is None
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
-    return run_compare(args, " ".join([prog] + list(argv)))
+    return _guarded(lambda: run_compare(args, " ".join([prog] + list(argv))), console)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``bfr-qp`` console script (subcommands ``compare``, ``benchmark``)."""
+    """Entry point of the ``bfr-qp`` console script (subcommands ``compare``, ``benchmark``).
+
+    Exit status 130 after Ctrl-C (worker processes ended, the previous report whole),
+    141 when the reader of stdout has gone (``bfr-qp compare --list | head``).
+    """
     parser = argparse.ArgumentParser(
         prog="bfr-qp", description="bfr_qp: comparison harness and per-step benchmark"
     )
@@ -286,14 +372,19 @@ def main(argv: list[str] | None = None) -> int:
 
     sweep.add_arguments(sub.add_parser("sweep", help="parameter grid on Dask, tidy table, Pareto"))
     view.add_arguments(sub.add_parser("view", help="replay a run in mujoco.viewer, A drawn"))
+    console = argv is None
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
     command = " ".join(["bfr-qp"] + list(argv))
-    if args.command == "compare":
-        return run_compare(args, command)
-    if args.command in ("sweep", "view"):
-        return {"sweep": sweep, "view": view}[args.command].run(args)
-    return run_benchmark_command(args, command)
+
+    def run() -> int:
+        if args.command == "compare":
+            return run_compare(args, command)
+        if args.command in ("sweep", "view"):
+            return int({"sweep": sweep, "view": view}[args.command].run(args))
+        return run_benchmark_command(args, command)
+
+    return _guarded(run, console)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ import sys
 import time
 import traceback
 import warnings
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,6 +30,7 @@ from bfr_qp.simulation import Trajectory, TrajectoryRecorder, step_count
 
 from .methods import available_methods, build_method, get_method
 from .scenarios import Scenario, load_scenario
+from .workers import worker_pool
 
 __all__ = ["RunOptions", "run_comparison", "run_physics", "run_scenario", "simulate_interleaved"]
 
@@ -353,11 +353,18 @@ def run_scenario(
 
 
 class _ProgressBar:
-    """A one-line text progress bar on stderr (no dependency)."""
+    """Progress on stderr (no dependency).
 
-    def __init__(self, names: list[str], enabled: bool):
+    On a terminal, one line redrawn in place (carriage returns); in a log or a pipe, one
+    plain line per finished task and no carriage return.
+    """
+
+    def __init__(self, names: list[str], enabled: bool, stream: Any = None):
         self.fraction = {n: 0.0 for n in names}
         self.enabled = enabled
+        self.stream = sys.stderr if stream is None else stream
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty()) if callable(isatty) else False
         self.began = time.perf_counter()
         self.last = ""
         self.last_time = 0.0
@@ -369,10 +376,15 @@ class _ProgressBar:
     def done(self, name: str) -> None:
         self.fraction[name] = 1.0
         self.last_time = 0.0
+        if self.enabled and not self.tty:
+            finished = sum(1 for f in self.fraction.values() if f >= 1.0)
+            elapsed = time.perf_counter() - self.began
+            self.stream.write(f"[{finished}/{len(self.fraction)}] {name} done, {elapsed:.1f} s\n")
+            self.stream.flush()
         self.draw()
 
     def draw(self, final: bool = False) -> None:
-        if not self.enabled:
+        if not (self.enabled and self.tty):
             return
         now = time.perf_counter()
         if not final and now - self.last_time < 0.5:
@@ -387,12 +399,12 @@ class _ProgressBar:
             f"{finished}/{len(self.fraction)} scenarios, {time.perf_counter() - self.began:6.1f} s"
         )
         if line != self.last:
-            sys.stderr.write(line)
-            sys.stderr.flush()
+            self.stream.write(line)
+            self.stream.flush()
             self.last = line
         if final:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+            self.stream.write("\n")
+            self.stream.flush()
 
 
 def _drain(q: Any, bar: _ProgressBar) -> None:
@@ -430,6 +442,21 @@ def _run_serial(
     return results
 
 
+#: The progress queue of a worker process (set by :func:`_set_worker_queue` at its start).
+_WORKER_QUEUE: Any = None
+
+
+def _set_worker_queue(q: Any) -> None:
+    global _WORKER_QUEUE
+    q.cancel_join_thread()  # a worker ended early must not wait to flush progress lines
+    _WORKER_QUEUE = q
+
+
+def _in_worker(fn: Any, args: tuple, kwargs: dict[str, Any]) -> Any:
+    """Run ``fn(*args, progress_queue=<the worker's queue>, **kwargs)`` in a worker."""
+    return fn(*args, progress_queue=_WORKER_QUEUE, **kwargs)
+
+
 def _run_parallel(
     names: list[str],
     args: dict[str, _ScenarioArgs],
@@ -442,46 +469,43 @@ def _run_parallel(
 
     With ``physics`` the physics runs of each scenario are tasks of their own (submitted
     first: they are the longest), merged into the scenario's result as ``"physics"``.
+    Ctrl-C or a failing task ends every worker at once (:func:`.workers.worker_pool`).
     """
     results: dict[str, Any] = {}
     physics_results: dict[str, Any] = {}
-    ctx = multiprocessing.get_context("spawn")
-    with ctx.Manager() as manager:
-        q = manager.Queue()
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            futures = {}
-            if physics:
-                for name in names:
-                    a = args[name]
-                    futures[f"{name} (physics)"] = (
-                        name,
-                        physics_results,
-                        pool.submit(run_physics, a[0], a[1], a[2], a[3], q),
-                    )
+    q = multiprocessing.get_context("spawn").Queue()
+    with worker_pool(jobs, _set_worker_queue, (q,)) as pool:
+        futures = {}
+        if physics:
             for name in names:
-                futures[name] = (
+                a = args[name]
+                futures[f"{name} (physics)"] = (
                     name,
-                    results,
-                    pool.submit(
-                        run_scenario, *args[name], progress_queue=q, keep_trajectories=keep
-                    ),
+                    physics_results,
+                    pool.submit(_in_worker, run_physics, a[:4], {}),
                 )
-            pending = set(futures)
-            while pending:
-                time.sleep(0.2)
-                _drain(q, bar)
-                for task in list(pending):
-                    name, into, fut = futures[task]
-                    if not fut.done():
-                        continue
-                    pending.discard(task)
-                    exc = fut.exception()
-                    if exc is not None:
-                        raise RuntimeError(
-                            f"scenario {task!r} failed: " + "".join(traceback.format_exception(exc))
-                        )
-                    into[name] = fut.result()
-                    bar.done(task)
+        for name in names:
+            futures[name] = (
+                name,
+                results,
+                pool.submit(_in_worker, run_scenario, args[name], {"keep_trajectories": keep}),
+            )
+        pending = set(futures)
+        while pending:
+            time.sleep(0.2)
+            _drain(q, bar)
+            for task in list(pending):
+                name, into, fut = futures[task]
+                if not fut.done():
+                    continue
+                pending.discard(task)
+                exc = fut.exception()
+                if exc is not None:
+                    raise RuntimeError(
+                        f"scenario {task!r} failed: " + "".join(traceback.format_exception(exc))
+                    )
+                into[name] = fut.result()
+                bar.done(task)
     for name, phys in physics_results.items():
         results[name]["physics"] = phys
     return results
