@@ -295,3 +295,16 @@ def test_licence_is_an_spdx_expression():
     project = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))["project"]
     assert project["license"] == "Apache-2.0"
     assert not any(c.startswith("License ::") for c in project.get("classifiers", []))
+
+
+def test_benchmark_checks_its_output_folder_first(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("x", encoding="utf-8")
+    assert cli.main(["benchmark", "--output", str(afile), "--states", "2", "--rounds", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: --output {str(afile)!r} is a file, not a folder"]
+    with ReportFolder(tmp_path / "busy").locked() as folder:
+        assert folder.is_dir()
+        with pytest.raises(OutputFolderError, match="in use"):
+            ReportFolder(tmp_path / "busy").locked().__enter__()
+    assert _leftovers(tmp_path) == []

@@ -300,8 +300,15 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
 def run_benchmark_command(args: argparse.Namespace, command: str) -> int:
     """Run the ``benchmark`` command from parsed arguments and print the table."""
     from .benchmark import run_benchmark, write_benchmark
+    from .report_folder import OutputFolderError, ReportFolder
 
     solvers = tuple(s for v in args.solvers for s in v.split(",") if s)
+    folder = ReportFolder(args.output)
+    try:
+        folder.check_writable()  # before the minutes of timing
+    except OutputFolderError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         result = run_benchmark(
             args.scenario, args.states, args.rounds, solvers, not args.no_profile
@@ -312,7 +319,12 @@ def run_benchmark_command(args: argparse.Namespace, command: str) -> int:
     except BfrError as exc:  # UnknownNameError, ScenarioError: a bad --scenario
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    md, _ = write_benchmark(result, args.output, command)
+    try:
+        with folder.locked():  # not while a compare run builds its report there
+            md, _ = write_benchmark(result, args.output, command)
+    except OutputFolderError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(f"{'method':18s} {'median us':>10s} {'ratio':>7s}")
     for n, e in result["entries"].items():
         flag = "" if e["meets_target"] is None else (" ok" if e["meets_target"] else " MISSES")

@@ -17,6 +17,8 @@ import shutil
 import signal
 import stat
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -122,7 +124,12 @@ class ReportFolder:
         self._lock = _Lock(self.parent / f".{self.target.name}.lock")
         self.committed = False
 
-    def _check(self) -> None:
+    def check_writable(self) -> None:
+        """Raise :class:`OutputFolderError` if files cannot be written into the target.
+
+        A file in its place, a read-only target or parent, a parent that cannot be
+        created (the parents are created).
+        """
         t, shown = self.target, repr(str(self.target))
         if t.exists() and not t.is_dir():
             raise OutputFolderError(f"--output {shown} is a file, not a folder")
@@ -132,10 +139,14 @@ class ReportFolder:
             raise OutputFolderError(f"--output {shown}: cannot create its parent: {exc}") from exc
         if _read_only(self.parent):
             raise OutputFolderError(f"--output {shown}: its parent folder is read-only")
+        if t.exists() and _read_only(t):
+            raise OutputFolderError(f"--output {shown} is read-only")
+
+    def _check(self) -> None:
+        self.check_writable()
+        t, shown = self.target, repr(str(self.target))
         if not t.exists():
             return
-        if _read_only(t):
-            raise OutputFolderError(f"--output {shown} is read-only")
         if Path.cwd() == t or t in Path.cwd().parents:
             raise OutputFolderError(f"--output {shown} contains the current directory")
         if any(t.iterdir()) and not any((t / m).is_file() for m in _REPORT_MARKERS):
@@ -143,6 +154,25 @@ class ReportFolder:
                 f"--output {shown} holds files but no bfr-qp report (no results.json); "
                 "it would be replaced: choose a new or empty folder"
             )
+
+    @contextmanager
+    def locked(self) -> Iterator[Path]:
+        """Hold the folder's lock (no staging: for commands that add files, ``benchmark``).
+
+        Yields:
+            The target folder (created).
+
+        Raises:
+            OutputFolderError: Not writable, or in use by another run.
+
+        """
+        self.check_writable()
+        self._lock.acquire(self.target)
+        try:
+            self.target.mkdir(exist_ok=True)
+            yield self.target
+        finally:
+            self._lock.release()
 
     def __enter__(self) -> Path:
         self._check()
