@@ -76,7 +76,7 @@ typecheck: $(STAMP)
 
 ## HTML docs from docs/*.md and the docstrings, offline, warnings are errors -> docs/_build/html.
 docs: $(STAMP)
-	rm -rf docs/_build docs/api/generated
+	rm -rf docs/_build docs/api/generated docs/_generated
 	$(VENV)/bin/sphinx-build -W --keep-going -q -b html docs docs/_build/html
 
 ## Build the wheel, install it into a fresh venv, run bfr-qp compare from a temporary folder.
@@ -95,4 +95,4 @@ examples: $(STAMP)
 	for f in examples/*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache .mypy_cache docs/_build docs/api/generated
+	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache .mypy_cache docs/_build docs/api/generated docs/_generated

@@ -5,7 +5,10 @@ Built offline by ``make docs`` (no intersphinx, nothing fetched), warnings are e
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import bfr_qp
+from bfr_qp.harness.scenario_schema import schema_markdown
 
 project = "bfr_qp"
 author = "bfr_qp developers"
@@ -21,7 +24,13 @@ extensions = [
 ]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 root_doc = "index"
-exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
+exclude_patterns = ["_build", "_generated", "Thumbs.db", ".DS_Store"]
+
+# scenarios.md includes the table of every scenario-file key, generated from the schema
+# (bfr_qp.harness.scenario_schema) at each build so that it cannot drift (git-ignored).
+_GENERATED = Path(__file__).resolve().parent / "_generated"
+_GENERATED.mkdir(exist_ok=True)
+(_GENERATED / "scenario_schema.md").write_text(schema_markdown(), encoding="utf-8")
 templates_path = ["_templates"]
 
 # MyST: GitHub-style heading anchors so that links such as conventions.md#5-metrics work.

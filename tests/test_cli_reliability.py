@@ -1,6 +1,6 @@
 """The compare command under Ctrl-C, failures, concurrent runs and bad output folders.
 
-Issue 12, items 2, 3, 7 and 8 (docs/robustness.md, sections 6-8). The Ctrl-C test runs
+Issue 12, items 2, 3, 7 and 8 (docs/robustness.md, sections 7-9). The Ctrl-C test runs
 ``bfr-qp compare --jobs 2`` in a subprocess and sends SIGINT at several moments; the
 issue asks for an exit within 2 s: the test allows 10 s (a loaded machine) and prints
 the worst time it measured in the terminal summary (``worst ctrl-c exit s``).

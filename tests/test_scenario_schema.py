@@ -1,7 +1,7 @@
 """Scenario files are validated against the schema at load (issue 12, item 4).
 
 Every malformed file exits ``bfr-qp compare`` with status 2 and one line naming the
-file, the key (dotted path) and what was expected (docs/robustness.md, section 5).
+file, the key (dotted path) and what was expected (docs/robustness.md, section 6).
 """
 
 from __future__ import annotations

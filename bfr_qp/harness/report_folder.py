@@ -7,7 +7,7 @@ takes a lock beside it (a second run into the same folder is refused while the f
 holds it), and gives a staging folder beside it (``.<name>.partial-<pid>``) that the run
 fills. :meth:`ReportFolder.commit` moves the finished report in place of the old one;
 a run that fails or is interrupted leaves the old report whole and removes its staging
-folder (docs/robustness.md, section 7).
+folder (docs/robustness.md, section 8).
 """
 
 from __future__ import annotations

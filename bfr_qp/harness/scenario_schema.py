@@ -4,7 +4,7 @@ A scenario TOML file is read into a table and the whole table is validated again
 :func:`scenario_schema` before anything is built (docs/conventions.md, section 7): every
 key, its type, its range, its length. Checks that need two entries or the robot model
 (``kp * dt <= 1``, the number of steps, the length of ``start``) follow in
-:mod:`bfr_qp.harness.scenarios`, with messages of the same form.
+:mod:`bfr_qp.harness.scenarios`, with messages of the same form (docs/robustness.md, section 6).
 
 The first error becomes one line naming the file, the key (dotted path, e.g.
 ``gains.kn``) and what was expected (:func:`first_error`).

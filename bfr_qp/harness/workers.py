@@ -5,7 +5,7 @@ tasks that are running, which may take minutes: Ctrl-C seemed to hang. :func:`wo
 gives the same executor (spawned workers) but ends its workers at once when the block
 is left by an exception (``KeyboardInterrupt`` among them), and the workers ignore
 SIGINT themselves (a Ctrl-C at a terminal reaches the whole process group): the main
-process decides, ends them and exits with status 130 (docs/robustness.md, section 6).
+process decides, ends them and exits with status 130 (docs/robustness.md, section 7).
 """
 
 from __future__ import annotations
