@@ -55,9 +55,15 @@ def _leftovers(parent: Path) -> list[str]:
 
 # ------------------------------------------------------------------ Ctrl-C (item 2)
 def _workers(proc: psutil.Process) -> list[psutil.Process]:
-    return [
-        c for c in proc.children(recursive=True) if "resource_tracker" not in " ".join(c.cmdline())
-    ]
+    """The worker processes of ``proc`` (not multiprocessing's resource tracker)."""
+    out = []
+    for child in proc.children(recursive=True):
+        try:
+            if "resource_tracker" not in " ".join(child.cmdline()):
+                out.append(child)
+        except psutil.Error:  # gone meanwhile
+            pass
+    return out
 
 
 # (seconds after both workers are up, further SIGINTs after the first, to the group)
