@@ -69,6 +69,7 @@ CASES = [
     ("frame", 'frame = "tool"', 'frame = "gripper"', "frame", "'gripper'"),
     ("note_blank", 'note = "The stroke', 'note = " "\nnot_note = "', "(top level)", "unknown"),
     ("physics_dt", "physics_dt = 0.001", "physics_dt = 0.0015", "physics_dt", "multiple"),
+    ("physics_long", "physics_dt = 0.001", "physics_dt = 7.0", "physics_dt", "< duration"),
     (
         "timing_key",
         'type = "minimum_jerk"',

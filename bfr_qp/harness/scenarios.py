@@ -407,6 +407,12 @@ def _timing_entries(data: dict[str, Any], where: str) -> tuple[float, float, flo
     if physics_dt is None:
         return duration, dt, None
     physics_dt = float(physics_dt)
+    if not physics_dt < duration:
+        raise _fail(
+            where,
+            "physics_dt",
+            f"expected physics_dt < duration = {duration:g} s, got {physics_dt:g}",
+        )
     if kp * physics_dt > 1 + 1e-12:
         raise _fail(where, "physics_dt", f"kp * physics_dt must be <= 1, got {physics_dt:g}")
     _check_steps(duration, physics_dt, where, "physics_dt")
