@@ -64,7 +64,7 @@ CASES = [
     ("no_end", "end = [-0.05, 0.22, -0.35]", "", "path.position", "missing keys ['end']"),
     ("extra_key", 'task = "spray painting"', 'task = "x"\ncolour = 1', "(top level)", "unknown"),
     ("axis", "z = [-0.02, 0.02]", "w = [-0.02, 0.02]", "region.bounded", "one of 'x'"),
-    ("axis_twice", 'free = ["rz"]', 'free = ["rz", "rz"]', "region.free", "each axis once"),
+    ("axis_twice", 'free = ["rz"]', 'free = ["rz", "rz"]', "region.free", "no entry twice"),
     ("lo_positive", "z = [-0.02, 0.02]", "z = [0.01, 0.02]", "region", "lo=0.01"),
     ("frame", 'frame = "tool"', 'frame = "gripper"', "frame", "'gripper'"),
     ("note_blank", 'note = "The stroke', 'note = " "\nnot_note = "', "(top level)", "unknown"),

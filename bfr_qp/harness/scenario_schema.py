@@ -33,11 +33,18 @@ __all__ = [
     "AXES",
     "MAX_STEPS",
     "TOP_LEVEL",
+    "ScenarioValidator",
+    "either",
     "first_error",
+    "integer",
+    "number",
     "scenario_schema",
     "schema_markdown",
+    "string",
     "table",
+    "tagged",
     "validate_table",
+    "vector",
 ]
 
 #: Axes of the deviation coordinates (docs/conventions.md, section 1).
@@ -509,7 +516,7 @@ def _message(error: ValidationError) -> str:
     if validator == "pattern":
         return "expected a non-blank string"
     if validator == "uniqueItems":
-        return "expected each axis once"
+        return "expected no entry twice"
     return error.message
 
 
