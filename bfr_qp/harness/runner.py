@@ -365,6 +365,7 @@ class _ProgressBar:
         self.stream = sys.stderr if stream is None else stream
         isatty = getattr(self.stream, "isatty", None)
         self.tty = bool(isatty()) if callable(isatty) else False
+        self.finished: set[str] = set()
         self.began = time.perf_counter()
         self.last = ""
         self.last_time = 0.0
@@ -375,10 +376,10 @@ class _ProgressBar:
 
     def done(self, name: str) -> None:
         self.fraction[name] = 1.0
+        self.finished.add(name)
         self.last_time = 0.0
         if self.enabled and not self.tty:
-            finished = sum(1 for f in self.fraction.values() if f >= 1.0)
-            elapsed = time.perf_counter() - self.began
+            finished, elapsed = len(self.finished), time.perf_counter() - self.began
             self.stream.write(f"[{finished}/{len(self.fraction)}] {name} done, {elapsed:.1f} s\n")
             self.stream.flush()
         self.draw()
@@ -393,7 +394,7 @@ class _ProgressBar:
         total = sum(self.fraction.values()) / max(1, len(self.fraction))
         width = 30
         filled = int(round(total * width))
-        finished = sum(1 for f in self.fraction.values() if f >= 1.0)
+        finished = len(self.finished)
         line = (
             f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * total:5.1f}% "
             f"{finished}/{len(self.fraction)} scenarios, {time.perf_counter() - self.began:6.1f} s"
