@@ -66,6 +66,15 @@ def _workers(proc: psutil.Process) -> list[psutil.Process]:
     return out
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT as at a terminal.
+
+    A test run started in the background by a shell without job control (``make check &``)
+    inherits SIGINT ignored, and Python keeps an inherited SIG_IGN.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 # (seconds after both workers are up, further SIGINTs after the first, to the group)
 MOMENTS = [(0.0, (), False), (1.0, (), False), (2.5, (0.05, 0.1), False), (1.5, (0.2,), True)]
 
@@ -77,7 +86,11 @@ def test_ctrl_c_ends_compare_and_its_workers(delay, again, group, tmp_path, prop
     argv = [sys.executable, "-m", "bfr_qp.harness", "compare", "--jobs", "2", "--physics"]
     argv += ["--scenarios", "panda_spray", "iiwa14_weld", "--output", str(target), "--no-video"]
     proc = subprocess.Popen(
-        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=_default_sigint,
     )
     main = psutil.Process(proc.pid)
     began = time.monotonic()
