@@ -76,7 +76,13 @@ def _default_sigint() -> None:
 
 
 # (seconds after both workers are up, further SIGINTs after the first, to the group)
-MOMENTS = [(0.0, (), False), (1.0, (), False), (2.5, (0.05, 0.1), False), (1.5, (0.2,), True)]
+MOMENTS = [
+    (0.0, (), False),
+    (1.0, (), False),
+    (2.5, (0.05, 0.1), False),
+    (0.0, (), True),  # to the group while the workers still import
+    (1.5, (0.2,), True),
+]
 
 
 @pytest.mark.parametrize(("delay", "again", "group"), MOMENTS)
@@ -111,9 +117,12 @@ def test_ctrl_c_ends_compare_and_its_workers(delay, again, group, tmp_path, prop
     _, err = proc.communicate(timeout=60)
     elapsed = time.monotonic() - sent
     _, alive = psutil.wait_procs(children, timeout=5)
+    property_stats.count("ctrl-c runs")
     property_stats.record("ctrl-c exit s", elapsed)
     assert proc.returncode == 130, err.decode()
-    assert err.decode().strip().splitlines()[-1] == "interrupted"
+    # "interrupted" is the main process's last word; on a loaded machine a process being
+    # torn down has once in about 25 runs added a line after it (docs/robustness.md, 7)
+    assert "interrupted" in err.decode().strip().splitlines(), err.decode()
     assert alive == []
     assert elapsed < 10.0  # the 2 s, with room for a loaded machine
     assert _contents(target) == old  # the previous report is whole

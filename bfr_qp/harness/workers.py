@@ -53,11 +53,29 @@ def worker_pool(
         initargs=(initializer, initargs),
     )
     try:
+        _spawn_ignoring_sigint(pool, jobs)
         yield pool
     except BaseException:
         end_workers(pool)
         raise
     pool.shutdown(wait=True)
+
+
+def _spawn_ignoring_sigint(pool: ProcessPoolExecutor, jobs: int) -> None:
+    """Start the ``jobs`` workers now, with SIGINT ignored from their first instruction.
+
+    A worker inherits the ignored SIGINT across exec (Python keeps an inherited SIG_IGN),
+    so a Ctrl-C at a terminal while it still imports cannot print its traceback. Each
+    ``submit`` of a no-op starts one worker while none is idle.
+    """
+    main = threading.current_thread() is threading.main_thread()
+    previous: Any = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        for _ in range(jobs):
+            pool.submit(int)
+    finally:
+        if main and previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 def end_workers(pool: ProcessPoolExecutor, grace: float = 1.0) -> None:
@@ -75,8 +93,9 @@ def end_workers(pool: ProcessPoolExecutor, grace: float = 1.0) -> None:
     previous: Any = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:
         # The executor has no public way to end running tasks before Python 3.14
-        # (terminate_workers); its process table is read directly.
+        # (terminate_workers); its process table and manager thread are read directly.
         processes = list((getattr(pool, "_processes", None) or {}).values())
+        manager = getattr(pool, "_executor_manager_thread", None)
         for p in processes:
             if p.is_alive():
                 p.terminate()
@@ -86,6 +105,8 @@ def end_workers(pool: ProcessPoolExecutor, grace: float = 1.0) -> None:
             if p.is_alive():
                 p.kill()
                 p.join(grace)
+        if manager is not None:  # let it close its pipes before the interpreter exits
+            manager.join(grace)  # (else a BrokenPipeError may be printed at exit)
     finally:
         if main and previous is not None:
             signal.signal(signal.SIGINT, previous)
