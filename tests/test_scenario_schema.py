@@ -1,7 +1,7 @@
 """Scenario files are validated against the schema at load (issue 12, item 4).
 
 Every malformed file exits ``bfr-qp compare`` with status 2 and one line naming the
-file, the key (dotted path) and what was expected (docs/robustness.md, section 5).
+file, the key (dotted path) and what was expected (docs/robustness.md, section 6).
 """
 
 from __future__ import annotations
@@ -64,11 +64,12 @@ CASES = [
     ("no_end", "end = [-0.05, 0.22, -0.35]", "", "path.position", "missing keys ['end']"),
     ("extra_key", 'task = "spray painting"', 'task = "x"\ncolour = 1', "(top level)", "unknown"),
     ("axis", "z = [-0.02, 0.02]", "w = [-0.02, 0.02]", "region.bounded", "one of 'x'"),
-    ("axis_twice", 'free = ["rz"]', 'free = ["rz", "rz"]', "region.free", "each axis once"),
+    ("axis_twice", 'free = ["rz"]', 'free = ["rz", "rz"]', "region.free", "no entry twice"),
     ("lo_positive", "z = [-0.02, 0.02]", "z = [0.01, 0.02]", "region", "lo=0.01"),
     ("frame", 'frame = "tool"', 'frame = "gripper"', "frame", "'gripper'"),
     ("note_blank", 'note = "The stroke', 'note = " "\nnot_note = "', "(top level)", "unknown"),
     ("physics_dt", "physics_dt = 0.001", "physics_dt = 0.0015", "physics_dt", "multiple"),
+    ("physics_long", "physics_dt = 0.001", "physics_dt = 7.0", "physics_dt", "< duration"),
     (
         "timing_key",
         'type = "minimum_jerk"',

@@ -4,7 +4,7 @@ A scenario TOML file is read into a table and the whole table is validated again
 :func:`scenario_schema` before anything is built (docs/conventions.md, section 7): every
 key, its type, its range, its length. Checks that need two entries or the robot model
 (``kp * dt <= 1``, the number of steps, the length of ``start``) follow in
-:mod:`bfr_qp.harness.scenarios`, with messages of the same form.
+:mod:`bfr_qp.harness.scenarios`, with messages of the same form (docs/robustness.md, section 6).
 
 The first error becomes one line naming the file, the key (dotted path, e.g.
 ``gains.kn``) and what was expected (:func:`first_error`).
@@ -33,11 +33,18 @@ __all__ = [
     "AXES",
     "MAX_STEPS",
     "TOP_LEVEL",
+    "ScenarioValidator",
+    "either",
     "first_error",
+    "integer",
+    "number",
     "scenario_schema",
     "schema_markdown",
+    "string",
     "table",
+    "tagged",
     "validate_table",
+    "vector",
 ]
 
 #: Axes of the deviation coordinates (docs/conventions.md, section 1).
@@ -566,7 +573,7 @@ def _message(error: ValidationError) -> str:
     if validator == "pattern":
         return "expected a non-blank string"
     if validator == "uniqueItems":
-        return "expected each axis once"
+        return "expected no entry twice"
     return error.message
 
 
