@@ -141,10 +141,13 @@ def test_schema_is_a_valid_json_schema_and_documented():
 
 def test_robot_names_come_from_available_robots_at_load(monkeypatch):
     data = tomllib.loads(SPRAY)
-    data["robot"] = "panda_mesh"
+    data["robot"] = "my_arm"
     assert "robot: expected one of" in first_error(data, scenario_schema())
     shipped = bfr_qp.available_robots()
-    monkeypatch.setattr(bfr_qp, "available_robots", lambda: (*shipped, "panda_mesh"))
+    assert "my_arm" not in shipped
+    monkeypatch.setattr(bfr_qp, "available_robots", lambda: (*shipped, "my_arm"))
+    assert first_error(data, scenario_schema()) is None
+    data["robot"] = "panda_mesh"  # registered by bfr_qp.mesh_models (the models extra)
     assert first_error(data, scenario_schema()) is None
 
 
