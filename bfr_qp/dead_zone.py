@@ -182,7 +182,8 @@ def dead_zone(x: np.ndarray, e_lo: np.ndarray, e_hi: np.ndarray) -> np.ndarray:
     Raises:
         InvalidParameterError: ``x`` holds NaN (it is neither inside nor outside).
     """
-    if np.isnan(np.sum(x)):
+    x = np.asarray(x, dtype=float)
+    if np.isnan(x).any():
         raise InvalidParameterError(f"dead_zone: x must not be NaN, got {x!r}")
     return x - np.minimum(np.maximum(x, e_lo), e_hi)
 
