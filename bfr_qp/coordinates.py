@@ -246,6 +246,12 @@ def tilt_row(
     return theta, (theta_next - theta) / dt, row
 
 
+TILT_REST_FRACTION = 0.5
+"""Below this fraction of ``theta_max`` (and inside its dead zone) the law leaves the tilt
+row out of its Jacobian: the cone cannot be reached within a step there, and at zero swing
+the row's direction is arbitrary (docs/theory.md, section 8). The QP keeps the row: an
+inequality that far from its bound is inactive, whatever its direction."""
+
 GUESS_FRACTION = 0.5
 """The step guess sets the tilt row's direction only from this fraction of ``theta_max``
 on: near the cone, where the row's exactness matters; near its axis the guessed

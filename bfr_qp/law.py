@@ -23,6 +23,7 @@ import numpy as np
 from ._validation import as_finite_array, as_nonnegative_float
 from .controller import ControlStep, DeviationController, region_info
 from .coordinates import (
+    TILT_REST_FRACTION,
     BoundedCoordinates,
     bounded_coordinates,
     coordinate_axes,
@@ -180,6 +181,7 @@ class AnalyticController(DeviationController):
         if region.tilt_cone is None:
             consecutive = rows.size > 0 and np.array_equal(rows, np.arange(rows[0], rows[-1] + 1))
             self._task_rows = slice(int(rows[0]), int(rows[-1]) + 1) if consecutive else rows
+        self._tilt_row = A.size + int(np.searchsorted(axes, 3))  # the tilt's task row
         self._constant_row_limits: tuple[np.ndarray, ...] | None = None
         if self._constant_limits is not None:
             self._constant_row_limits = self._stack_tracked(self._constant_limits)
@@ -199,6 +201,25 @@ class AnalyticController(DeviationController):
         if not coords.size:
             return (self._zero_tracked,) * 4
         return self._stack_tracked(self._coordinate_limits(coords, t, dt))
+
+    def _acting_rows(self, x: np.ndarray, e_hi: np.ndarray) -> np.ndarray | None:
+        """The task rows that act, or ``None`` for all of them.
+
+        A tilt cone's row rests (is left out of ``J``) while the tilt is inside its dead
+        zone and below half the cone, ``theta < min(e_hi, theta_max / 2)``: there the
+        cone cannot be reached within a step, the row's direction ``u`` is arbitrary at
+        zero swing and would decide the command (docs/theory.md, section 8). Beyond the
+        paper.
+        """
+        cone = self.region.tilt_cone
+        if cone is None:
+            return None
+        k = self._tilt_row
+        if not (x[k] < e_hi[k] and x[k] < TILT_REST_FRACTION * cone):
+            return None
+        acting = np.ones(x.size, dtype=bool)
+        acting[k] = False
+        return acting
 
     def _task_values(self, per_axis: np.ndarray, bounded: np.ndarray) -> np.ndarray:
         """A quantity on the task rows: tracked axes of ``per_axis``, then ``bounded``."""
@@ -394,14 +415,17 @@ class AnalyticController(DeviationController):
             rates, bounds_next = self.bound_rates(t), self.bounds_after(t, dt)
         coords = bounded_coordinates(self.region, dev, applied, dt, bounds, bounds_next, rates)
         J = self._task_jacobian(dev, coords)
-        J_pinv = DampedLeastSquares(J, self.damping, self.damping_threshold)
-        info: dict = {"damping_squared": J_pinv.lambda_squared}
         # Task part: tracked rows (eq. 6) and the dead-zone feedback of the bounded rows
         # (eqs. 8, 12), each with the feedforward. Secondary part: the null-space motion
         # and the saturated term of eq. 10 (eqs. 9, 11). qdot = task + secondary (eq. 5).
         x = self._task_values(dev.delta, coords.value)
         rate = self._task_values(applied, coords.feedforward)
         v_lo, v_hi, e_lo, e_hi = self._row_limits(coords, t, dt)
+        acting = self._acting_rows(x, e_hi)
+        J_pinv = DampedLeastSquares(
+            J if acting is None else J[acting], self.damping, self.damping_threshold
+        )
+        info: dict = {"damping_squared": J_pinv.lambda_squared}
         dz = dead_zone(x, e_lo, e_hi) if coords.size else x  # eqs. 8, 12 (tracked rows: x)
         u_task = self._neg_kp_rows * dz - rate  # eqs. 6, 10
         J_qn = J.dot(qn)
@@ -418,6 +442,8 @@ class AnalyticController(DeviationController):
             info["xdot_A"] = xdot_A
             info["dead_zone_active"] = dz[n_A:] != 0.0
             info["saturated"] = u_secondary[n_A:] != xdot_A[n_A:]
+        if acting is not None:  # a resting tilt row (see _acting_rows) does not act
+            u_task, u_secondary, J_qn = u_task[acting], u_secondary[acting], J_qn[acting]
         task = J_pinv.apply(u_task)
         secondary = qn + J_pinv.apply(u_secondary - J_qn)
         qdot, scale, task_scale = self._meet_limits(task, secondary, dt, info)
