@@ -249,8 +249,8 @@ def tilt_row(
 TILT_REST_FRACTION = 0.5
 """Below this fraction of ``theta_max`` (and inside its dead zone) the law leaves the tilt
 row out of its Jacobian: the cone cannot be reached within a step there, and at zero swing
-the row's direction is arbitrary (docs/theory.md, section 8). The QP keeps the row: an
-inequality that far from its bound is inactive, whatever its direction."""
+the row's direction is arbitrary (docs/theory.md, section 8). The QP keeps the row: it
+carries the viability cap, which acts before the cone is reached."""
 
 GUESS_FRACTION = 0.5
 """The step guess sets the tilt row's direction only from this fraction of ``theta_max``

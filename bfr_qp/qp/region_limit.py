@@ -46,7 +46,6 @@ import numpy as np
 
 from .._validation import as_finite_array, as_nonnegative_float, as_positive_float
 from ..coordinates import (
-    TILT_REST_FRACTION,
     BoundedCoordinates,
     bounded_coordinates,
     coordinate_axes,
@@ -506,34 +505,7 @@ class RegionLimit(mink.Limit):
             self.last_braking = cap < h
             h = np.minimum(h, cap)
         G = coordinates.jacobian[k] * sign[:, None]
-        h = h - sign * coordinates.feedforward[k] * dt
-        resting = self._resting_tilt(coordinates, k)
-        if resting is not None:
-            keep = k != resting
-            self.last_rows = [row for row, kept in zip(self.last_rows, keep) if kept]
-            if self.acceleration_limits is not None:
-                self.last_braking = self.last_braking[keep]
-            if not keep.any():
-                return mink.Constraint()
-            G, h = G[keep], h[keep]
-        return mink.Constraint(G=G, h=h)
-
-    def _resting_tilt(self, coordinates: BoundedCoordinates, k: np.ndarray) -> int | None:
-        """Index of a tilt cone's coordinate whose row rests, or ``None``.
-
-        Below :data:`~bfr_qp.coordinates.TILT_REST_FRACTION` of the cone the row is left
-        out: the step cannot reach the cone from there (the row, an outer approximation
-        of it, is inactive) and at zero swing its direction is arbitrary, which can make
-        the solver's answer depend on it (docs/theory.md, section 8). The same rule as
-        the law's (:class:`~bfr_qp.law.AnalyticController`).
-        """
-        cone = self.region.tilt_cone
-        if cone is None:
-            return None
-        tilt = coordinates.names.index("tilt")
-        if coordinates.value[tilt] >= TILT_REST_FRACTION * cone or tilt not in k:
-            return None
-        return tilt
+        return mink.Constraint(G=G, h=h - sign * coordinates.feedforward[k] * dt)
 
     def _deceleration(
         self, coordinates: BoundedCoordinates, tracked_jacobian: np.ndarray | None
