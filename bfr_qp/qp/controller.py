@@ -333,6 +333,7 @@ class QPController(DeviationController):
         result, state = self._solve_step(q, t, dt)
         if not (self.curvature_correction and self.region.bounded.size and self._last is not None):
             return result
+        cuts: list[mink.Constraint] = []
         for attempt in range(_LANDING_SOLVES + 1):
             q_next, t_next, predicted = self._last
             if attempt == 0 and self._clear_of_bounds(q_next - q, predicted):
@@ -340,8 +341,9 @@ class QPController(DeviationController):
             landed = self.delta_at(q_next, t_next)
             if attempt == _LANDING_SOLVES or self._landed_inside(landed):
                 return result
-            # Solve again with this step's own curvature error (a fixed-point iteration).
-            result = self._resolve(state, q_next - state.q, landed - predicted)
+            # Solve again with this step's own curvature error (a fixed-point iteration),
+            # from the third on also held to the rows of the earlier ones (see _resolve).
+            result = self._resolve(state, q_next - state.q, landed - predicted, cuts, attempt >= 2)
             if self._last is None:
                 return result
         return result
@@ -420,11 +422,24 @@ class QPController(DeviationController):
         state.region_info = region_info(self.region, dev.delta, bounds)
         return self._solve(state, dev, correction), state
 
-    def _resolve(self, state: _StepState, guess: np.ndarray, correction: np.ndarray) -> ControlStep:
+    def _resolve(
+        self,
+        state: _StepState,
+        guess: np.ndarray,
+        correction: np.ndarray,
+        cuts: list[mink.Constraint] | None = None,
+        keep: bool = False,
+    ) -> ControlStep:
         """Solve ``state``'s problem again with the rows aimed by ``correction``.
 
         ``guess`` is the displacement of the step being corrected: a tilt cone's row is
         the tangent where that step landed (:attr:`~bfr_qp.deviation.Deviation.step_guess`).
+        ``cuts`` collects the region rows of this step's re-solves (the new ones are
+        appended); with ``keep`` the rows of the earlier ones are kept with the new ones.
+        At a corner of A, a box row and the cone's tangent (which turns with the
+        guess), the plain fixed-point iteration can alternate between two steps, each
+        landing outside the bound the other's rows held; from the third re-solve on the
+        step must satisfy the rows of all of them (docs/theory.md, section 8).
 
         Raises:
             InfeasibleError: Every stage of the fallback chain failed.
@@ -436,7 +451,11 @@ class QPController(DeviationController):
         if self.tracking_task is not None:
             self.tracking_task.set_prediction_error(correction)
             b = self.tracking_task.target_displacement(self.configuration)
-        region = self._region_rows(state, dev, correction)
+        region = own = self._region_rows(state, dev, correction)
+        if cuts is not None:
+            if keep and cuts:
+                region = _stacked([own, *cuts])
+            cuts.append(own)
         assert state.problem is not None
         state.problem = self.assembler.resolved(state.problem, region, b)
         return self._solve(state, dev, correction)
@@ -556,7 +575,10 @@ class _LazyRowNames(Sequence[str]):
         return self._names
 
     def __getitem__(self, k):  # noqa: ANN001, ANN204 - Sequence protocol
-        return self._get()[k]
+        names = self._get()
+        if isinstance(k, int) and k >= len(names) > 0:
+            return names[k % len(names)]  # a kept row of an earlier re-solve (a cut)
+        return names[k]
 
     def __len__(self) -> int:
         return len(self._rows)
@@ -580,3 +602,13 @@ def _describe_fallback(tried: list[tuple[str, str]]) -> str:
     """One line saying which stages failed and which one produced the step."""
     failed = "; ".join(f"{stage} failed ({outcome})" for stage, outcome in tried[:-1])
     return f"{failed}; used {tried[-1][0]}"
+
+
+def _stacked(constraints: list[mink.Constraint]) -> mink.Constraint:
+    """The rows of ``constraints`` stacked (inactive ones left out)."""
+    active = [c for c in constraints if not c.inactive]
+    if not active:
+        return mink.Constraint()
+    G = np.vstack([c.G for c in active if c.G is not None])
+    h = np.concatenate([c.h for c in active if c.h is not None])
+    return mink.Constraint(G=G, h=h)
