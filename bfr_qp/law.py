@@ -181,7 +181,6 @@ class AnalyticController(DeviationController):
         if region.tilt_cone is None:
             consecutive = rows.size > 0 and np.array_equal(rows, np.arange(rows[0], rows[-1] + 1))
             self._task_rows = slice(int(rows[0]), int(rows[-1]) + 1) if consecutive else rows
-        self._tilt_row = A.size + int(np.searchsorted(axes, 3))  # the tilt's task row
         self._constant_row_limits: tuple[np.ndarray, ...] | None = None
         if self._constant_limits is not None:
             self._constant_row_limits = self._stack_tracked(self._constant_limits)
@@ -214,7 +213,7 @@ class AnalyticController(DeviationController):
         cone = self.region.tilt_cone
         if cone is None:
             return None
-        k = self._tilt_row
+        k = self.region.tracked.size + int(np.searchsorted(coordinate_axes(self.region), 3))
         if not (x[k] < e_hi[k] and x[k] < TILT_REST_FRACTION * cone):
             return None
         acting = np.ones(x.size, dtype=bool)
