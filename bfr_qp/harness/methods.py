@@ -81,26 +81,28 @@ def _classic(
     return classic_controller(robot, path, region, **_law_kwargs(gains, robot, region))
 
 
-def _analytic(
-    robot: Robot, path: NominalPath, region: Region, gains: Mapping[str, Any], solver: str
+def _analytic_law(
+    robot: Robot, path: NominalPath, region: Region, gains: Mapping[str, Any], clip: str
 ) -> Controller:
+    """The paper's law with the scenario's gains and the given ``secondary_clip``."""
     from bfr_qp.law import AnalyticController
 
     kwargs = _law_kwargs(gains, robot, region)
     if "saturation" in gains:
         kwargs["saturation"] = gains["saturation"]
-    return AnalyticController(robot, path, region, **kwargs)
+    return AnalyticController(robot, path, region, secondary_clip=clip, **kwargs)
+
+
+def _analytic(
+    robot: Robot, path: NominalPath, region: Region, gains: Mapping[str, Any], solver: str
+) -> Controller:
+    return _analytic_law(robot, path, region, gains, "axis")
 
 
 def _analytic_direction(
     robot: Robot, path: NominalPath, region: Region, gains: Mapping[str, Any], solver: str
 ) -> Controller:
-    from bfr_qp.law import AnalyticController
-
-    kwargs = _law_kwargs(gains, robot, region)
-    if "saturation" in gains:
-        kwargs["saturation"] = gains["saturation"]
-    return AnalyticController(robot, path, region, secondary_clip="direction", **kwargs)
+    return _analytic_law(robot, path, region, gains, "direction")
 
 
 def _qp(
