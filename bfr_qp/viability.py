@@ -19,7 +19,10 @@ viability"; it goes beyond the paper, which works at velocity level):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
 
 from .coordinates import BoundedCoordinates
 from .exceptions import InvalidParameterError
@@ -32,13 +35,6 @@ __all__ = [
     "region_deceleration",
     "region_viable_rows",
 ]
-
-
-def _steps(d: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Largest integer ``n >= 0`` with ``c n (n + 1) / 2 <= d`` (``d >= 0``, ``c > 0``)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        n = np.floor((np.sqrt(1.0 + 8.0 * d / c) - 1.0) / 2.0)
-    return np.where(np.isfinite(n), np.maximum(n, 0.0), 0.0)
 
 
 def braking_distance(step: np.ndarray | float, c: np.ndarray | float) -> np.ndarray:
@@ -102,17 +98,35 @@ def max_viable_displacement(d: np.ndarray | float, c: np.ndarray | float) -> np.
     return _step_max(d, c)
 
 
+_INF = math.inf
+
+
+def _step_max_of(d: float, c: float) -> float:
+    """``step_max(d, c)`` of one coordinate (checked: ``d`` not NaN, ``c >= 0``).
+
+    ``n`` is the largest integer with ``c n (n + 1) / 2 <= d``, the root of the quadratic
+    rounded down; the answer is ``min(d / (n + 1) + c n / 2, d)``, with the special
+    values of :func:`max_viable_displacement`. Python floats: the viability rows apply
+    it to a few coordinates per step, where this is several times faster than numpy's
+    small-array operations (the numbers are the same IEEE operations).
+    """
+    if d < 0.0 or c == _INF:
+        return d
+    if not c > 0.0:
+        return 0.0
+    if d == _INF:
+        return d
+    root = (math.sqrt(1.0 + 8.0 * d / c) - 1.0) / 2.0
+    n = float(math.floor(root)) if root < _INF else 0.0
+    out = d / (n + 1.0) + c * n / 2.0
+    return out if out < d else d
+
+
 def _step_max(d: np.ndarray, c: np.ndarray) -> np.ndarray:
     """:func:`max_viable_displacement` of checked float arrays (no NaN, ``c >= 0``)."""
-    dd = np.maximum(d, 0.0)
-    positive = c > 0.0
-    infinite = np.isinf(c)
-    c_safe = np.where(positive & ~infinite, c, 1.0)
-    n = _steps(dd, c_safe)
-    out = dd / (n + 1.0) + c_safe * n / 2.0
-    out = np.where(infinite, dd, out)
-    out = np.where(positive, out, 0.0)
-    return np.where(d < 0.0, d, np.minimum(out, dd))
+    d, c = np.broadcast_arrays(d, c)
+    flat = [_step_max_of(x, y) for x, y in zip(d.ravel().tolist(), c.ravel().tolist())]
+    return np.array(flat, dtype=float).reshape(d.shape)
 
 
 def joint_viable_box(
@@ -143,15 +157,27 @@ def joint_viable_box(
     c = np.asarray(acceleration, dtype=float) * dt * dt
     d_up = np.asarray(upper, dtype=float) - q
     d_lo = q - np.asarray(lower, dtype=float)
-    if np.isnan(d_up.sum() + d_lo.sum()) or not (c >= 0.0).all():
-        max_viable_displacement(np.concatenate((d_up, d_lo)), c)  # raises with the reason
-    # Both sides in one evaluation (the same numbers as two).
-    n = d_up.size
-    d = np.concatenate((d_up, d_lo))
-    ok = np.isfinite(d) & (d >= 0.0)
-    with np.errstate(invalid="ignore"):
-        step = _step_max(d, np.concatenate((c, c)))
-    return np.where(ok[n:], -step[n:], -np.inf), np.where(ok[:n], step[:n], np.inf)
+    lo_steps, up_steps = _viable_steps(d_up, d_lo, c, nan_raises=True)
+    return -np.array(lo_steps), np.array(up_steps)
+
+
+def _viable_steps(
+    d_up: np.ndarray, d_lo: np.ndarray, c: np.ndarray, nan_raises: bool
+) -> tuple[list[float], list[float]]:
+    """``step_max`` of the distances to both bounds of each row (deceleration ``c``).
+
+    Returns ``(lo_steps, up_steps)``, ``inf`` where the distance is infinite, negative
+    (no viability row on that side) or, unless ``nan_raises``, NaN; raises as
+    :func:`max_viable_displacement` for a negative or NaN ``c`` (and a NaN distance
+    with ``nan_raises``).
+    """
+    cs = c.tolist()
+    ups, los = d_up.tolist(), d_lo.tolist()
+    if not all(x >= 0.0 for x in cs) or (nan_raises and math.isnan(sum(ups) + sum(los))):
+        max_viable_displacement(np.concatenate((d_up, d_lo)), np.concatenate((c, c)))  # raises
+    up_steps = [_step_max_of(x, y) if 0.0 <= x < _INF else _INF for x, y in zip(ups, cs)]
+    lo_steps = [_step_max_of(x, y) if 0.0 <= x < _INF else _INF for x, y in zip(los, cs)]
+    return lo_steps, up_steps
 
 
 def region_deceleration(
@@ -195,68 +221,156 @@ def region_deceleration(
         InvalidParameterError: ``share`` outside ``(0, 1]``.
 
     """
-    if not (0.0 < float(share) <= 1.0):
-        raise InvalidParameterError(f"share must be in (0, 1], got {share!r}")
+    share = _checked_share(share)
     J = np.asarray(jacobian, dtype=float)
-    a = np.asarray(acceleration, dtype=float)
-    JA = None
-    if tracked_jacobian is not None and np.asarray(tracked_jacobian).size:
-        JA = np.asarray(tracked_jacobian, dtype=float)
-    hold = np.broadcast_to(np.asarray(hold_others, dtype=bool), (J.shape[0],))
-    if J.shape[0] > 1 and hold.any():
-        # Coordinate k brakes while the tracked rows and the other held coordinates keep
-        # their rates (a corner of the region: several may have to brake at once).
-        U = _held_null_space_rows(J, JA, hold)
-    elif JA is not None:
-        # u = N_A J_k^T for every k at once: J - (J JA^+) JA.
-        U = J - _row_space_part(J, JA)
-    else:
-        U = J
-    norm_sq = np.einsum("ij,ij->i", U, U)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.max(np.abs(U) / a, axis=1) if U.shape[1] else np.zeros(U.shape[0])
-        alpha = np.where(ratio > 0.0, norm_sq / ratio, np.where(norm_sq > 0.0, np.inf, 0.0))
-    if J.shape[0] > 1 and hold.any():
+    m = J.shape[0]
+    held = _held_rows(hold_others, m)
+    U = _braking_rows(J, _tracked(tracked_jacobian), held)
+    alpha = _deceleration_along(U, np.asarray(acceleration, dtype=float), share)
+    if held.size:
         # The m coordinates braking at once share the acceleration box: the mean of
         # their m braking changes dv_k is in the box (it is convex), so each gets 1/m.
-        alpha = alpha / (1.0 + hold.sum() - hold)
-    return float(share) * alpha
+        shares = np.full(m, 1.0 + held.size)
+        shares[held] -= 1.0
+        alpha = alpha / shares
+    return alpha
+
+
+_NONE_HELD = np.zeros(0, dtype=int)
+_NONE_HELD.setflags(write=False)
+
+
+def _held_rows(hold_others: bool | np.ndarray, m: int) -> np.ndarray:
+    """Indices of the rows held while another brakes (none for a single row)."""
+    if m < 2 or hold_others is False:
+        return _NONE_HELD
+    if hold_others is True:
+        return np.arange(m)
+    hold = np.asarray(hold_others, dtype=bool)
+    if hold.shape != (m,):
+        hold = np.broadcast_to(hold, (m,))
+    return hold.nonzero()[0]
+
+
+def _checked_share(share: float) -> float:
+    """``share`` as a float in ``(0, 1]``, else :class:`InvalidParameterError`."""
+    value = float(share)
+    if not (0.0 < value <= 1.0):
+        raise InvalidParameterError(f"share must be in (0, 1], got {share!r}")
+    return value
+
+
+def _tracked(tracked_jacobian: np.ndarray | None) -> np.ndarray | None:
+    """The tracked rows as a float array, ``None`` when there are none."""
+    if tracked_jacobian is None:
+        return None
+    JA = np.asarray(tracked_jacobian, dtype=float)
+    return JA if JA.size else None
+
+
+def _deceleration_along(U: np.ndarray, a: np.ndarray, share: float) -> np.ndarray:
+    """``share |u|^2 / max_j(|u_j| / a_j)`` for each row ``u`` of ``U``.
+
+    ``inf`` where only unlimited joints move along ``u``, 0 where ``u = 0``. Python
+    floats (a few rows of ``nv`` entries: faster than numpy's small-array operations).
+    """
+    limits = a.tolist()
+    out = []
+    for u in U.tolist():
+        norm_sq = sum([x * x for x in u])
+        ratio = max([abs(x) / y for x, y in zip(u, limits)], default=0.0)
+        if ratio > 0.0:
+            out.append(share * (norm_sq / ratio))
+        else:
+            out.append(_INF if norm_sq > 0.0 else 0.0)
+    return np.array(out, dtype=float)
 
 
 _RCOND = 1e-10
 """Relative cut-off of the singular values in the projections (``pinv(rcond=1e-10)``)."""
 
+_GRAM_LIMIT = 1e6
+"""Largest ``G_pp (G^{-1})_pp = 1 / sin^2`` (row ``p`` against the others) solved by Cholesky.
 
-def _row_space_part(J: np.ndarray, H: np.ndarray) -> np.ndarray:
-    """``(J H^+) H``: the part of each row of ``J`` in the row space of ``H``."""
-    return (J @ np.linalg.pinv(H, rcond=_RCOND)) @ H
+Above it (rows nearly dependent) the projections take the SVD-based path
+(:func:`_null_space_rows_pinv`), which also handles rank deficiency."""
 
 
-def _held_null_space_rows(J: np.ndarray, JA: np.ndarray | None, hold: np.ndarray) -> np.ndarray:
-    """Row ``k``: ``J_k - (J_k H_k^+) H_k`` with ``H_k = [JA; J_others(k)]``.
+def _braking_rows(J: np.ndarray, JA: np.ndarray | None, held: np.ndarray) -> np.ndarray:
+    """Row ``k``: ``u_k = J_k - (J_k H_k^+) H_k``, ``H_k = [JA; J_held]`` without row ``k``.
 
-    ``others(k)`` are the held rows but ``k``. The pseudo-inverses of the ``H_k`` of one
-    shape are computed as one stack (``pinv`` of a stack is, matrix by matrix, the
-    ``pinv`` of each, to the bit), so a region with ``m`` coordinates takes one or two
-    ``pinv`` calls instead of ``m``.
+    With ``M = [JA; J_held]`` and its Gram matrix ``G = M M^T``, one Cholesky solve
+    ``W = G^{-1} M`` gives every row at once (docs/theory.md, section 9): a row ``k``
+    not held is projected on the row space of ``M``, ``u_k = J_k - (J_k M^T) W``; a
+    held one, row ``p`` of ``M``, is its residual against the other rows of ``M``,
+    ``u_k = W_p / (G^{-1})_pp`` with ``(G^{-1})_pp = |W_p|^2`` (as ``W W^T = G^{-1}``).
+    When ``G`` is not safely positive definite (:func:`_gram_solve`) the
+    pseudo-inverse of each ``H_k`` is used instead (:func:`_null_space_rows_pinv`).
+    """
+    m, h = J.shape[0], held.size
+    if JA is None:
+        if not h:
+            return J
+        M = J if h == m else J[held]
+    elif h:
+        M = np.concatenate((JA, J if h == m else J[held]))
+    else:
+        M = JA
+    solved = _gram_solve(M)
+    if solved is None:
+        return _null_space_rows_pinv(J, JA, held)
+    W, inverse_diagonal = solved
+    r = M.shape[0]
+    residuals = W[r - h :] / inverse_diagonal[r - h :, None]
+    if h == m:  # every row held: residuals only
+        return residuals
+    U = J - J.dot(M.T).dot(W)
+    U[held] = residuals
+    return U
+
+
+def _gram_solve(M: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """``W = G^{-1} M`` and the diagonal of ``G^{-1}`` (``G = M M^T``), by one Cholesky solve.
+
+    ``None`` when the rows of ``M`` are close to dependent: the factorisation fails, or
+    ``G_pp (G^{-1})_pp``, which is ``1 / sin^2`` of the angle between row ``p`` and the
+    span of the other rows, exceeds :data:`_GRAM_LIMIT` for some ``p``.
+    """
+    G = M.dot(M.T)
+    _, W, info = _dposv(G, M)
+    if info:
+        return None
+    inverse_diagonal = np.einsum("ij,ij->i", W, W)
+    if not max((G.diagonal() * inverse_diagonal).tolist()) <= _GRAM_LIMIT:
+        return None
+    return W, inverse_diagonal
+
+
+def _null_space_rows_pinv(J: np.ndarray, JA: np.ndarray | None, held: np.ndarray) -> np.ndarray:
+    """:func:`_braking_rows` by pseudo-inverses (``rcond`` :data:`_RCOND`), rank deficiency included.
+
+    The pseudo-inverses of the ``H_k`` of one shape are computed as one stack (``pinv``
+    of a stack is, matrix by matrix, the ``pinv`` of each).
     """
     m = J.shape[0]
-    held = []
+    hold = np.zeros(m, dtype=bool)
+    hold[held] = True
+    stacks: list[np.ndarray] = []
     for k in range(m):
         others = hold.copy()
         others[k] = False
         rows = J[others]
-        held.append(rows if JA is None else np.vstack([JA, rows]))
+        stacks.append(rows if JA is None else np.concatenate((JA, rows)))
     groups: dict[tuple[int, ...], list[int]] = {}
-    for k, rows in enumerate(held):
+    for k, rows in enumerate(stacks):
         groups.setdefault(rows.shape, []).append(k)
     U = J.copy()
     for shape, ks in groups.items():
         if shape[0] == 0:
             continue  # nothing held: J_k itself
-        pinvs = np.linalg.pinv(np.stack([held[k] for k in ks]), rcond=_RCOND)
+        pinvs = np.linalg.pinv(np.stack([stacks[k] for k in ks]), rcond=_RCOND)
         for P, k in zip(pinvs, ks):
-            U[k] = J[k] - (J[k] @ P) @ held[k]
+            U[k] = J[k] - (J[k] @ P) @ stacks[k]
     return U
 
 
@@ -283,16 +397,29 @@ def joint_deceleration(
 
     """
     a = np.asarray(acceleration, dtype=float)
-    if tracked_jacobian is None or not np.asarray(tracked_jacobian).size:
+    JA = _tracked(tracked_jacobian)
+    if JA is None:
         return a.copy()
-    alpha = region_deceleration(np.eye(a.size), a, tracked_jacobian, share)
-    return np.minimum(alpha, a)
+    share = _checked_share(share)
+    # The rows N_A e_j are those of N_A = I - JA^T (JA JA^T)^{-1} JA (symmetric).
+    solved = _gram_solve(JA)
+    if solved is None:
+        U = _null_space_rows_pinv(np.eye(a.size), JA, _NONE_HELD)
+    else:
+        U = -JA.T.dot(solved[0])
+        U.flat[:: a.size + 1] += 1.0
+    return np.minimum(_deceleration_along(U, a, share), a)
 
 
-def _bound_motion(now: np.ndarray, nxt: np.ndarray, rate: np.ndarray, dt: float) -> np.ndarray:
+def _bound_motion(
+    now: np.ndarray, nxt: np.ndarray, rate: np.ndarray, dt: float
+) -> np.ndarray | float:
     """A bound's motion over the step: ``next - now`` if known, else ``rate dt`` (0 if infinite)."""
-    with np.errstate(invalid="ignore"):
-        move = np.where(nxt != now, nxt - now, rate * dt)
+    if nxt is now and not rate.any():
+        return 0.0  # a constant bound (the usual case)
+    move = rate * dt
+    # next - now only where they differ: never inf - inf.
+    np.subtract(nxt, now, out=move, where=nxt != now)
     return np.where(np.isfinite(now) & np.isfinite(move), move, 0.0)
 
 
@@ -326,17 +453,11 @@ def region_viable_rows(
     """
     c = np.asarray(deceleration, dtype=float) * dt * dt
     x = coordinates.value
-    m = x.size
-    with np.errstate(invalid="ignore"):
-        move_hi = _bound_motion(coordinates.hi, coordinates.hi_next, coordinates.hi_rate, dt)
-        move_lo = _bound_motion(coordinates.lo, coordinates.lo_next, coordinates.lo_rate, dt)
-        # Both sides in one evaluation (the same numbers as two).
-        d = np.concatenate((coordinates.hi - x, x - coordinates.lo))
-        ok = np.isfinite(d) & (d >= 0.0)
-        cc = np.concatenate((c, c))
-        if not (cc >= 0.0).all():
-            max_viable_displacement(d, cc)  # raises with the reason
-        step = _step_max(np.where(ok, d, 0.0), cc)
-        up = np.where(ok[:m], step[:m] + move_hi, np.inf)
-        down = np.where(ok[m:], -step[m:] + move_lo, -np.inf)
+    lo_steps, up_steps = _viable_steps(coordinates.hi - x, x - coordinates.lo, c, nan_raises=False)
+    up = np.array(up_steps) + _bound_motion(
+        coordinates.hi, coordinates.hi_next, coordinates.hi_rate, dt
+    )
+    down = _bound_motion(coordinates.lo, coordinates.lo_next, coordinates.lo_rate, dt) - np.array(
+        lo_steps
+    )
     return down, up
