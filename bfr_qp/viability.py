@@ -173,7 +173,10 @@ def _viable_steps(
     """
     cs = c.tolist()
     ups, los = d_up.tolist(), d_lo.tolist()
-    if not all(x >= 0.0 for x in cs) or (nan_raises and math.isnan(sum(ups) + sum(los))):
+    total = sum(cs)  # NaN if any is
+    if not (min(cs, default=0.0) >= 0.0 and total == total) or (
+        nan_raises and math.isnan(sum(ups) + sum(los))
+    ):
         max_viable_displacement(np.concatenate((d_up, d_lo)), np.concatenate((c, c)))  # raises
     up_steps = [_step_max_of(x, y) if 0.0 <= x < _INF else _INF for x, y in zip(ups, cs)]
     lo_steps = [_step_max_of(x, y) if 0.0 <= x < _INF else _INF for x, y in zip(los, cs)]
@@ -225,15 +228,16 @@ def region_deceleration(
     J = np.asarray(jacobian, dtype=float)
     m = J.shape[0]
     held = _held_rows(hold_others, m)
-    U = _braking_rows(J, _tracked(tracked_jacobian), held)
-    alpha = _deceleration_along(U, np.asarray(acceleration, dtype=float), share)
-    if held.size:
-        # The m coordinates braking at once share the acceleration box: the mean of
-        # their m braking changes dv_k is in the box (it is convex), so each gets 1/m.
-        shares = np.full(m, 1.0 + held.size)
-        shares[held] -= 1.0
-        alpha = alpha / shares
-    return alpha
+    alpha = _decelerations(J, _tracked(tracked_jacobian), held, np.asarray(acceleration, float))
+    h = held.size
+    if not h:
+        return np.array([share * x for x in alpha])
+    # The m coordinates braking at once share the acceleration box: the mean of
+    # their m braking changes dv_k is in the box (it is convex), so each gets 1/m.
+    shares = [share / (1.0 + h)] * m
+    for k in held.tolist():
+        shares[k] = share / h
+    return np.array([s * x for s, x in zip(shares, alpha)])
 
 
 _NONE_HELD = np.zeros(0, dtype=int)
@@ -268,22 +272,26 @@ def _tracked(tracked_jacobian: np.ndarray | None) -> np.ndarray | None:
     return JA if JA.size else None
 
 
-def _deceleration_along(U: np.ndarray, a: np.ndarray, share: float) -> np.ndarray:
-    """``share |u|^2 / max_j(|u_j| / a_j)`` for each row ``u`` of ``U``.
+def _deceleration_along(U: np.ndarray, a: np.ndarray) -> list[float]:
+    """``|u|^2 / max_j(|u_j| / a_j)`` for each row ``u`` of ``U``.
 
-    ``inf`` where only unlimited joints move along ``u``, 0 where ``u = 0``. Python
-    floats (a few rows of ``nv`` entries: faster than numpy's small-array operations).
+    ``inf`` where only unlimited joints move along ``u``, 0 where ``u = 0``. The
+    reductions run on Python floats (faster than numpy's for a few rows of ``nv``).
     """
-    limits = a.tolist()
-    out = []
-    for u in U.tolist():
-        norm_sq = sum([x * x for x in u])
-        ratio = max([abs(x) / y for x, y in zip(u, limits)], default=0.0)
-        if ratio > 0.0:
-            out.append(share * (norm_sq / ratio))
-        else:
-            out.append(_INF if norm_sq > 0.0 else 0.0)
-    return np.array(out, dtype=float)
+    if not U.shape[1]:
+        return [0.0] * U.shape[0]
+    ratios = list(map(max, (np.abs(U) / a).tolist()))
+    norms = list(map(sum, (U * U).tolist()))
+    return [n / r if r > 0.0 else (_INF if n > 0.0 else 0.0) for n, r in zip(norms, ratios)]
+
+
+def _deceleration_of_residuals(W: np.ndarray, a: np.ndarray) -> list[float]:
+    """:func:`_deceleration_along` of the rows ``u = W_p / |W_p|^2`` (``W_p != 0``).
+
+    The scale cancels: ``|u|^2 / max_j(|u_j| / a_j) = 1 / max_j(|W_pj| / a_j)``.
+    """
+    ratios = list(map(max, (np.abs(W) / a).tolist()))
+    return [1.0 / r if r > 0.0 else _INF for r in ratios]
 
 
 _RCOND = 1e-10
@@ -296,58 +304,60 @@ Above it (rows nearly dependent) the projections take the SVD-based path
 (:func:`_null_space_rows_pinv`), which also handles rank deficiency."""
 
 
-def _braking_rows(J: np.ndarray, JA: np.ndarray | None, held: np.ndarray) -> np.ndarray:
-    """Row ``k``: ``u_k = J_k - (J_k H_k^+) H_k``, ``H_k = [JA; J_held]`` without row ``k``.
+def _decelerations(
+    J: np.ndarray, JA: np.ndarray | None, held: np.ndarray, a: np.ndarray
+) -> list[float]:
+    """``|u_k|^2 / max_j(|u_kj| / a_j)`` with ``u_k = J_k - (J_k H_k^+) H_k``.
 
-    With ``M = [JA; J_held]`` and its Gram matrix ``G = M M^T``, one Cholesky solve
-    ``W = G^{-1} M`` gives every row at once (docs/theory.md, section 9): a row ``k``
-    not held is projected on the row space of ``M``, ``u_k = J_k - (J_k M^T) W``; a
-    held one, row ``p`` of ``M``, is its residual against the other rows of ``M``,
-    ``u_k = W_p / (G^{-1})_pp`` with ``(G^{-1})_pp = |W_p|^2`` (as ``W W^T = G^{-1}``).
-    When ``G`` is not safely positive definite (:func:`_gram_solve`) the
-    pseudo-inverse of each ``H_k`` is used instead (:func:`_null_space_rows_pinv`).
+    ``H_k = [JA; J_held]`` without row ``k``. With ``M = [JA; J_held]`` and its Gram
+    matrix ``G = M M^T``, one Cholesky solve ``W = G^{-1} M`` gives every row at once
+    (docs/theory.md, section 9): a row ``k`` not held is projected on the row space of
+    ``M``, ``u_k = J_k - (J_k M^T) W``; a held one, row ``p`` of ``M``, is its residual
+    against the other rows of ``M``, ``u_k = W_p / (G^{-1})_pp`` (``W_p`` is orthogonal
+    to the other rows, ``W_p J_k^T = 1`` and ``|W_p|^2 = (G^{-1})_pp`` as
+    ``W W^T = G^{-1}``). When ``G`` is not safely positive definite
+    (:func:`_gram_solve`) the pseudo-inverse of each ``H_k`` is used instead
+    (:func:`_null_space_rows_pinv`).
     """
     m, h = J.shape[0], held.size
     if JA is None:
         if not h:
-            return J
+            return _deceleration_along(J, a)
         M = J if h == m else J[held]
     elif h:
         M = np.concatenate((JA, J if h == m else J[held]))
     else:
         M = JA
-    solved = _gram_solve(M)
-    if solved is None:
-        return _null_space_rows_pinv(J, JA, held)
-    W, inverse_diagonal = solved
-    r = M.shape[0]
-    residuals = W[r - h :] / inverse_diagonal[r - h :, None]
-    if h == m:  # every row held: residuals only
-        return residuals
-    U = J - J.dot(M.T).dot(W)
-    U[held] = residuals
-    return U
+    W = _gram_solve(M)
+    if W is None:
+        return _deceleration_along(_null_space_rows_pinv(J, JA, held), a)
+    residuals = W[M.shape[0] - h :]
+    if h == m:  # every row held
+        return _deceleration_of_residuals(residuals, a)
+    alpha = _deceleration_along(J - J.dot(M.T).dot(W), a)
+    for k, value in zip(held.tolist(), _deceleration_of_residuals(residuals, a)):
+        alpha[k] = value
+    return alpha
 
 
-def _gram_solve(M: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """``W = G^{-1} M`` and the diagonal of ``G^{-1}`` (``G = M M^T``), by one Cholesky solve.
+def _gram_solve(M: np.ndarray) -> np.ndarray | None:
+    """``W = G^{-1} M`` with ``G = M M^T``, by one Cholesky solve.
 
     ``None`` when the rows of ``M`` are close to dependent: the factorisation fails, or
-    ``G_pp (G^{-1})_pp``, which is ``1 / sin^2`` of the angle between row ``p`` and the
-    span of the other rows, exceeds :data:`_GRAM_LIMIT` for some ``p``.
+    ``G_pp (G^{-1})_pp = G_pp |W_p|^2``, which is ``1 / sin^2`` of the angle between
+    row ``p`` and the span of the other rows, exceeds :data:`_GRAM_LIMIT` for some ``p``.
     """
     G = M.dot(M.T)
     _, W, info = _dposv(G, M)
     if info:
         return None
-    inverse_diagonal = np.einsum("ij,ij->i", W, W)
-    if not max((G.diagonal() * inverse_diagonal).tolist()) <= _GRAM_LIMIT:
-        return None
-    return W, inverse_diagonal
+    inverse_diagonal = map(sum, (W * W).tolist())
+    kappa = zip(G.diagonal().tolist(), inverse_diagonal)
+    return W if all([g * s <= _GRAM_LIMIT for g, s in kappa]) else None  # NaN: None
 
 
 def _null_space_rows_pinv(J: np.ndarray, JA: np.ndarray | None, held: np.ndarray) -> np.ndarray:
-    """:func:`_braking_rows` by pseudo-inverses (``rcond`` :data:`_RCOND`), rank deficiency included.
+    """The rows ``u_k`` of :func:`_decelerations` by pseudo-inverses (``rcond`` :data:`_RCOND`), rank deficiency included.
 
     The pseudo-inverses of the ``H_k`` of one shape are computed as one stack (``pinv``
     of a stack is, matrix by matrix, the ``pinv`` of each).
@@ -402,13 +412,13 @@ def joint_deceleration(
         return a.copy()
     share = _checked_share(share)
     # The rows N_A e_j are those of N_A = I - JA^T (JA JA^T)^{-1} JA (symmetric).
-    solved = _gram_solve(JA)
-    if solved is None:
+    W = _gram_solve(JA)
+    if W is None:
         U = _null_space_rows_pinv(np.eye(a.size), JA, _NONE_HELD)
     else:
-        U = -JA.T.dot(solved[0])
+        U = -JA.T.dot(W)
         U.flat[:: a.size + 1] += 1.0
-    return np.minimum(_deceleration_along(U, a, share), a)
+    return np.array([min(share * x, y) for x, y in zip(_deceleration_along(U, a), a.tolist())])
 
 
 def _bound_motion(

@@ -123,9 +123,15 @@ class AccelerationLimit(mink.Limit):
                 lower[dof], upper[dof] = model.jnt_range[jid]
         pos = idx[np.isfinite(lower[idx]) | np.isfinite(upper[idx])]
         self._pos_dofs = pos
-        self._pos_qpos = qpos_of_dof[pos]
+        self._pos_qpos: np.ndarray | slice = qpos_of_dof[pos]
+        if pos.size and np.all(np.diff(qpos_of_dof[pos]) == 1):
+            self._pos_qpos = slice(int(qpos_of_dof[pos[0]]), int(qpos_of_dof[pos[-1]]) + 1)
+        self._all_dofs = pos.size == nv  # then pos is 0..nv-1
         self._lower = lower[pos]
         self._upper = upper[pos]
+        self._unbounded = (_read_only(np.full(nv, -np.inf)), _read_only(np.full(nv, np.inf)))
+        self._box: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._c: tuple[float, np.ndarray] = (np.nan, self._a)
         self._qdot_prev = np.zeros(nv)
         self.last_clipped = np.zeros(0, dtype=int)
         self.last_viable = (np.full(nv, -np.inf), np.full(nv, np.inf))
@@ -150,6 +156,7 @@ class AccelerationLimit(mink.Limit):
         """Start again from the velocity ``qdot`` (default: rest)."""
         if qdot is None:
             self._qdot_prev = np.zeros(self.nv)
+            self._box = None
         else:
             self.set_previous_velocity(qdot)
 
@@ -164,13 +171,26 @@ class AccelerationLimit(mink.Limit):
         if arr.shape != (self.nv,):
             raise InvalidParameterError(f"qdot must have shape ({self.nv},), got {arr.shape}")
         self._qdot_prev = arr.astype(float, copy=True)
+        self._box = None
 
     # ------------------------------------------------------------------- rows
     def acceleration_box(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """``dq_prev -/+ a_max dt^2`` on every dof (``-inf``/``inf`` where unlimited)."""
-        c = self._a * dt * dt
-        dq_prev = self._qdot_prev * dt
-        return dq_prev - c, dq_prev + c
+        """``dq_prev -/+ a_max dt^2`` on every dof (``-inf``/``inf`` where unlimited).
+
+        Computed once per previous velocity and ``dt`` (read-only arrays).
+        """
+        box = self._box
+        if box is None or box[0] != dt:
+            c = self._step_change(dt)
+            dq_prev = self._qdot_prev * dt
+            box = self._box = (dt, _read_only(dq_prev - c), _read_only(dq_prev + c))
+        return box[1], box[2]
+
+    def _step_change(self, dt: float) -> np.ndarray:
+        """``a_max dt^2`` (cached per ``dt``)."""
+        if self._c[0] != dt:
+            self._c = (dt, self._a * dt * dt)
+        return self._c[1]
 
     def clip(
         self,
@@ -197,26 +217,38 @@ class AccelerationLimit(mink.Limit):
             box, both ends sit on its nearest edge (see the module docstring).
 
         """
-        low = np.full(self.nv, -np.inf) if lb is None else np.array(lb, dtype=float)
-        high = np.full(self.nv, np.inf) if ub is None else np.array(ub, dtype=float)
-        viable_lb, viable_ub = np.full(self.nv, -np.inf), np.full(self.nv, np.inf)
+        low = self._unbounded[0] if lb is None else np.asarray(lb, dtype=float)
+        high = self._unbounded[1] if ub is None else np.asarray(ub, dtype=float)
         if self.viable and self._pos_dofs.size:
-            p = self._pos_dofs
-            viable_lb[p], viable_ub[p] = joint_viable_box(
-                np.asarray(q, dtype=float)[self._pos_qpos],
-                self._lower,
-                self._upper,
-                self._a[p] if deceleration is None else np.asarray(deceleration)[p],
-                dt,
-            )
+            viable_lb, viable_ub = self._viable_box(q, dt, deceleration)
             low = np.maximum(low, viable_lb)
             high = np.minimum(high, viable_ub)
+        else:
+            viable_lb, viable_ub = self._unbounded
         self.last_viable = (viable_lb, viable_ub)
         acc_lo, acc_hi = self.acceleration_box(dt)
-        self.last_clipped = np.flatnonzero((high < acc_lo) | (low > acc_hi))
+        self.last_clipped = ((high < acc_lo) | (low > acc_hi)).nonzero()[0]
         low = np.minimum(np.maximum(low, acc_lo), acc_hi)
         high = np.maximum(np.minimum(high, acc_hi), acc_lo)
         return low, high
+
+    def _viable_box(
+        self, q: np.ndarray, dt: float, deceleration: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`~bfr_qp.viability.joint_viable_box` on every dof (``-inf``/``inf`` where none)."""
+        p = self._pos_dofs
+        if deceleration is None:
+            a = self._a if self._all_dofs else self._a[p]
+        else:
+            a = np.asarray(deceleration, dtype=float)
+            a = a if self._all_dofs else a[p]
+        q_pos = np.asarray(q, dtype=float)[self._pos_qpos]
+        lb, ub = joint_viable_box(q_pos, self._lower, self._upper, a, dt)
+        if self._all_dofs:
+            return lb, ub
+        viable_lb, viable_ub = np.full(self.nv, -np.inf), np.full(self.nv, np.inf)
+        viable_lb[p], viable_ub[p] = lb, ub
+        return viable_lb, viable_ub
 
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
@@ -238,3 +270,8 @@ class AccelerationLimit(mink.Limit):
         idx = self.indices
         G = np.vstack([self.projection_matrix, -self.projection_matrix])
         return mink.Constraint(G=G, h=np.concatenate([ub[idx], -lb[idx]]))
+
+
+def _read_only(arr: np.ndarray) -> np.ndarray:
+    arr.setflags(write=False)
+    return arr
