@@ -297,11 +297,14 @@ def _deceleration_of_residuals(W: np.ndarray, a: np.ndarray) -> list[float]:
 _RCOND = 1e-10
 """Relative cut-off of the singular values in the projections (``pinv(rcond=1e-10)``)."""
 
-_GRAM_LIMIT = 1e6
-"""Largest ``G_pp (G^{-1})_pp = 1 / sin^2`` (row ``p`` against the others) solved by Cholesky.
+_GRAM_LIMIT = 1e4
+"""Largest ``trace(G) trace(G^{-1})`` (``G = M M^T``) for which the Cholesky solve is used.
 
-Above it (rows nearly dependent) the projections take the SVD-based path
-(:func:`_null_space_rows_pinv`), which also handles rank deficiency."""
+It bounds ``cond(G) = cond(M)^2`` from above, so below it the pseudo-inverses keep every
+singular value (they cut those under ``1e-10`` of the largest) and the normal equations
+lose about ``1e-12`` relative at most (the shipped scenarios stay below 400); above it
+(rows close to dependent, e.g. near a singular configuration, or of very different
+lengths) :func:`_null_space_rows_pinv` is used."""
 
 
 def _decelerations(
@@ -341,19 +344,23 @@ def _decelerations(
 
 
 def _gram_solve(M: np.ndarray) -> np.ndarray | None:
-    """``W = G^{-1} M`` with ``G = M M^T``, by one Cholesky solve.
+    """``W = G^{-1} M`` with ``G = M M^T``, by one Cholesky solve ``G = R^T R``.
 
-    ``None`` when the rows of ``M`` are close to dependent: the factorisation fails, or
-    ``G_pp (G^{-1})_pp = G_pp |W_p|^2``, which is ``1 / sin^2`` of the angle between
-    row ``p`` and the span of the other rows, exceeds :data:`_GRAM_LIMIT` for some ``p``.
+    ``None`` when the rows of ``M`` are close to dependent: the factorisation fails, a
+    pivot ``R_pp^2`` (the squared distance of row ``p`` to the span of the rows before
+    it) is below ``G_pp / _GRAM_LIMIT`` (this catches rank deficiency, where ``W`` is
+    not reliable), or ``trace(G) trace(G^{-1})`` exceeds :data:`_GRAM_LIMIT`
+    (``trace(G^{-1}) = |W|^2`` as ``W W^T = G^{-1}``). NaN also gives ``None``.
     """
     G = M.dot(M.T)
-    _, W, info = _dposv(G, M)
+    R, W, info = _dposv(G, M)
     if info:
         return None
-    inverse_diagonal = map(sum, (W * W).tolist())
-    kappa = zip(G.diagonal().tolist(), inverse_diagonal)
-    return W if all([g * s <= _GRAM_LIMIT for g, s in kappa]) else None  # NaN: None
+    diagonal = G.diagonal().tolist()
+    pivots = [r * r * _GRAM_LIMIT >= g for r, g in zip(R.diagonal().tolist(), diagonal)]
+    if all(pivots) and sum(diagonal) * float(np.vdot(W, W)) <= _GRAM_LIMIT:
+        return W
+    return None
 
 
 def _null_space_rows_pinv(J: np.ndarray, JA: np.ndarray | None, held: np.ndarray) -> np.ndarray:
