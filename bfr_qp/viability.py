@@ -19,6 +19,7 @@ viability"; it goes beyond the paper, which works at velocity level):
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -280,8 +281,8 @@ def _deceleration_along(U: np.ndarray, a: np.ndarray) -> list[float]:
     """
     if not U.shape[1]:
         return [0.0] * U.shape[0]
-    ratios = list(map(max, (np.abs(U) / a).tolist()))
-    norms = list(map(sum, (U * U).tolist()))
+    ratios = map(max, (np.abs(U) / a).tolist())
+    norms = map(sum, (U * U).tolist())
     return [n / r if r > 0.0 else (_INF if n > 0.0 else 0.0) for n, r in zip(norms, ratios)]
 
 
@@ -418,22 +419,31 @@ def joint_deceleration(
     if JA is None:
         return a.copy()
     share = _checked_share(share)
-    # The rows N_A e_j are those of N_A = I - JA^T (JA JA^T)^{-1} JA (symmetric).
+    # The rows N_A e_j of N_A = I - JA^T (JA JA^T)^{-1} JA (symmetric). Their squared
+    # norms are N_jj, but summed from the entries they keep more digits near 0.
     W = _gram_solve(JA)
-    if W is None:
-        U = _null_space_rows_pinv(np.eye(a.size), JA, _NONE_HELD)
-    else:
-        U = -JA.T.dot(W)
-        U.flat[:: a.size + 1] += 1.0
-    return np.array([min(share * x, y) for x, y in zip(_deceleration_along(U, a), a.tolist())])
+    eye = _identity(a.size)
+    N = _null_space_rows_pinv(eye, JA, _NONE_HELD) if W is None else eye - JA.T.dot(W)
+    alpha = _deceleration_along(N, a)
+    return np.array([min(share * x, y) for x, y in zip(alpha, a.tolist())])
+
+
+@functools.lru_cache(maxsize=8)
+def _identity(n: int) -> np.ndarray:
+    eye = np.eye(n)
+    eye.setflags(write=False)
+    return eye
 
 
 def _bound_motion(
     now: np.ndarray, nxt: np.ndarray, rate: np.ndarray, dt: float
-) -> np.ndarray | float:
-    """A bound's motion over the step: ``next - now`` if known, else ``rate dt`` (0 if infinite)."""
-    if nxt is now and not rate.any():
-        return 0.0  # a constant bound (the usual case)
+) -> np.ndarray | None:
+    """A bound's motion over the step: ``next - now`` if known, else ``rate dt`` (0 if infinite).
+
+    ``None`` for a bound that does not move (``next is now``, rate 0).
+    """
+    if nxt is now and not any(rate.tolist()):
+        return None  # a constant bound (the usual case)
     move = rate * dt
     # next - now only where they differ: never inf - inf.
     np.subtract(nxt, now, out=move, where=nxt != now)
@@ -471,10 +481,11 @@ def region_viable_rows(
     c = np.asarray(deceleration, dtype=float) * dt * dt
     x = coordinates.value
     lo_steps, up_steps = _viable_steps(coordinates.hi - x, x - coordinates.lo, c, nan_raises=False)
-    up = np.array(up_steps) + _bound_motion(
-        coordinates.hi, coordinates.hi_next, coordinates.hi_rate, dt
-    )
-    down = _bound_motion(coordinates.lo, coordinates.lo_next, coordinates.lo_rate, dt) - np.array(
-        lo_steps
-    )
+    up, down = np.array(up_steps), -np.array(lo_steps)
+    move = _bound_motion(coordinates.hi, coordinates.hi_next, coordinates.hi_rate, dt)
+    if move is not None:
+        up += move
+    move = _bound_motion(coordinates.lo, coordinates.lo_next, coordinates.lo_rate, dt)
+    if move is not None:
+        down += move
     return down, up
