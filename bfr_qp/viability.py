@@ -286,12 +286,12 @@ def _deceleration_along(U: np.ndarray, a: np.ndarray) -> list[float]:
     return [n / r if r > 0.0 else (_INF if n > 0.0 else 0.0) for n, r in zip(norms, ratios)]
 
 
-def _deceleration_of_residuals(W: np.ndarray, a: np.ndarray) -> list[float]:
-    """:func:`_deceleration_along` of the rows ``u = W_p / |W_p|^2`` (``W_p != 0``).
+def _deceleration_of_residuals(W: np.ndarray, a: np.ndarray, first: int) -> list[float]:
+    """:func:`_deceleration_along` of the rows ``u = W_p / |W_p|^2``, ``p >= first`` (``W_p != 0``).
 
     The scale cancels: ``|u|^2 / max_j(|u_j| / a_j) = 1 / max_j(|W_pj| / a_j)``.
     """
-    ratios = list(map(max, (np.abs(W) / a).tolist()))
+    ratios = map(max, (np.abs(W) / a)[first:].tolist())  # whole W: one contiguous pass
     return [1.0 / r if r > 0.0 else _INF for r in ratios]
 
 
@@ -335,11 +335,11 @@ def _decelerations(
     W = _gram_solve(M)
     if W is None:
         return _deceleration_along(_null_space_rows_pinv(J, JA, held), a)
-    residuals = W[M.shape[0] - h :]
+    first = M.shape[0] - h  # the held rows of M
     if h == m:  # every row held
-        return _deceleration_of_residuals(residuals, a)
+        return _deceleration_of_residuals(W, a, first)
     alpha = _deceleration_along(J - J.dot(M.T).dot(W), a)
-    for k, value in zip(held.tolist(), _deceleration_of_residuals(residuals, a)):
+    for k, value in zip(held.tolist(), _deceleration_of_residuals(W, a, first)):
         alpha[k] = value
     return alpha
 
