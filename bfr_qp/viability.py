@@ -155,30 +155,29 @@ def joint_viable_box(
         ``(lb, ub)``.
 
     """
-    c = np.asarray(acceleration, dtype=float) * dt * dt
     d_up = np.asarray(upper, dtype=float) - q
     d_lo = q - np.asarray(lower, dtype=float)
-    lo_steps, up_steps = _viable_steps(d_up, d_lo, c, nan_raises=True)
+    lo_steps, up_steps = _viable_steps(d_up, d_lo, acceleration, dt, nan_raises=True)
     return -np.array(lo_steps), np.array(up_steps)
 
 
 def _viable_steps(
-    d_up: np.ndarray, d_lo: np.ndarray, c: np.ndarray, nan_raises: bool
+    d_up: np.ndarray, d_lo: np.ndarray, deceleration: np.ndarray, dt: float, nan_raises: bool
 ) -> tuple[list[float], list[float]]:
-    """``step_max`` of the distances to both bounds of each row (deceleration ``c``).
+    """``step_max`` of the distances to both bounds of each row, ``c = deceleration dt^2``.
 
     Returns ``(lo_steps, up_steps)``, ``inf`` where the distance is infinite, negative
     (no viability row on that side) or, unless ``nan_raises``, NaN; raises as
     :func:`max_viable_displacement` for a negative or NaN ``c`` (and a NaN distance
     with ``nan_raises``).
     """
-    cs = c.tolist()
+    cs = [x * dt * dt for x in np.asarray(deceleration, dtype=float).tolist()]
     ups, los = d_up.tolist(), d_lo.tolist()
     total = sum(cs)  # NaN if any is
     if not (min(cs, default=0.0) >= 0.0 and total == total) or (
         nan_raises and math.isnan(sum(ups) + sum(los))
     ):
-        max_viable_displacement(np.concatenate((d_up, d_lo)), np.concatenate((c, c)))  # raises
+        max_viable_displacement(np.concatenate((d_up, d_lo)), np.array(cs + cs))  # raises
     up_steps = [_step_max_of(x, y) if 0.0 <= x < _INF else _INF for x, y in zip(ups, cs)]
     lo_steps = [_step_max_of(x, y) if 0.0 <= x < _INF else _INF for x, y in zip(los, cs)]
     return lo_steps, up_steps
@@ -478,9 +477,10 @@ def region_viable_rows(
         crossed (the region rows' recovery rule applies there).
 
     """
-    c = np.asarray(deceleration, dtype=float) * dt * dt
     x = coordinates.value
-    lo_steps, up_steps = _viable_steps(coordinates.hi - x, x - coordinates.lo, c, nan_raises=False)
+    lo_steps, up_steps = _viable_steps(
+        coordinates.hi - x, x - coordinates.lo, deceleration, dt, nan_raises=False
+    )
     up, down = np.array(up_steps), -np.array(lo_steps)
     move = _bound_motion(coordinates.hi, coordinates.hi_next, coordinates.hi_rate, dt)
     if move is not None:

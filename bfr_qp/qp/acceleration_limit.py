@@ -110,6 +110,11 @@ class AccelerationLimit(mink.Limit):
         self.limit = full[idx].copy()
         self.limit.setflags(write=False)
         self.projection_matrix = np.eye(nv)[idx] if idx.size else None
+        self._G = (
+            None
+            if self.projection_matrix is None
+            else np.vstack([self.projection_matrix, -self.projection_matrix])
+        )
         # Position limits per dof (hinge and slide joints with a range).
         lower = np.full(nv, -np.inf)
         upper = np.full(nv, np.inf)
@@ -268,8 +273,8 @@ class AccelerationLimit(mink.Limit):
             return mink.Constraint()
         lb, ub = self.clip(configuration.q, dt)
         idx = self.indices
-        G = np.vstack([self.projection_matrix, -self.projection_matrix])
-        return mink.Constraint(G=G, h=np.concatenate([ub[idx], -lb[idx]]))
+        assert self._G is not None
+        return mink.Constraint(G=self._G.copy(), h=np.concatenate([ub[idx], -lb[idx]]))
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:
