@@ -78,29 +78,7 @@ class AccelerationLimit(mink.Limit):
         qdot: np.ndarray | None = None,
     ):
         nv = model.nv
-        full = np.full(nv, np.inf)
-        if isinstance(accelerations, Mapping):
-            for name, value in accelerations.items():
-                try:
-                    jid = model.joint(name).id
-                except KeyError as exc:
-                    raise InvalidParameterError(
-                        f"accelerations names an unknown joint {name!r}"
-                    ) from exc
-                if int(model.jnt_type[jid]) not in _SUPPORTED:
-                    raise InvalidParameterError(
-                        f"accelerations: joint {name!r} is not a hinge or slide joint"
-                    )
-                full[model.jnt_dofadr[jid]] = float(value)
-        else:
-            arr = np.asarray(accelerations, dtype=float)
-            if arr.shape != (nv,):
-                raise InvalidParameterError(
-                    f"accelerations must have shape ({nv},), got shape {arr.shape}"
-                )
-            full = arr.copy()
-        if np.any(np.isnan(full)) or np.any(full <= 0.0):
-            raise InvalidParameterError(f"accelerations must be > 0 (inf: none), got {full!r}")
+        full = _limits_per_dof(model, accelerations)
         self.nv = nv
         self.viable = bool(viable)
         self._a = full
@@ -275,6 +253,37 @@ class AccelerationLimit(mink.Limit):
         idx = self.indices
         assert self._G is not None
         return mink.Constraint(G=self._G.copy(), h=np.concatenate([ub[idx], -lb[idx]]))
+
+
+def _limits_per_dof(
+    model: mujoco.MjModel, accelerations: Mapping[str, float] | np.ndarray
+) -> np.ndarray:
+    """The acceleration limits as an array of shape (nv,), checked (``inf``: none)."""
+    nv = model.nv
+    full = np.full(nv, np.inf)
+    if isinstance(accelerations, Mapping):
+        for name, value in accelerations.items():
+            try:
+                jid = model.joint(name).id
+            except KeyError as exc:
+                raise InvalidParameterError(
+                    f"accelerations names an unknown joint {name!r}"
+                ) from exc
+            if int(model.jnt_type[jid]) not in _SUPPORTED:
+                raise InvalidParameterError(
+                    f"accelerations: joint {name!r} is not a hinge or slide joint"
+                )
+            full[model.jnt_dofadr[jid]] = float(value)
+    else:
+        arr = np.asarray(accelerations, dtype=float)
+        if arr.shape != (nv,):
+            raise InvalidParameterError(
+                f"accelerations must have shape ({nv},), got shape {arr.shape}"
+            )
+        full = arr.copy()
+    if np.any(np.isnan(full)) or np.any(full <= 0.0):
+        raise InvalidParameterError(f"accelerations must be > 0 (inf: none), got {full!r}")
+    return full
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:
