@@ -134,3 +134,35 @@ def test_composes_in_plain_mink(panda):
     # The task still converges under the limit.
     err = task.compute_error(conf)
     assert np.linalg.norm(err[:3]) < 0.05
+
+
+def test_previous_velocity_is_copied_and_checked_on_every_path(panda):
+    """Float arrays (the usual, cheaply checked case), lists and other dtypes alike."""
+    limit = AccelerationLimit(panda.model, panda.acceleration_limits)
+    qdot = np.linspace(-1.0, 1.0, 7)
+    limit.set_previous_velocity(qdot)
+    qdot[0] = 5.0  # the limit keeps its own copy
+    assert limit.qdot_prev[0] == -1.0
+    limit.set_previous_velocity([0.1] * 7)
+    np.testing.assert_array_equal(limit.qdot_prev, np.full(7, 0.1))
+    limit.set_previous_velocity(np.arange(7, dtype=np.float32))
+    assert limit.qdot_prev.dtype == np.float64
+    # Finite values whose sum overflows are accepted; inf and NaN anywhere are not.
+    huge = np.full(7, 1e308)
+    limit.set_previous_velocity(huge)
+    np.testing.assert_array_equal(limit.qdot_prev, huge)
+    for bad in (math.inf, -math.inf, math.nan):
+        value = np.zeros(7)
+        value[3] = bad
+        with pytest.raises(InvalidParameterError, match="qdot"):
+            limit.set_previous_velocity(value)
+    with pytest.raises(InvalidParameterError, match="qdot"):
+        limit.set_previous_velocity(np.zeros((7, 1)))
+    # The acceleration box follows each new previous velocity.
+    limit.set_previous_velocity(np.ones(7))
+    lo, hi = limit.acceleration_box(DT)
+    np.testing.assert_array_equal(lo, DT - panda.acceleration_limits * DT * DT)
+    limit.set_previous_velocity(np.zeros(7))
+    np.testing.assert_array_equal(
+        limit.acceleration_box(DT)[1], panda.acceleration_limits * DT * DT
+    )

@@ -22,6 +22,7 @@ changes nothing there (docs/theory.md gives the proof).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import mink
@@ -150,10 +151,18 @@ class AccelerationLimit(mink.Limit):
             InvalidParameterError: Wrong shape or not finite.
 
         """
-        arr = as_finite_array(qdot, "qdot")
-        if arr.shape != (self.nv,):
-            raise InvalidParameterError(f"qdot must have shape ({self.nv},), got {arr.shape}")
-        self._qdot_prev = arr.astype(float, copy=True)
+        if (
+            isinstance(qdot, np.ndarray)
+            and qdot.dtype == np.float64
+            and qdot.shape == (self.nv,)
+            and math.isfinite(sum(qdot.tolist()))  # the usual case, checked cheaply
+        ):
+            self._qdot_prev = qdot.copy()
+        else:
+            arr = as_finite_array(qdot, "qdot")
+            if arr.shape != (self.nv,):
+                raise InvalidParameterError(f"qdot must have shape ({self.nv},), got {arr.shape}")
+            self._qdot_prev = arr.astype(float, copy=True)
         self._box = None
 
     # ------------------------------------------------------------------- rows
