@@ -194,6 +194,7 @@ class JointBox:
             self._idx = idx
             self._lower = configuration_limit.lower[idx].copy()
             self._upper = configuration_limit.upper[idx].copy()
+            self._every_joint = bool(np.array_equal(idx, np.arange(self.nv)))
 
     def position_part(
         self, configuration: mink.Configuration, dt: float
@@ -202,7 +203,10 @@ class JointBox:
         limit = self.configuration_limit
         if not self._direct:
             return self._position_rows(limit.compute_qp_inequalities(configuration, dt))
-        q = configuration.q[self._idx]
+        qpos = configuration.data.qpos
+        if self._every_joint:  # every joint limited: no unbounded entries to fill
+            return limit.gain * (self._lower - qpos), limit.gain * (self._upper - qpos)
+        q = qpos[self._idx]
         lb = np.full(self.nv, -UNBOUNDED)
         ub = np.full(self.nv, UNBOUNDED)
         lb[self._idx] = limit.gain * (self._lower - q)
@@ -281,6 +285,7 @@ class ProblemAssembler:
         self.damping = damping
         self.extra_tasks = tuple(extra_tasks)
         self.extra_limits = tuple(extra_limits)
+        self._hessian: tuple[np.ndarray, float, np.ndarray] | None = None  # W, damping, H
 
     def assemble(
         self,
@@ -308,7 +313,22 @@ class ProblemAssembler:
         return StepProblem(H, c, blocks, n_region, A, b, box, dt)
 
     def objective_terms(self, configuration: mink.Configuration) -> tuple[np.ndarray, np.ndarray]:
-        """``(H, c)``: the secondary objective, the damping, then every extra task."""
+        """``(H, c)``: the secondary objective, the damping, then every extra task.
+
+        Without extra tasks ``H = W + damping I`` does not change between steps: it is
+        built once (again when ``W`` or the damping is replaced) and shared by the
+        steps, which never write to it; ``c = -W qdot_n dt`` is
+        :meth:`~bfr_qp.qp.JointLimitObjective.compute_qp_objective`'s.
+        """
+        if not self.extra_tasks:
+            W = self.objective.weight
+            memo = self._hessian
+            if memo is None or memo[0] is not W or memo[1] != self.damping:
+                H = W.copy()
+                H.flat[:: H.shape[0] + 1] += self.damping
+                memo = self._hessian = (W, self.damping, H)
+            target = self.objective.target_displacement(configuration.data.qpos)
+            return memo[2], -(W @ target)
         H, c = self.objective.compute_qp_objective(configuration)
         nv = H.shape[0]
         H.flat[:: nv + 1] += self.damping

@@ -68,19 +68,23 @@ def constraint_violation(problem: QPProblem, x: np.ndarray) -> float:
 def satisfies(problem: QPProblem, x: np.ndarray, tolerance: float) -> bool:
     """Whether ``constraint_violation(problem, x) <= tolerance``, tested row by row.
 
-    The same test without forming the ratios (cheaper; infinite right-hand sides pass,
-    a NaN fails).
+    The same test without forming the ratios, on Python floats (a dozen rows: cheaper
+    than numpy's per-call overhead; the same IEEE arithmetic, so the same verdict).
+    Infinite right-hand sides pass, a NaN fails.
     """
     p = problem
-    if not (x - p.ub <= tolerance * (1.0 + np.abs(p.ub))).all():
-        return False
-    if not (p.lb - x <= tolerance * (1.0 + np.abs(p.lb))).all():
-        return False
-    if p.G is not None and p.h is not None:
-        if not (p.G @ x - p.h <= tolerance * (1.0 + np.abs(p.h))).all():
+    tol = tolerance
+    for v, lo, hi in zip(x.tolist(), p.lb.tolist(), p.ub.tolist(), strict=True):
+        if not (v - hi <= tol * (1.0 + abs(hi)) and lo - v <= tol * (1.0 + abs(lo))):
             return False
+    if p.G is not None and p.h is not None:
+        for v, hi in zip((p.G @ x).tolist(), p.h.tolist(), strict=True):
+            if not v - hi <= tol * (1.0 + abs(hi)):
+                return False
     if p.A is not None and p.b is not None:
-        return bool((np.abs(p.A @ x - p.b) <= tolerance * (1.0 + np.abs(p.b))).all())
+        for v, rhs in zip((p.A @ x).tolist(), p.b.tolist(), strict=True):
+            if not abs(v - rhs) <= tol * (1.0 + abs(rhs)):
+                return False
     return True
 
 

@@ -86,7 +86,7 @@ def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
 
 
 def _row_list(idx: np.ndarray, sign: np.ndarray) -> list[tuple[int, int]]:
-    return [(int(i), int(sg)) for i, sg in zip(idx, sign)]
+    return [(int(i), int(sg)) for i, sg in zip(idx, sign, strict=True)]
 
 
 class RegionLimit(mink.Limit):
@@ -482,20 +482,18 @@ class RegionLimit(mink.Limit):
         if rows is None:
             rows = self._make_rows(coordinates.lo_next, coordinates.hi_next, coordinates.axes)
         k, sign, band, rate = rows
-        self.last_rows = self._row_list if self._rows is not None else _row_list(k, sign)
+        self.last_rows = row_list = self._row_list if self._rows is not None else _row_list(k, sign)
         if k.size == 0:
             return mink.Constraint()
-        bound = np.where(sign > 0.0, coordinates.hi_next[k], coordinates.lo_next[k])
-        d = sign * (bound - coordinates.value[k])  # signed distance to the bound (< 0 outside)
-        h = self.gain * d
-        if rate is not None and d.min() < 0.0:
-            # Recovery is measured from the bound at t (the excess the frame has now);
-            # the bound's own motion over the step, d - d_now, is followed in full.
-            now = np.where(sign > 0.0, coordinates.hi[k], coordinates.lo[k])
-            d_now = sign * (now - coordinates.value[k])
-            r = np.minimum(self.gain, rate * dt)
-            back = np.where(d_now < 0.0, np.minimum(r * d_now, -band), 0.0) + (d - d_now)
-            h = np.where(d < 0.0, np.maximum(d, back), h)
+        # The row bounds on Python floats (a few rows: cheaper than numpy's per-call cost;
+        # the same IEEE operations in the same order as the array form below).
+        value, ff = coordinates.value.tolist(), coordinates.feedforward.tolist()
+        hi, lo = coordinates.hi_next.tolist(), coordinates.lo_next.tolist()
+        d = [side * ((hi[i] if side > 0 else lo[i]) - value[i]) for i, side in row_list]
+        shift = [side * ff[i] * dt for i, side in row_list]
+        h: list[float] | np.ndarray = [self.gain * di for di in d]
+        if rate is not None and min(d) < 0.0:
+            h = self._recovery_rows(coordinates, rows, np.array(d), np.array(h), dt)
         if self.acceleration_limits is not None:
             if tracked_jacobian is None:
                 tracked_jacobian = self._tracked_jacobian
@@ -505,7 +503,28 @@ class RegionLimit(mink.Limit):
             self.last_braking = cap < h
             h = np.minimum(h, cap)
         G = coordinates.jacobian[k] * sign[:, None]
-        return mink.Constraint(G=G, h=h - sign * coordinates.feedforward[k] * dt)
+        if isinstance(h, np.ndarray):
+            return mink.Constraint(G=G, h=h - np.array(shift))
+        return mink.Constraint(G=G, h=np.array([a - b for a, b in zip(h, shift, strict=True)]))
+
+    def _recovery_rows(
+        self,
+        coordinates: BoundedCoordinates,
+        rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None],
+        d: np.ndarray,
+        h: np.ndarray,
+        dt: float,
+    ) -> np.ndarray:
+        """The rows' ``h`` with the recovery rule where a row's distance ``d`` is negative."""
+        k, sign, band, rate = rows
+        assert rate is not None
+        # Recovery is measured from the bound at t (the excess the frame has now);
+        # the bound's own motion over the step, d - d_now, is followed in full.
+        now = np.where(sign > 0.0, coordinates.hi[k], coordinates.lo[k])
+        d_now = sign * (now - coordinates.value[k])
+        r = np.minimum(self.gain, rate * dt)
+        back = np.where(d_now < 0.0, np.minimum(r * d_now, -band), 0.0) + (d - d_now)
+        return np.where(d < 0.0, np.maximum(d, back), h)
 
     def _deceleration(
         self, coordinates: BoundedCoordinates, tracked_jacobian: np.ndarray | None
