@@ -292,6 +292,7 @@ class ProblemAssembler:
         configuration: mink.Configuration,
         dt: float,
         region: mink.Constraint | None = None,
+        tracked: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> StepProblem:
         """The QP at the configuration's ``q`` (pieces' times and ``dt`` already set).
 
@@ -300,13 +301,18 @@ class ProblemAssembler:
             dt: Step length, s.
             region: The region rows, if the caller built them (``RegionLimit.rows_at``);
                 default: ``region_limit.compute_qp_inequalities``.
+            tracked: The tracked rows ``(A, b)``, if the caller built them
+                (``TrackingTask.displacement_at``); default: the tracking task's
+                ``compute_jacobian`` and ``-gain * compute_error``.
 
         """
         H, c = self.objective_terms(configuration)
         blocks = self.row_blocks(configuration, dt, region)
         n_region = blocks[0].h.size if blocks and blocks[0].name == "region" else 0
         A = b = None
-        if self.tracking is not None:
+        if tracked is not None:
+            A, b = tracked
+        elif self.tracking is not None:
             A = self.tracking.compute_jacobian(configuration)
             b = -self.tracking.gain * self.tracking.compute_error(configuration)
         box = self.joint_box.compute(configuration, dt, A)

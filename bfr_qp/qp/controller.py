@@ -63,7 +63,7 @@ from .backends import SolverBackend, make_backend
 from .diagnostics import ActiveConstraints
 from .fallback import CHECK_TOLERANCE, STATUSES, ChainResult, FallbackChain
 from .kinematics import DeviationCache
-from .memory import LANDING_TOLERANCE, CurvatureEstimate, lands_inside
+from .memory import CurvatureEstimate, within_bounds
 from .region_limit import RegionLimit, check_gain
 from .secondary_task import JointLimitObjective
 from .solver_options import check_solver_options
@@ -207,6 +207,7 @@ class QPController(DeviationController):
         self.memory = CurvatureEstimate(region)
         self.last_qdot: np.ndarray | None = None
         self._dt_set = -1.0  # dt last passed to the objective's and tracking's set_dt
+        self._bounds_lists: tuple[np.ndarray, np.ndarray, list, list] | None = None
 
     def _build_pieces(self, weight: np.ndarray | None, velocity_limits: bool) -> None:
         """The mink pieces (one deviation cache shared by all) and their assembler."""
@@ -355,28 +356,30 @@ class QPController(DeviationController):
         whose rows hold it on a bound is always checked, even when the curvature
         estimate is 0 (after steps that did not move).
         """
+        margin = self.memory.margin_values(dq)
+        if margin is None:
+            return False
         held_delta = predicted
         if self.memory.applied_correction is not None:
             held_delta = predicted + self.memory.applied_correction
-        held = coordinate_values(self.region, held_delta)
-        margin = self.memory.margin(dq)
-        if margin is None:
-            return False
+        held = coordinate_values(self.region, held_delta).tolist()
         lo, hi = self._landing_bounds()
-        width = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
-        margin = np.maximum(margin, LANDING_TOLERANCE * width)
-        return bool(np.all((held <= hi - margin) & (held >= lo + margin)))
+        return within_bounds(held, lo, hi, margin)
 
     def _landed_inside(self, landed: np.ndarray) -> bool:
         """Whether the landed deviation is inside the bounds at ``t + dt`` to ``1e-9`` widths."""
         lo, hi = self._landing_bounds()
-        return lands_inside(coordinate_values(self.region, landed), lo, hi)
+        return within_bounds(coordinate_values(self.region, landed).tolist(), lo, hi)
 
-    def _landing_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def _landing_bounds(self) -> tuple[list[float], list[float]]:
         """Bounds at ``t + dt`` of the bounded coordinates, as the region rows held them."""
         coordinates = self.region_limit.last_coordinates
         assert coordinates is not None
-        return coordinates.lo_next, coordinates.hi_next
+        lo, hi = coordinates.lo_next, coordinates.hi_next
+        memo = self._bounds_lists
+        if memo is None or memo[0] is not lo or memo[1] is not hi:
+            memo = self._bounds_lists = (lo, hi, lo.tolist(), hi.tolist())
+        return memo[2], memo[3]
 
     def landing_margin(self, dq: np.ndarray) -> np.ndarray | None:
         """Estimated miss of this step's first-order prediction (see :mod:`bfr_qp.qp.memory`)."""
@@ -415,7 +418,10 @@ class QPController(DeviationController):
         )
         state = _StepState(q, t, dt, nominal, dev, bounds, self.region_limit.bounds_after(dt), ff)
         region = self._region_rows(state, dev, correction)
-        state.problem = problem = self.assembler.assemble(self.configuration, dt, region)
+        tracked = None
+        if self.tracking_task is not None:
+            tracked = (dev.jacobian[self.tracking_task.axes], self._tracked_b(state, correction))
+        state.problem = problem = self.assembler.assemble(self.configuration, dt, region, tracked)
         if self._holds_joints:  # held joints: 0 <= dq_j <= 0 (bfr_qp.joint_selection)
             problem.box.lb = np.where(self.controlled, problem.box.lb, 0.0)
             problem.box.ub = np.where(self.controlled, problem.box.ub, 0.0)
@@ -450,7 +456,7 @@ class QPController(DeviationController):
         b = None
         if self.tracking_task is not None:
             self.tracking_task.set_prediction_error(correction)
-            b = self.tracking_task.target_displacement(self.configuration)
+            b = self._tracked_b(state, correction)
         region = own = self._region_rows(state, dev, correction)
         if cuts is not None:
             if keep and cuts:
@@ -464,10 +470,22 @@ class QPController(DeviationController):
         self, state: _StepState, dev: Deviation, correction: np.ndarray | None
     ) -> mink.Constraint:
         """The region rows at the step's state, the prediction corrected by ``correction``."""
-        rate = (
-            state.feedforward if correction is None else state.feedforward + correction / state.dt
-        )
+        rate = self._rate(state, correction)
         return self.region_limit.rows_at(dev, rate, state.bounds, state.bounds_next, state.dt)
+
+    def _tracked_b(self, state: _StepState, correction: np.ndarray | None) -> np.ndarray:
+        """Right-hand side of the tracked rows (eq. 6), the prediction corrected by ``correction``."""
+        assert self.tracking_task is not None
+        return self.tracking_task.displacement_at(state.deviation, self._rate(state, correction))
+
+    @staticmethod
+    def _rate(state: _StepState, correction: np.ndarray | None) -> np.ndarray:
+        """The step's feedforward rate with the prediction error ``correction`` folded in."""
+        if correction is None:
+            return state.feedforward
+        if state.rate is None or state.rate[0] is not correction:
+            state.rate = (correction, state.feedforward + correction / state.dt)
+        return state.rate[1]
 
     def _solve(
         self, state: _StepState, dev: Deviation, correction: np.ndarray | None
@@ -558,6 +576,7 @@ class _StepState:
     feedforward: np.ndarray
     problem: StepProblem | None = None
     region_info: dict[str, Any] = field(default_factory=dict)
+    rate: tuple[np.ndarray, np.ndarray] | None = None  # (correction, corrected feedforward)
 
 
 class _LazyRowNames(Sequence[str]):

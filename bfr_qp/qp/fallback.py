@@ -109,9 +109,9 @@ def solve_stage(
         return None, f"{backend.name} raised {type(exc).__name__}: {exc}"
     if x is None:
         return None, f"{backend.name} found no solution"
-    if not math.isfinite(x.sum()) and not np.all(np.isfinite(x)):
-        return None, f"{backend.name} returned a non-finite solution"
-    if not satisfies(problem, x, tolerance):
+    if not satisfies(problem, x, tolerance):  # a non-finite x never satisfies a row
+        if not np.all(np.isfinite(x)):
+            return None, f"{backend.name} returned a non-finite solution"
         violation = constraint_violation(problem, x)
         return None, (
             f"{backend.name} returned a solution that violates its constraints "

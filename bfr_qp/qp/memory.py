@@ -14,6 +14,7 @@ solve linearises the region at the point that displacement would reach.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -35,9 +36,29 @@ def lands_inside(value: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
 
     A one-sided coordinate (infinite width) uses an absolute tolerance of the same size.
     """
-    width = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
-    tol = LANDING_TOLERANCE * width
-    return bool(np.all((value <= hi + tol) & (value >= lo - tol)))
+    return within_bounds(value.tolist(), lo.tolist(), hi.tolist())
+
+
+def within_bounds(
+    value: list[float], lo: list[float], hi: list[float], margin: list[float] | None = None
+) -> bool:
+    """Whether every ``value`` is at least ``margin`` inside ``[lo, hi]`` (Python floats).
+
+    The margin of a coordinate is never below :data:`LANDING_TOLERANCE` widths (absolute
+    for a one-sided coordinate); without ``margin`` the coordinates may be up to that
+    tolerance *outside* (:func:`lands_inside`). A few coordinates: Python floats are
+    cheaper than numpy's per-call cost, and give the same IEEE results.
+    """
+    for k, (v, low, high) in enumerate(zip(value, lo, hi, strict=True)):
+        width = high - low
+        tol = LANDING_TOLERANCE * (width if math.isfinite(width) else 1.0)
+        if margin is None:
+            tol = -tol
+        else:
+            tol = max(margin[k], tol)
+        if not (v <= high - tol and v >= low + tol):
+            return False
+    return True
 
 
 class CurvatureEstimate:
@@ -91,9 +112,18 @@ class CurvatureEstimate:
         ``kappa |dq|^2 + |e|``; the margin is twice that. ``None`` without an estimate
         (first step of a run, after a jump): the landing is then always checked.
         """
+        values = self.margin_values(dq)
+        return None if values is None else np.array(values)
+
+    def margin_values(self, dq: np.ndarray) -> list[float] | None:
+        """:meth:`margin` as Python floats (what the landing check compares)."""
         if self.kappa is None or self.last_error is None or self._miss is None:
             return None
-        return 2.0 * (self.kappa * float(dq @ dq) + self._miss)
+        sq = float(dq @ dq)
+        return [
+            2.0 * (k * sq + m)
+            for k, m in zip(self.kappa.tolist(), self._miss.tolist(), strict=True)
+        ]
 
 
 @dataclass

@@ -370,7 +370,8 @@ class RegionLimit(mink.Limit):
             ``mink.Constraint(G, h)`` in displacement units, or ``mink.Constraint()``.
 
         """
-        self._tracked_jacobian = deviation.jacobian[self.region.tracked]
+        if self.acceleration_limits is not None:  # what the viability cap needs
+            self._tracked_jacobian = deviation.jacobian[self.region.tracked]
         coordinates = bounded_coordinates(self.region, deviation, rate, dt, bounds, bounds_next)
         return self.constraint(coordinates, dt)
 

@@ -90,6 +90,8 @@ class TrackingTask(mink.Task):
         self.kp = kp_all[self.axes]
         self.kp_ref = float(np.max(self.kp))
         self._kp_ratio = self.kp / self.kp_ref
+        self._axes_list = [int(i) for i in self.axes]
+        self._ratio_list = self._kp_ratio.tolist()
         super().__init__(cost=np.zeros(self.k), gain=1.0, lm_damping=0.0)
         self.set_cost(cost)
         self.t = 0.0
@@ -154,6 +156,22 @@ class TrackingTask(mink.Task):
         if self.prediction_error is not None:
             rate = rate + self.prediction_error / self.dt
         return self._kp_ratio * dev.delta[A] + rate[A] / self.kp_ref
+
+    def displacement_at(self, deviation: Deviation, rate: np.ndarray) -> np.ndarray:
+        """:meth:`target_displacement` from a computed deviation and feedforward ``rate``.
+
+        ``rate`` is the feedforward with the prediction error folded in (``ff + e / dt``,
+        as :meth:`compute_error` forms it); the same operations in the same order as
+        ``-gain * compute_error``, on Python floats (a few tracked rows).
+        """
+        delta, rate_list = deviation.delta.tolist(), rate.tolist()
+        g, kp_ref = -self.gain, self.kp_ref
+        return np.array(
+            [
+                g * (ratio * delta[i] + rate_list[i] / kp_ref)
+                for i, ratio in zip(self._axes_list, self._ratio_list, strict=True)
+            ]
+        )
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
         """``J_A = J_delta[A]``, the rate of the tracked deviation (docs/conventions.md, section 1)."""
