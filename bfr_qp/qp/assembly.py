@@ -285,7 +285,7 @@ class ProblemAssembler:
         self.damping = damping
         self.extra_tasks = tuple(extra_tasks)
         self.extra_limits = tuple(extra_limits)
-        self._hessian: tuple[np.ndarray, float, np.ndarray] | None = None  # W, damping, H
+        self._hessian: tuple | None = None  # W, damping, H, whether W = I
 
     def assemble(
         self,
@@ -332,9 +332,11 @@ class ProblemAssembler:
             if memo is None or memo[0] is not W or memo[1] != self.damping:
                 H = W.copy()
                 H.flat[:: H.shape[0] + 1] += self.damping
-                memo = self._hessian = (W, self.damping, H)
+                identity = bool(np.array_equal(W, np.eye(W.shape[0])))
+                memo = self._hessian = (W, self.damping, H, identity)
             target = self.objective.target_displacement(configuration.data.qpos)
-            return memo[2], -(W @ target)
+            # W = I: W @ target is target exactly (one product 1 * t_j per entry).
+            return memo[2], -(target if memo[3] else W @ target)
         H, c = self.objective.compute_qp_objective(configuration)
         nv = H.shape[0]
         H.flat[:: nv + 1] += self.damping

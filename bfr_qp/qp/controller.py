@@ -413,9 +413,7 @@ class QPController(DeviationController):
         correction = self.prediction_error(q, t, dev.delta)
         self.memory.observe(correction)
         self._set_pieces(t, dt, correction)
-        ff = self.cache.feedforward(
-            self.configuration, t, dt, self.feedforward, self.region.rotation
-        )
+        ff = self.cache.feedforward_of(dev, t, dt, self.feedforward)
         state = _StepState(q, t, dt, nominal, dev, bounds, self.region_limit.bounds_after(dt), ff)
         region = self._region_rows(state, dev, correction)
         tracked = None
@@ -425,7 +423,11 @@ class QPController(DeviationController):
         if self._holds_joints:  # held joints: 0 <= dq_j <= 0 (bfr_qp.joint_selection)
             problem.box.lb = np.where(self.controlled, problem.box.lb, 0.0)
             problem.box.ub = np.where(self.controlled, problem.box.ub, 0.0)
-        state.region_info = region_info(self.region, dev.delta, bounds)
+        values = None
+        if self.region.tilt_cone is None:  # the rows' values are delta's own entries
+            values = self.region_limit.last_coordinates.value
+        state.region_info = region_info(self.region, dev.delta, bounds, values)
+        state.limits_info = self.limits_info(q)
         return self._solve(state, dev, correction), state
 
     def _resolve(
@@ -509,7 +511,7 @@ class QPController(DeviationController):
         x = chain.v * dt
         info = self._info(chain, problem, x)
         info.update(state.region_info)
-        info.update(self.limits_info(state.q))
+        info.update(state.limits_info)
         if self.curvature_correction:
             predicted = dev.delta + dev.jacobian @ x + state.feedforward * dt
             self.remember_prediction(state.q + x, t + dt, predicted)
@@ -576,6 +578,7 @@ class _StepState:
     feedforward: np.ndarray
     problem: StepProblem | None = None
     region_info: dict[str, Any] = field(default_factory=dict)
+    limits_info: dict[str, Any] = field(default_factory=dict)
     rate: tuple[np.ndarray, np.ndarray] | None = None  # (correction, corrected feedforward)
 
 

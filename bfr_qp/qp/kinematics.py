@@ -123,6 +123,14 @@ class DeviationCache:
         ``chart`` as in :meth:`get`.
         """
         _, deviation = self.get(configuration, t, chart)
+        return self.feedforward_of(deviation, t, dt, form)
+
+    def feedforward_of(self, deviation: Deviation, t: float, dt: float, form: str) -> np.ndarray:
+        """:meth:`feedforward` of a deviation at time ``t`` (the one stored for ``t``).
+
+        For a caller that holds the deviation it stored (:meth:`store`): the same memo,
+        without comparing the configuration again.
+        """
         memo = self._feedforward
         if memo is not None and memo[0] is deviation and memo[1:4] == (t, dt, form):
             return memo[4]

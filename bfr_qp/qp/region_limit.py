@@ -300,7 +300,7 @@ class RegionLimit(mink.Limit):
         """
         if error is not None:
             error = np.asarray(error, dtype=float)
-            if error.shape != (6,) or not math.isfinite(float(np.sum(error))):
+            if error.shape != (6,) or not all(map(math.isfinite, error.tolist())):
                 # A NaN here would turn every region row into NaN: no bound held.
                 raise InvalidParameterError(
                     f"prediction error must be 6 finite numbers, got {error.tolist()}"
@@ -486,15 +486,15 @@ class RegionLimit(mink.Limit):
         self.last_rows = row_list = self._row_list if self._rows is not None else _row_list(k, sign)
         if k.size == 0:
             return mink.Constraint()
-        # The row bounds on Python floats (a few rows: cheaper than numpy's per-call cost;
-        # the same IEEE operations in the same order as the array form below).
+        # The row bounds on Python floats: a few rows, cheaper than numpy's per-call cost,
+        # and the same IEEE operations (d, then g d, then h - side ff dt).
         value, ff = coordinates.value.tolist(), coordinates.feedforward.tolist()
         hi, lo = coordinates.hi_next.tolist(), coordinates.lo_next.tolist()
         d = [side * ((hi[i] if side > 0 else lo[i]) - value[i]) for i, side in row_list]
         shift = [side * ff[i] * dt for i, side in row_list]
         h: list[float] | np.ndarray = [self.gain * di for di in d]
         if rate is not None and min(d) < 0.0:
-            h = self._recovery_rows(coordinates, rows, np.array(d), np.array(h), dt)
+            h = self._recovery_rows(coordinates, rows, d, h, dt)
         if self.acceleration_limits is not None:
             if tracked_jacobian is None:
                 tracked_jacobian = self._tracked_jacobian
@@ -512,20 +512,28 @@ class RegionLimit(mink.Limit):
         self,
         coordinates: BoundedCoordinates,
         rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None],
-        d: np.ndarray,
-        h: np.ndarray,
+        d: list[float],
+        h: list[float],
         dt: float,
-    ) -> np.ndarray:
+    ) -> list[float]:
         """The rows' ``h`` with the recovery rule where a row's distance ``d`` is negative."""
-        k, sign, band, rate = rows
+        _, _, band, rate = rows
         assert rate is not None
-        # Recovery is measured from the bound at t (the excess the frame has now);
-        # the bound's own motion over the step, d - d_now, is followed in full.
-        now = np.where(sign > 0.0, coordinates.hi[k], coordinates.lo[k])
-        d_now = sign * (now - coordinates.value[k])
-        r = np.minimum(self.gain, rate * dt)
-        back = np.where(d_now < 0.0, np.minimum(r * d_now, -band), 0.0) + (d - d_now)
-        return np.where(d < 0.0, np.maximum(d, back), h)
+        value = coordinates.value.tolist()
+        hi, lo = coordinates.hi.tolist(), coordinates.lo.tolist()
+        out = []
+        for (i, side), di, hk, bk, rk in zip(
+            self.last_rows, d, h, band.tolist(), rate.tolist(), strict=True
+        ):
+            if di < 0.0:
+                # Recovery is measured from the bound at t (the excess the frame has now);
+                # the bound's own motion over the step, d - d_now, is followed in full.
+                d_now = side * ((hi[i] if side > 0 else lo[i]) - value[i])
+                r = min(self.gain, rk * dt)
+                back = (min(r * d_now, -bk) if d_now < 0.0 else 0.0) + (di - d_now)
+                hk = max(di, back)
+            out.append(hk)
+        return out
 
     def _deceleration(
         self, coordinates: BoundedCoordinates, tracked_jacobian: np.ndarray | None
