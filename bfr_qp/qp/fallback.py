@@ -145,14 +145,14 @@ class FallbackChain:
         self.hard_tracking = hard_tracking
         self.tracking_weight = tracking_weight
         self.slack_weight = slack_weight
+        self._memo: tuple | None = None  # (c, lb, ub, inv, c inv, lb inv, ub inv)
 
     def run(self, step: StepProblem) -> ChainResult:
         """Try the stages in order; the first solution found is the result."""
         inv = 1.0 / step.dt
         G, h = step.stacked_inequalities()
         h_v = None if h is None else h * inv
-        c_v = step.c * inv
-        lb_v, ub_v = step.box.lb * inv, step.box.ub * inv
+        c_v, lb_v, ub_v = self._scaled(step, inv)
         tried: list[tuple[str, str]] = []
         v = None
         status = ""
@@ -181,6 +181,21 @@ class FallbackChain:
             tried.append((status, outcome))
             slack = None if slack is None else slack * step.dt
         return ChainResult(v, status, tried, slack)
+
+    def _scaled(self, step: StepProblem, inv: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``c``, ``lb`` and ``ub`` in velocity units (times ``inv = 1/dt``).
+
+        A step solved again from the same state (the landing check) keeps its objective
+        and box (:meth:`~bfr_qp.qp.assembly.ProblemAssembler.resolved`): the scaled
+        arrays of the last call are reused while the same arrays come back.
+        """
+        c, lb, ub = step.c, step.box.lb, step.box.ub
+        memo = self._memo
+        if memo is None or memo[0] is not c or memo[1] is not lb or memo[2] is not ub:
+            memo = self._memo = (c, lb, ub, inv, c * inv, lb * inv, ub * inv)
+        elif memo[3] != inv:
+            memo = self._memo = (c, lb, ub, inv, c * inv, lb * inv, ub * inv)
+        return memo[4], memo[5], memo[6]
 
     def relaxed(
         self,
