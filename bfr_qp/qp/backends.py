@@ -112,7 +112,7 @@ class DaqpBackend(SolverBackend):
         ms = p.ub.size
         mineq = 0 if p.G is None else p.G.shape[0]
         meq = 0 if p.A is None else p.A.shape[0]
-        Atot, bupper, blower, sense = self._buffers(ms, mineq, meq, p.c.size)
+        Atot, bupper, blower, sense, sense_template = self._buffers(ms, mineq, meq, p.c.size)
         end = ms + mineq
         bupper[:ms] = p.ub
         blower[:ms] = p.lb
@@ -122,25 +122,35 @@ class DaqpBackend(SolverBackend):
         if p.A is not None:
             Atot[mineq:] = p.A
             bupper[end:] = p.b
-        blower[ms:] = -_DAQP_INF
-        sense[:end] = 0  # DAQP marks its working set in sense: reset every call
-        sense[end:] = 5
+        # blower[ms:] holds -inf from the buffers' creation (DAQP reads, never writes it);
+        # DAQP marks its working set in sense: reset every call.
+        np.copyto(sense, sense_template)
         x, _, exitflag, _ = _daqp.solve(
             p.H, p.c, Atot, bupper, blower, sense, primal_start=None, **self.options
         )
         return x if exitflag > 0 else None
 
     def _buffers(self, ms: int, mineq: int, meq: int, n: int) -> tuple[np.ndarray, ...]:
-        """``(A, bupper, blower, sense)`` arrays for this problem shape (kept between calls)."""
+        """``(A, bupper, blower, sense, sense_template)`` for this problem shape (kept).
+
+        ``blower`` is ``-inf`` on the general rows (``G``: one-sided, ``A``: equalities,
+        which DAQP bounds by ``bupper``); ``sense_template`` is 0 on the box and ``G``,
+        5 (equality) on ``A``.
+        """
         key = (ms, mineq, meq, n)
         cached = self._cache.get(key)
         if cached is None:
             m = ms + mineq + meq
+            blower = np.empty(m)
+            blower[ms:] = -_DAQP_INF
+            template = np.zeros(m, dtype=_SENSE_DTYPE)
+            template[ms + mineq :] = 5
             cached = (
                 np.zeros((mineq + meq, n)),
                 np.empty(m),
-                np.empty(m),
+                blower,
                 np.zeros(m, dtype=_SENSE_DTYPE),
+                template,
             )
             if len(self._cache) > 16:
                 self._cache.clear()
