@@ -187,7 +187,6 @@ class JointBox:
         self._position_rows = BoxRows(self.nv)
         self._velocity_rows = BoxRows(self.nv)
         self._velocity: tuple[float, np.ndarray, np.ndarray] | None = None
-        self._velocity_lists: tuple[list[float], list[float]] = ([], [])
         model = configuration_limit.model
         self._direct = model.nq == model.nv and configuration_limit.projection_matrix is not None
         if self._direct:
@@ -196,7 +195,6 @@ class JointBox:
             self._lower = configuration_limit.lower[idx].copy()
             self._upper = configuration_limit.upper[idx].copy()
             self._every_joint = bool(np.array_equal(idx, np.arange(self.nv)))
-            self._lower_list, self._upper_list = self._lower.tolist(), self._upper.tolist()
 
     def position_part(
         self, configuration: mink.Configuration, dt: float
@@ -207,22 +205,13 @@ class JointBox:
             return self._position_rows(limit.compute_qp_inequalities(configuration, dt))
         qpos = configuration.data.qpos
         if self._every_joint:  # every joint limited: no unbounded entries to fill
-            lower, upper = self._position_lists(qpos)
-            return np.array(lower), np.array(upper)
+            return limit.gain * (self._lower - qpos), limit.gain * (self._upper - qpos)
         q = qpos[self._idx]
         lb = np.full(self.nv, -UNBOUNDED)
         ub = np.full(self.nv, UNBOUNDED)
         lb[self._idx] = limit.gain * (self._lower - q)
         ub[self._idx] = limit.gain * (self._upper - q)
         return lb, ub
-
-    def _position_lists(self, qpos: np.ndarray) -> tuple[list[float], list[float]]:
-        """``gain (lower - q)``, ``gain (upper - q)`` on Python floats (every joint limited)."""
-        g, q = self.configuration_limit.gain, qpos.tolist()
-        return (
-            [g * (lo - qj) for lo, qj in zip(self._lower_list, q, strict=True)],
-            [g * (hi - qj) for hi, qj in zip(self._upper_list, q, strict=True)],
-        )
 
     def velocity_part(
         self, configuration: mink.Configuration, dt: float
@@ -236,7 +225,6 @@ class JointBox:
                     self.velocity_limit.compute_qp_inequalities(configuration, dt)
                 )
             self._velocity = (dt, lb, ub)
-            self._velocity_lists = (lb.tolist(), ub.tolist())
         return self._velocity[1], self._velocity[2]
 
     def compute(
@@ -251,15 +239,10 @@ class JointBox:
         ``tracked_jacobian`` (the hard tracked rows) sets the deceleration the joint
         viability counts on.
         """
+        pos_lb, pos_ub = self.position_part(configuration, dt)
         vel_lb, vel_ub = self.velocity_part(configuration, dt)
-        if self._direct and self._every_joint:  # on Python floats: the same operations
-            pos = self._position_lists(configuration.data.qpos)
-            lb, ub = _intersected(pos, self._velocity_lists)
-            pos_lb, pos_ub = np.array(pos[0]), np.array(pos[1])
-        else:
-            pos_lb, pos_ub = self.position_part(configuration, dt)
-            lb = np.minimum(np.maximum(pos_lb, vel_lb), vel_ub)
-            ub = np.maximum(np.minimum(pos_ub, vel_ub), vel_lb)
+        lb = np.minimum(np.maximum(pos_lb, vel_lb), vel_ub)
+        ub = np.maximum(np.minimum(pos_ub, vel_ub), vel_lb)
         parts = {"joint_position": (pos_lb, pos_ub), "joint_velocity": (vel_lb, vel_ub)}
         acc = self.acceleration_limit
         if acc is None:
@@ -269,23 +252,6 @@ class JointBox:
         parts["joint_viability"] = acc.last_viable
         parts["joint_acceleration"] = acc.acceleration_box(dt)
         return Box(lb, ub, parts, acc.last_clipped)
-
-
-def _intersected(
-    position: tuple[list[float], list[float]], velocity: tuple[list[float], list[float]]
-) -> tuple[np.ndarray, np.ndarray]:
-    """The position box clipped into the velocity box (:class:`JointBox`), entry by entry.
-
-    ``min(max(p_lo, v_lo), v_hi)`` and ``max(min(p_hi, v_hi), v_lo)``: numpy's
-    ``minimum``/``maximum`` on Python floats (the same results, signed zeros included).
-    """
-    lb = [
-        min(max(p, lo), hi) for p, lo, hi in zip(position[0], velocity[0], velocity[1], strict=True)
-    ]
-    ub = [
-        max(min(p, hi), lo) for p, lo, hi in zip(position[1], velocity[0], velocity[1], strict=True)
-    ]
-    return np.array(lb), np.array(ub)
 
 
 class ProblemAssembler:

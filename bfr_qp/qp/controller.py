@@ -58,7 +58,7 @@ from ..paths import NominalPath, NominalPose
 from ..region import Region, RegionBounds
 from ..robots import Robot
 from .acceleration_limit import AccelerationLimit
-from .assembly import Box, JointBox, ProblemAssembler, StepProblem
+from .assembly import JointBox, ProblemAssembler, StepProblem
 from .backends import SolverBackend, make_backend
 from .diagnostics import ActiveConstraints
 from .fallback import CHECK_TOLERANCE, STATUSES, ChainResult, FallbackChain
@@ -505,12 +505,16 @@ class QPController(DeviationController):
                 f"QP step at t={t} failed at every stage: "
                 + "; ".join(f"{stage}: {outcome}" for stage, outcome in chain.tried)
             )
-        chain.v, x = _held_to_box(chain.v, problem.box, dt)
+        # The box holds exactly (solver tolerances would show as 1e-5 of a_max dt).
+        box = problem.box
+        chain.v = np.minimum(np.maximum(chain.v, box.lb / dt), box.ub / dt)
+        x = chain.v * dt
         info = self._info(chain, problem, x)
         info.update(state.region_info)
         info.update(state.limits_info)
         if self.curvature_correction:
-            self.remember_prediction(*_prediction(state, dev, x))
+            predicted = dev.delta + dev.jacobian @ x + state.feedforward * dt
+            self.remember_prediction(state.q + x, t + dt, predicted)
             self.memory.record_step(x)
         self.last_qdot = chain.v
         return ControlStep(
@@ -600,34 +604,6 @@ class _LazyRowNames(Sequence[str]):
 
     def __len__(self) -> int:
         return len(self._rows)
-
-
-def _held_to_box(v: np.ndarray, box: Box, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(v, v dt)`` with ``v`` clipped into ``[lb / dt, ub / dt]``.
-
-    The box holds exactly (solver tolerances would show as 1e-5 of ``a_max dt``). On
-    Python floats (a few joints): ``min(max(v, lb / dt), ub / dt)`` is numpy's
-    ``minimum(maximum(...))`` entry by entry, signed zeros included.
-    """
-    clipped = [
-        min(max(vj, lo / dt), hi / dt)
-        for vj, lo, hi in zip(v.tolist(), box.lb.tolist(), box.ub.tolist(), strict=True)
-    ]
-    return np.array(clipped), np.array([vj * dt for vj in clipped])
-
-
-def _prediction(
-    state: _StepState, dev: Deviation, x: np.ndarray
-) -> tuple[np.ndarray, float, np.ndarray]:
-    """``(q + x, t + dt, delta + J x + ff dt)``: where the step lands, its first-order deviation."""
-    dt = state.dt
-    moved = (dev.jacobian @ x).tolist()
-    predicted = [
-        d + m + f * dt
-        for d, m, f in zip(dev.delta.tolist(), moved, state.feedforward.tolist(), strict=True)
-    ]
-    q_next = [qj + xj for qj, xj in zip(state.q.tolist(), x.tolist(), strict=True)]
-    return np.array(q_next), state.t + dt, np.array(predicted)
 
 
 def _checked(items: Sequence[Any], kind: type, name: str, what: str) -> tuple[Any, ...]:
