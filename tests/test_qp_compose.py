@@ -199,3 +199,50 @@ def test_controller_with_extra_task_and_limit():
         assert step.info["status"] == "optimal"
         q = q + step.qdot * DT
     assert np.abs(step.deviation.delta[:2]).max() < 1e-4
+
+
+def test_controller_rows_are_the_mink_pieces_own_numbers():
+    """The rows the controller builds from its evaluation equal the pieces' mink API, bitwise.
+
+    Tracked ``b`` (``TrackingTask.displacement_at`` vs ``-gain * compute_error``), the
+    feedforward (``DeviationCache.feedforward_of`` vs ``feedforward``) and the objective
+    (the shared Hessian ``W + damping I`` and ``c`` vs ``compute_qp_objective``), with and
+    without a prediction error folded in.
+    """
+    robot, conf, path = _panda_circle()
+    qp = QPController(robot, path, REGION, acceleration_limits=False, damping=1e-6)
+    tracking = qp.tracking_task
+    assert tracking is not None
+    rng = np.random.default_rng(7)
+    q = robot.home.copy()
+    for k in range(5):
+        t = 0.3 + k * DT
+        q = q + rng.normal(scale=1e-3, size=robot.nq)
+        step = qp.step(q, t, DT)
+        dev = step.deviation
+        ff = qp.cache.feedforward(qp.configuration, t, DT, "step", REGION.rotation)
+        assert np.array_equal(qp.cache.feedforward_of(dev, t, DT, "step"), ff)
+        for error in (None, rng.normal(scale=1e-6, size=6)):
+            tracking.set_prediction_error(error)
+            rate = ff if error is None else ff + error / DT
+            b = -tracking.gain * tracking.compute_error(qp.configuration)
+            assert np.array_equal(tracking.displacement_at(dev, rate), b)
+        H, c = qp.assembler.objective_terms(qp.configuration)
+        H_ref, c_ref = qp.objective.compute_qp_objective(qp.configuration)
+        H_ref.flat[:: robot.nv + 1] += 1e-6
+        assert np.array_equal(H, H_ref) and np.array_equal(c, c_ref)
+    # The shared Hessian is never written by a step (the solvers only read it).
+    H_before = qp.assembler.objective_terms(qp.configuration)[0].copy()
+    qp.step(q, 0.3 + 6 * DT, DT)
+    assert np.array_equal(qp.assembler.objective_terms(qp.configuration)[0], H_before)
+
+
+def test_a_new_weight_rebuilds_the_shared_hessian():
+    robot, conf, path = _panda_circle()
+    qp = QPController(robot, path, REGION, acceleration_limits=False, damping=0.0)
+    qp.step(robot.home, 0.0, DT)
+    W = np.diag(np.linspace(1.0, 2.0, robot.nv))
+    qp.objective.weight = W
+    H, c = qp.assembler.objective_terms(qp.configuration)
+    target = qp.objective.target_displacement(qp.configuration.data.qpos)
+    assert np.array_equal(H, W) and np.array_equal(c, -(W @ target))

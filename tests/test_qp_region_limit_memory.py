@@ -203,3 +203,24 @@ def test_check_landing_re_aims_a_step_that_lands_outside():
     assert not np.array_equal(re_aimed.h, rows.h)
     limit.reset_memory()
     assert np.array_equal(limit.compute_qp_inequalities(configuration, DT).h, rows.h)
+
+
+def test_within_bounds_is_the_array_formula():
+    """``within_bounds`` and ``lands_inside`` give numpy's verdict (tolerance 1e-9 widths)."""
+    from bfr_qp.qp.memory import LANDING_TOLERANCE, lands_inside, within_bounds
+
+    rng = np.random.default_rng(11)
+    lo = np.array([-0.01, -0.2, -np.inf])
+    hi = np.array([0.01, 0.2, 0.3])
+    width = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    tol = LANDING_TOLERANCE * width
+    for _ in range(300):
+        # Values near the bounds, within a few tolerances either side.
+        value = np.where(rng.random(3) < 0.5, hi, np.where(np.isfinite(lo), lo, hi))
+        value = value + rng.normal(scale=3.0, size=3) * tol
+        expected = bool(np.all((value <= hi + tol) & (value >= lo - tol)))
+        assert lands_inside(value, lo, hi) is expected
+        margin = np.abs(rng.normal(scale=2.0, size=3)) * tol
+        m = np.maximum(margin, tol)
+        expected = bool(np.all((value <= hi - m) & (value >= lo + m)))
+        assert within_bounds(value.tolist(), lo.tolist(), hi.tolist(), margin.tolist()) is expected

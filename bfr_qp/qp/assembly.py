@@ -5,7 +5,8 @@ Each piece is asked through its own mink API, as :func:`mink.build_ik` would:
 - objective: ``compute_qp_objective`` of the :class:`~bfr_qp.qp.JointLimitObjective`
   (plus the damping and any extra task's ``compute_qp_residual`` / objective);
 - equality: ``compute_jacobian`` and ``-gain * compute_error`` of the
-  :class:`~bfr_qp.qp.TrackingTask` (mink's ``constraints=`` form);
+  :class:`~bfr_qp.qp.TrackingTask` (mink's ``constraints=`` form), or the same rows
+  passed in by a caller that evaluated them (``TrackingTask.displacement_at``);
 - inequalities: ``compute_qp_inequalities`` of the :class:`~bfr_qp.qp.RegionLimit`
   (first block) and of every extra limit, as named :class:`RowBlock` s;
 - box: ``compute_qp_inequalities`` of limits whose rows are ``+-dq_j <= h`` (mink's

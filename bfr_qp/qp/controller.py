@@ -423,9 +423,9 @@ class QPController(DeviationController):
         if self._holds_joints:  # held joints: 0 <= dq_j <= 0 (bfr_qp.joint_selection)
             problem.box.lb = np.where(self.controlled, problem.box.lb, 0.0)
             problem.box.ub = np.where(self.controlled, problem.box.ub, 0.0)
-        values = None
-        if self.region.tilt_cone is None:  # the rows' values are delta's own entries
-            values = self.region_limit.last_coordinates.value
+        values, coordinates = None, self.region_limit.last_coordinates
+        if self.region.tilt_cone is None and coordinates is not None:
+            values = coordinates.value  # the rows' values: delta's own entries
         state.region_info = region_info(self.region, dev.delta, bounds, values)
         state.limits_info = self.limits_info(q)
         return self._solve(state, dev, correction), state

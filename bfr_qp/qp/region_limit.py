@@ -492,9 +492,10 @@ class RegionLimit(mink.Limit):
         hi, lo = coordinates.hi_next.tolist(), coordinates.lo_next.tolist()
         d = [side * ((hi[i] if side > 0 else lo[i]) - value[i]) for i, side in row_list]
         shift = [side * ff[i] * dt for i, side in row_list]
-        h: list[float] | np.ndarray = [self.gain * di for di in d]
+        rows_h = [self.gain * di for di in d]
         if rate is not None and min(d) < 0.0:
-            h = self._recovery_rows(coordinates, rows, d, h, dt)
+            rows_h = self._recovery_rows(coordinates, rows, d, rows_h, dt)
+        h: list[float] | np.ndarray = rows_h
         if self.acceleration_limits is not None:
             if tracked_jacobian is None:
                 tracked_jacobian = self._tracked_jacobian
