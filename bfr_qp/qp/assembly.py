@@ -40,6 +40,9 @@ from .tracking_task import TrackingTask
 UNBOUNDED = 1e7
 """Box entry standing for "no bound" (finite for every solver)."""
 
+_NONE_CLIPPED = np.zeros(0, dtype=int)  # Box.clipped of a box no clip rule moved (shared)
+_NONE_CLIPPED.setflags(write=False)
+
 
 @dataclass
 class RowBlock:
@@ -57,7 +60,7 @@ class Box:
     lb: np.ndarray
     ub: np.ndarray
     parts: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
-    clipped: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    clipped: np.ndarray = field(default_factory=lambda: _NONE_CLIPPED)
     """Joints whose box the acceleration limit's clip rule moved (see :class:`JointBox`)."""
 
 

@@ -89,6 +89,29 @@ def _row_list(idx: np.ndarray, sign: np.ndarray) -> list[tuple[int, int]]:
     return [(int(i), int(sg)) for i, sg in zip(idx, sign, strict=True)]
 
 
+def _row_slices(k: np.ndarray, sign: np.ndarray) -> tuple[slice, slice] | None:
+    """The ``hi`` rows' and the ``lo`` rows' coordinates as slices, if they are consecutive."""
+    out = []
+    for part in (k[sign > 0.0], k[sign < 0.0]):
+        if part.size and not np.array_equal(part, np.arange(part[0], part[0] + part.size)):
+            return None
+        out.append(slice(int(part[0]), int(part[0]) + part.size) if part.size else slice(0, 0))
+    return out[0], out[1]
+
+
+def _signed_rows(
+    jacobian: np.ndarray, k: np.ndarray, sign: np.ndarray, slices: tuple[slice, slice] | None
+) -> np.ndarray:
+    """``G = sign_r J_{k_r}``: the ``hi`` rows (``+J``) then the ``lo`` rows (``-J``).
+
+    With consecutive coordinates on each side, ``[J_hi; -J_lo]`` from two slices (the
+    same numbers: a negation is exact) instead of an indexed copy and a product.
+    """
+    if slices is None:
+        return jacobian[k] * sign[:, None]
+    return np.concatenate((jacobian[slices[0]], -jacobian[slices[1]]))
+
+
 class RegionLimit(mink.Limit):
     """Bounds of region A on the bounded deviation axes, as a ``mink.Limit``.
 
@@ -197,10 +220,12 @@ class RegionLimit(mink.Limit):
         self.last_coordinates: BoundedCoordinates | None = None
         self._rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None] | None = None
         self._row_list: list[tuple[int, int]] = []
+        self._row_slices: tuple[slice, slice] | None = None  # hi rows, lo rows (constant rows)
         if not region.is_time_varying:
             lo, hi = coordinate_bounds(region, region.bounds())
             self._rows = self._make_rows(lo, hi, coordinate_axes(region))
             self._row_list = _row_list(self._rows[0], self._rows[1])
+            self._row_slices = _row_slices(self._rows[0], self._rows[1])
 
     def _make_rows(
         self, lo: np.ndarray, hi: np.ndarray, axes: np.ndarray
@@ -504,7 +529,7 @@ class RegionLimit(mink.Limit):
             cap = np.where(sign > 0.0, up[k], -down[k])
             self.last_braking = cap < h
             h = np.minimum(h, cap)
-        G = coordinates.jacobian[k] * sign[:, None]
+        G = _signed_rows(coordinates.jacobian, k, sign, self._row_slices)
         if isinstance(h, np.ndarray):
             return mink.Constraint(G=G, h=h - np.array(shift))
         return mink.Constraint(G=G, h=np.array([a - b for a, b in zip(h, shift, strict=True)]))
