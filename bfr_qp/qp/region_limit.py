@@ -78,11 +78,9 @@ def check_gain(value: float, name: str) -> float:
     return g
 
 
-def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
-    """Whether two optional arrays are both ``None`` or equal."""
-    if a is None or b is None:
-        return a is b
-    return a is b or np.array_equal(a, b)
+def _array_key(a: np.ndarray | None) -> tuple | None:
+    """``a``'s shape and bytes (``None`` for ``None``): equal keys, the same array bit for bit."""
+    return None if a is None else (a.shape, a.dtype.str, a.tobytes())
 
 
 def _row_list(idx: np.ndarray, sign: np.ndarray) -> list[tuple[int, int]]:
@@ -211,7 +209,7 @@ class RegionLimit(mink.Limit):
         self.last_braking = np.zeros(0, dtype=bool)
         self.previous_velocity: np.ndarray | None = None
         self._tracked_jacobian: np.ndarray | None = None
-        self._deceleration_memo: tuple | None = None
+        self._deceleration_memo: tuple | None = None  # (inputs' key, deceleration)
         self.t = 0.0
         self.prediction_error: np.ndarray | None = None
         self.memory = PredictionMemory()
@@ -520,19 +518,24 @@ class RegionLimit(mink.Limit):
         rows_h = [self.gain * di for di in d]
         if rate is not None and min(d) < 0.0:
             rows_h = self._recovery_rows(coordinates, rows, d, rows_h, dt)
-        h: list[float] | np.ndarray = rows_h
         if self.acceleration_limits is not None:
             if tracked_jacobian is None:
                 tracked_jacobian = self._tracked_jacobian
             alpha = self._deceleration(coordinates, tracked_jacobian)
             down, up = region_viable_rows(coordinates, alpha, dt)
-            cap = np.where(sign > 0.0, up[k], -down[k])
-            self.last_braking = cap < h
-            h = np.minimum(h, cap)
+            rows_h = self._capped(rows_h, down.tolist(), up.tolist())
         G = _signed_rows(coordinates.jacobian, k, sign, self._row_slices)
-        if isinstance(h, np.ndarray):
-            return mink.Constraint(G=G, h=h - np.array(shift))
-        return mink.Constraint(G=G, h=np.array([a - b for a, b in zip(h, shift, strict=True)]))
+        return mink.Constraint(G=G, h=np.array([a - b for a, b in zip(rows_h, shift, strict=True)]))
+
+    def _capped(self, h: list[float], down: list[float], up: list[float]) -> list[float]:
+        """``min(h, cap)`` per row, the viability cap ``up_k`` (hi row) or ``-down_k`` (lo row).
+
+        Sets :attr:`last_braking` (``cap < h``). ``h if h <= cap else cap`` is numpy's
+        ``minimum(h, cap)``, a NaN cap included.
+        """
+        caps = [up[i] if side > 0 else -down[i] for i, side in self.last_rows]
+        self.last_braking = np.array([c < hr for hr, c in zip(h, caps, strict=True)], dtype=bool)
+        return [hr if hr <= c else c for hr, c in zip(h, caps, strict=True)]
 
     def _recovery_rows(
         self,
@@ -568,18 +571,15 @@ class RegionLimit(mink.Limit):
 
         A step solved again from the same state (the landing check) has the same
         Jacobians and usually the same coordinates approaching a bound: the last value
-        is reused when all three are equal.
+        is reused when all three are the same, bit for bit (compared as bytes: cheaper
+        than ``array_equal``, and a hit means the very same inputs).
         """
         assert self.acceleration_limits is not None
         hold = self._approaching(coordinates)
+        key = (hold.tobytes(), _array_key(coordinates.jacobian), _array_key(tracked_jacobian))
         memo = self._deceleration_memo
-        if (
-            memo is not None
-            and np.array_equal(memo[2], hold)
-            and np.array_equal(memo[0], coordinates.jacobian)
-            and _same(memo[1], tracked_jacobian)
-        ):
-            return memo[3]
+        if memo is not None and memo[0] == key:
+            return memo[1]
         alpha = region_deceleration(
             coordinates.jacobian,
             self.acceleration_limits,
@@ -587,7 +587,7 @@ class RegionLimit(mink.Limit):
             self.braking_share,
             hold_others=hold,
         )
-        self._deceleration_memo = (coordinates.jacobian, tracked_jacobian, hold, alpha)
+        self._deceleration_memo = (key, alpha)
         return alpha
 
     def set_previous_velocity(self, qdot: np.ndarray | None) -> None:
@@ -600,12 +600,22 @@ class RegionLimit(mink.Limit):
         self.previous_velocity = None if qdot is None else np.asarray(qdot, dtype=float)
 
     def _approaching(self, coordinates: BoundedCoordinates) -> np.ndarray:
-        """Mask of the coordinates moving towards one of their finite bounds."""
-        rate = coordinates.feedforward.copy()
+        """Mask of the coordinates moving towards one of their finite bounds.
+
+        The rate is ``feedforward + J qdot_prev``; on Python floats (a few coordinates).
+        """
+        rate = coordinates.feedforward.tolist()
         if self.previous_velocity is not None:
-            rate = rate + coordinates.jacobian @ self.previous_velocity
-        return ((rate > 0.0) & np.isfinite(coordinates.hi)) | (
-            (rate < 0.0) & np.isfinite(coordinates.lo)
+            moved = (coordinates.jacobian @ self.previous_velocity).tolist()
+            rate = [r + m for r, m in zip(rate, moved, strict=True)]
+        return np.array(
+            [
+                (r > 0.0 and math.isfinite(hi)) or (r < 0.0 and math.isfinite(lo))
+                for r, lo, hi in zip(
+                    rate, coordinates.lo.tolist(), coordinates.hi.tolist(), strict=True
+                )
+            ],
+            dtype=bool,
         )
 
     def row_names(self) -> list[str]:
