@@ -68,6 +68,11 @@ class Box:
 class StepProblem:
     """One step's QP in displacement units: ``min 1/2 dq'H dq + c'dq`` subject to the rows.
 
+    Its arrays are read, never written, by the fallback chain and the solvers (``H`` is
+    shared by every step without extra tasks, see
+    :meth:`ProblemAssembler.objective_terms`; the chain keeps ``c``, ``lb``, ``ub`` in
+    velocity units while the same arrays come back).
+
     Attributes:
         H, c: Objective.
         blocks: Inequality blocks; the region block (if any) first.

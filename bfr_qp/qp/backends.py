@@ -77,7 +77,9 @@ class SolverBackend:
     def solve(self, problem: QPProblem) -> np.ndarray | None:
         """The minimiser of ``problem``, or ``None`` if the solver found none.
 
-        May raise: the fallback chain records any exception as the stage's outcome.
+        Reads ``problem``'s arrays without writing to them (the objective's ``H`` is
+        shared between steps). May raise: the fallback chain records any exception as
+        the stage's outcome.
         """
         raise NotImplementedError
 

@@ -148,7 +148,11 @@ class FallbackChain:
         self._memo: tuple | None = None  # (c, lb, ub, inv, c inv, lb inv, ub inv)
 
     def run(self, step: StepProblem) -> ChainResult:
-        """Try the stages in order; the first solution found is the result."""
+        """Try the stages in order; the first solution found is the result.
+
+        ``step``'s arrays are only read (a later run given the same ``c``, ``lb`` and
+        ``ub`` arrays reuses their velocity-unit copies, :meth:`_scaled`).
+        """
         inv = 1.0 / step.dt
         G, h = step.stacked_inequalities()
         h_v = None if h is None else h * inv
