@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import NamedTuple
 
 import mink
 import mujoco
@@ -97,17 +98,25 @@ def _row_slices(k: np.ndarray, sign: np.ndarray) -> tuple[slice, slice] | None:
     return out[0], out[1]
 
 
-def _signed_rows(
-    jacobian: np.ndarray, k: np.ndarray, sign: np.ndarray, slices: tuple[slice, slice] | None
-) -> np.ndarray:
+class _RowLayout(NamedTuple):
+    """Which rows the bounded coordinates give: ``hi`` rows first, then ``lo`` rows."""
+
+    k: np.ndarray  # coordinate of each row
+    sign: np.ndarray  # +1 for a hi row, -1 for a lo row
+    rate: list[float] | None  # recovery rate of each row (None: recovery off)
+    pairs: list[tuple[int, int]]  # (k, side) of each row, as Python ints
+    slices: tuple[slice, slice] | None  # the hi and lo rows' coordinates, if consecutive
+
+
+def _signed_rows(jacobian: np.ndarray, rows: _RowLayout) -> np.ndarray:
     """``G = sign_r J_{k_r}``: the ``hi`` rows (``+J``) then the ``lo`` rows (``-J``).
 
     With consecutive coordinates on each side, ``[J_hi; -J_lo]`` from two slices (the
     same numbers: a negation is exact) instead of an indexed copy and a product.
     """
-    if slices is None:
-        return jacobian[k] * sign[:, None]
-    return np.concatenate((jacobian[slices[0]], -jacobian[slices[1]]))
+    if rows.slices is None:
+        return jacobian[rows.k] * rows.sign[:, None]
+    return np.concatenate((jacobian[rows.slices[0]], -jacobian[rows.slices[1]]))
 
 
 class RegionLimit(mink.Limit):
@@ -216,34 +225,50 @@ class RegionLimit(mink.Limit):
         self._probe: mink.Configuration | None = None
         self.last_rows: list[tuple[int, int]] = []
         self.last_coordinates: BoundedCoordinates | None = None
-        self._rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None] | None = None
-        self._row_list: list[tuple[int, int]] = []
-        self._row_slices: tuple[slice, slice] | None = None  # hi rows, lo rows (constant rows)
+        # Which rows there are (constant region: once; else per pattern of finite bounds).
+        self._rows: _RowLayout | None = None
+        self._bands: list[float] = []
+        self._layout_memo: tuple[tuple, _RowLayout] | None = None
         if not region.is_time_varying:
             lo, hi = coordinate_bounds(region, region.bounds())
             self._rows = self._make_rows(lo, hi, coordinate_axes(region))
-            self._row_list = _row_list(self._rows[0], self._rows[1])
-            self._row_slices = _row_slices(self._rows[0], self._rows[1])
+            self._bands = self._row_bands(self._rows, lo.tolist(), hi.tolist())
 
-    def _make_rows(
-        self, lo: np.ndarray, hi: np.ndarray, axes: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """Rows of the bounded coordinates with bounds ``lo``, ``hi``.
+    def _make_rows(self, lo: np.ndarray, hi: np.ndarray, axes: np.ndarray) -> _RowLayout:
+        """The rows of the bounded coordinates with bounds ``lo``, ``hi`` (finite ones only).
 
-        Returns:
-            ``(k, sign, width band, recovery rate)``: coordinate index ``k`` of each row,
-            ``+1`` for a ``hi`` row and ``-1`` for a ``lo`` row, the recovery band and the
-            recovery rate of each row.
+        ``hi`` rows first, then ``lo`` rows; each row's coordinate, side and recovery rate.
         """
         m = np.arange(lo.size)
         up, down = m[np.isfinite(hi)], m[np.isfinite(lo)]
         k = np.concatenate((up, down)).astype(int)
         sign = np.concatenate((np.ones(up.size), -np.ones(down.size)))
-        bound = np.concatenate((hi[up], lo[down]))
-        width = hi[k] - lo[k]
-        scale = np.where(np.isfinite(width), width, np.abs(bound))
-        rate = None if self.recovery_rate is None else self.recovery_rate[axes[k]]
-        return k, sign, self.recovery_band * scale, rate
+        rate = None if self.recovery_rate is None else self.recovery_rate[axes[k]].tolist()
+        return _RowLayout(k, sign, rate, _row_list(k, sign), _row_slices(k, sign))
+
+    def _row_bands(self, rows: _RowLayout, lo: list[float], hi: list[float]) -> list[float]:
+        """Recovery band of each row: ``recovery_band`` times the bound width.
+
+        A one-sided coordinate (infinite width) uses its finite bound's magnitude.
+        """
+        bands = []
+        for i, side in rows.pairs:
+            width = hi[i] - lo[i]
+            scale = width if math.isfinite(width) else abs(hi[i] if side > 0 else lo[i])
+            bands.append(self.recovery_band * scale)
+        return bands
+
+    def _layout(self, coordinates: BoundedCoordinates) -> tuple[_RowLayout, list[float]]:
+        """The rows and their recovery bands for the coordinates' bounds at ``t + dt``."""
+        if self._rows is not None:
+            return self._rows, self._bands
+        lo, hi = coordinates.lo_next.tolist(), coordinates.hi_next.tolist()
+        key = (tuple(map(math.isfinite, lo)), tuple(map(math.isfinite, hi)), coordinates.names)
+        memo = self._layout_memo
+        if memo is None or memo[0] != key:
+            rows = self._make_rows(coordinates.lo_next, coordinates.hi_next, coordinates.axes)
+            memo = self._layout_memo = (key, rows)
+        return memo[1], self._row_bands(memo[1], lo, hi)
 
     def set_last_integration(self, velocity: np.ndarray, dt: float) -> None:
         """Tell the limit which velocity was applied, for ``dt``, after the last solve.
@@ -502,12 +527,9 @@ class RegionLimit(mink.Limit):
 
         """
         self.last_coordinates = coordinates
-        rows = self._rows
-        if rows is None:
-            rows = self._make_rows(coordinates.lo_next, coordinates.hi_next, coordinates.axes)
-        k, sign, band, rate = rows
-        self.last_rows = row_list = self._row_list if self._rows is not None else _row_list(k, sign)
-        if k.size == 0:
+        rows, bands = self._layout(coordinates)
+        self.last_rows = row_list = rows.pairs
+        if not row_list:
             return mink.Constraint()
         # The row bounds on Python floats: a few rows, cheaper than numpy's per-call cost,
         # and the same IEEE operations (d, then g d, then h - side ff dt).
@@ -516,15 +538,15 @@ class RegionLimit(mink.Limit):
         d = [side * ((hi[i] if side > 0 else lo[i]) - value[i]) for i, side in row_list]
         shift = [side * ff[i] * dt for i, side in row_list]
         rows_h = [self.gain * di for di in d]
-        if rate is not None and min(d) < 0.0:
-            rows_h = self._recovery_rows(coordinates, rows, d, rows_h, dt)
+        if rows.rate is not None and min(d) < 0.0:
+            rows_h = self._recovery_rows(coordinates, rows.rate, bands, d, rows_h, dt)
         if self.acceleration_limits is not None:
             if tracked_jacobian is None:
                 tracked_jacobian = self._tracked_jacobian
             alpha = self._deceleration(coordinates, tracked_jacobian)
             down, up = region_viable_rows(coordinates, alpha, dt)
             rows_h = self._capped(rows_h, down.tolist(), up.tolist())
-        G = _signed_rows(coordinates.jacobian, k, sign, self._row_slices)
+        G = _signed_rows(coordinates.jacobian, rows)
         return mink.Constraint(G=G, h=np.array([a - b for a, b in zip(rows_h, shift, strict=True)]))
 
     def _capped(self, h: list[float], down: list[float], up: list[float]) -> list[float]:
@@ -540,20 +562,17 @@ class RegionLimit(mink.Limit):
     def _recovery_rows(
         self,
         coordinates: BoundedCoordinates,
-        rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None],
+        rate: list[float],
+        band: list[float],
         d: list[float],
         h: list[float],
         dt: float,
     ) -> list[float]:
         """The rows' ``h`` with the recovery rule where a row's distance ``d`` is negative."""
-        _, _, band, rate = rows
-        assert rate is not None
         value = coordinates.value.tolist()
         hi, lo = coordinates.hi.tolist(), coordinates.lo.tolist()
         out = []
-        for (i, side), di, hk, bk, rk in zip(
-            self.last_rows, d, h, band.tolist(), rate.tolist(), strict=True
-        ):
+        for (i, side), di, hk, bk, rk in zip(self.last_rows, d, h, band, rate, strict=True):
             if di < 0.0:
                 # Recovery is measured from the bound at t (the excess the frame has now);
                 # the bound's own motion over the step, d - d_now, is followed in full.
