@@ -5,7 +5,8 @@ Each piece is asked through its own mink API, as :func:`mink.build_ik` would:
 - objective: ``compute_qp_objective`` of the :class:`~bfr_qp.qp.JointLimitObjective`
   (plus the damping and any extra task's ``compute_qp_residual`` / objective);
 - equality: ``compute_jacobian`` and ``-gain * compute_error`` of the
-  :class:`~bfr_qp.qp.TrackingTask` (mink's ``constraints=`` form);
+  :class:`~bfr_qp.qp.TrackingTask` (mink's ``constraints=`` form), or the same rows
+  passed in by a caller that evaluated them (``TrackingTask.displacement_at``);
 - inequalities: ``compute_qp_inequalities`` of the :class:`~bfr_qp.qp.RegionLimit`
   (first block) and of every extra limit, as named :class:`RowBlock` s;
 - box: ``compute_qp_inequalities`` of limits whose rows are ``+-dq_j <= h`` (mink's
@@ -39,6 +40,9 @@ from .tracking_task import TrackingTask
 UNBOUNDED = 1e7
 """Box entry standing for "no bound" (finite for every solver)."""
 
+_NONE_CLIPPED = np.zeros(0, dtype=int)  # Box.clipped of a box no clip rule moved (shared)
+_NONE_CLIPPED.setflags(write=False)
+
 
 @dataclass
 class RowBlock:
@@ -56,13 +60,18 @@ class Box:
     lb: np.ndarray
     ub: np.ndarray
     parts: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
-    clipped: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    clipped: np.ndarray = field(default_factory=lambda: _NONE_CLIPPED)
     """Joints whose box the acceleration limit's clip rule moved (see :class:`JointBox`)."""
 
 
 @dataclass
 class StepProblem:
     """One step's QP in displacement units: ``min 1/2 dq'H dq + c'dq`` subject to the rows.
+
+    Its arrays are read, never written, by the fallback chain and the solvers (``H`` is
+    shared by every step without extra tasks, see
+    :meth:`ProblemAssembler.objective_terms`; the chain keeps ``c``, ``lb``, ``ub`` in
+    velocity units while the same arrays come back).
 
     Attributes:
         H, c: Objective.
@@ -194,6 +203,7 @@ class JointBox:
             self._idx = idx
             self._lower = configuration_limit.lower[idx].copy()
             self._upper = configuration_limit.upper[idx].copy()
+            self._every_joint = bool(np.array_equal(idx, np.arange(self.nv)))
 
     def position_part(
         self, configuration: mink.Configuration, dt: float
@@ -202,7 +212,10 @@ class JointBox:
         limit = self.configuration_limit
         if not self._direct:
             return self._position_rows(limit.compute_qp_inequalities(configuration, dt))
-        q = configuration.q[self._idx]
+        qpos = configuration.data.qpos
+        if self._every_joint:  # every joint limited: no unbounded entries to fill
+            return limit.gain * (self._lower - qpos), limit.gain * (self._upper - qpos)
+        q = qpos[self._idx]
         lb = np.full(self.nv, -UNBOUNDED)
         ub = np.full(self.nv, UNBOUNDED)
         lb[self._idx] = limit.gain * (self._lower - q)
@@ -281,12 +294,14 @@ class ProblemAssembler:
         self.damping = damping
         self.extra_tasks = tuple(extra_tasks)
         self.extra_limits = tuple(extra_limits)
+        self._hessian: tuple | None = None  # W, damping, H, whether W = I
 
     def assemble(
         self,
         configuration: mink.Configuration,
         dt: float,
         region: mink.Constraint | None = None,
+        tracked: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> StepProblem:
         """The QP at the configuration's ``q`` (pieces' times and ``dt`` already set).
 
@@ -295,20 +310,42 @@ class ProblemAssembler:
             dt: Step length, s.
             region: The region rows, if the caller built them (``RegionLimit.rows_at``);
                 default: ``region_limit.compute_qp_inequalities``.
+            tracked: The tracked rows ``(A, b)``, if the caller built them
+                (``TrackingTask.displacement_at``); default: the tracking task's
+                ``compute_jacobian`` and ``-gain * compute_error``.
 
         """
         H, c = self.objective_terms(configuration)
         blocks = self.row_blocks(configuration, dt, region)
         n_region = blocks[0].h.size if blocks and blocks[0].name == "region" else 0
         A = b = None
-        if self.tracking is not None:
+        if tracked is not None:
+            A, b = tracked
+        elif self.tracking is not None:
             A = self.tracking.compute_jacobian(configuration)
             b = -self.tracking.gain * self.tracking.compute_error(configuration)
         box = self.joint_box.compute(configuration, dt, A)
         return StepProblem(H, c, blocks, n_region, A, b, box, dt)
 
     def objective_terms(self, configuration: mink.Configuration) -> tuple[np.ndarray, np.ndarray]:
-        """``(H, c)``: the secondary objective, the damping, then every extra task."""
+        """``(H, c)``: the secondary objective, the damping, then every extra task.
+
+        Without extra tasks ``H = W + damping I`` does not change between steps: it is
+        built once (again when ``W`` or the damping is replaced) and shared by the
+        steps, which never write to it; ``c = -W qdot_n dt`` is
+        :meth:`~bfr_qp.qp.JointLimitObjective.compute_qp_objective`'s.
+        """
+        if not self.extra_tasks:
+            W = self.objective.weight
+            memo = self._hessian
+            if memo is None or memo[0] is not W or memo[1] != self.damping:
+                H = W.copy()
+                H.flat[:: H.shape[0] + 1] += self.damping
+                identity = bool(np.array_equal(W, np.eye(W.shape[0])))
+                memo = self._hessian = (W, self.damping, H, identity)
+            target = self.objective.target_displacement(configuration.data.qpos)
+            # W = I: W @ target is target exactly (one product 1 * t_j per entry).
+            return memo[2], -(target if memo[3] else W @ target)
         H, c = self.objective.compute_qp_objective(configuration)
         nv = H.shape[0]
         H.flat[:: nv + 1] += self.damping

@@ -68,19 +68,23 @@ def constraint_violation(problem: QPProblem, x: np.ndarray) -> float:
 def satisfies(problem: QPProblem, x: np.ndarray, tolerance: float) -> bool:
     """Whether ``constraint_violation(problem, x) <= tolerance``, tested row by row.
 
-    The same test without forming the ratios (cheaper; infinite right-hand sides pass,
-    a NaN fails).
+    The same test without forming the ratios, on Python floats (a dozen rows: cheaper
+    than numpy's per-call overhead; the same IEEE arithmetic, so the same verdict).
+    Infinite right-hand sides pass, a NaN fails.
     """
     p = problem
-    if not (x - p.ub <= tolerance * (1.0 + np.abs(p.ub))).all():
-        return False
-    if not (p.lb - x <= tolerance * (1.0 + np.abs(p.lb))).all():
-        return False
-    if p.G is not None and p.h is not None:
-        if not (p.G @ x - p.h <= tolerance * (1.0 + np.abs(p.h))).all():
+    tol = tolerance
+    for v, lo, hi in zip(x.tolist(), p.lb.tolist(), p.ub.tolist(), strict=True):
+        if not (v - hi <= tol * (1.0 + abs(hi)) and lo - v <= tol * (1.0 + abs(lo))):
             return False
+    if p.G is not None and p.h is not None:
+        for v, hi in zip((p.G @ x).tolist(), p.h.tolist(), strict=True):
+            if not v - hi <= tol * (1.0 + abs(hi)):
+                return False
     if p.A is not None and p.b is not None:
-        return bool((np.abs(p.A @ x - p.b) <= tolerance * (1.0 + np.abs(p.b))).all())
+        for v, rhs in zip((p.A @ x).tolist(), p.b.tolist(), strict=True):
+            if not abs(v - rhs) <= tol * (1.0 + abs(rhs)):
+                return False
     return True
 
 
@@ -105,9 +109,9 @@ def solve_stage(
         return None, f"{backend.name} raised {type(exc).__name__}: {exc}"
     if x is None:
         return None, f"{backend.name} found no solution"
-    if not math.isfinite(x.sum()) and not np.all(np.isfinite(x)):
-        return None, f"{backend.name} returned a non-finite solution"
-    if not satisfies(problem, x, tolerance):
+    if not satisfies(problem, x, tolerance):  # a non-finite x never satisfies a row
+        if not np.all(np.isfinite(x)):
+            return None, f"{backend.name} returned a non-finite solution"
         violation = constraint_violation(problem, x)
         return None, (
             f"{backend.name} returned a solution that violates its constraints "
@@ -141,14 +145,18 @@ class FallbackChain:
         self.hard_tracking = hard_tracking
         self.tracking_weight = tracking_weight
         self.slack_weight = slack_weight
+        self._memo: tuple | None = None  # (c, lb, ub, inv, c inv, lb inv, ub inv)
 
     def run(self, step: StepProblem) -> ChainResult:
-        """Try the stages in order; the first solution found is the result."""
+        """Try the stages in order; the first solution found is the result.
+
+        ``step``'s arrays are only read (a later run given the same ``c``, ``lb`` and
+        ``ub`` arrays reuses their velocity-unit copies, :meth:`_scaled`).
+        """
         inv = 1.0 / step.dt
         G, h = step.stacked_inequalities()
         h_v = None if h is None else h * inv
-        c_v = step.c * inv
-        lb_v, ub_v = step.box.lb * inv, step.box.ub * inv
+        c_v, lb_v, ub_v = self._scaled(step, inv)
         tried: list[tuple[str, str]] = []
         v = None
         status = ""
@@ -177,6 +185,21 @@ class FallbackChain:
             tried.append((status, outcome))
             slack = None if slack is None else slack * step.dt
         return ChainResult(v, status, tried, slack)
+
+    def _scaled(self, step: StepProblem, inv: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``c``, ``lb`` and ``ub`` in velocity units (times ``inv = 1/dt``).
+
+        A step solved again from the same state (the landing check) keeps its objective
+        and box (:meth:`~bfr_qp.qp.assembly.ProblemAssembler.resolved`): the scaled
+        arrays of the last call are reused while the same arrays come back.
+        """
+        c, lb, ub = step.c, step.box.lb, step.box.ub
+        memo = self._memo
+        if memo is None or memo[0] is not c or memo[1] is not lb or memo[2] is not ub:
+            memo = self._memo = (c, lb, ub, inv, c * inv, lb * inv, ub * inv)
+        elif memo[3] != inv:
+            memo = self._memo = (c, lb, ub, inv, c * inv, lb * inv, ub * inv)
+        return memo[4], memo[5], memo[6]
 
     def relaxed(
         self,

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import NamedTuple
 
 import mink
 import mujoco
@@ -78,15 +79,44 @@ def check_gain(value: float, name: str) -> float:
     return g
 
 
-def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
-    """Whether two optional arrays are both ``None`` or equal."""
-    if a is None or b is None:
-        return a is b
-    return a is b or np.array_equal(a, b)
+def _array_key(a: np.ndarray | None) -> tuple | None:
+    """``a``'s shape and bytes (``None`` for ``None``): equal keys, the same array bit for bit."""
+    return None if a is None else (a.shape, a.dtype.str, a.tobytes())
 
 
 def _row_list(idx: np.ndarray, sign: np.ndarray) -> list[tuple[int, int]]:
-    return [(int(i), int(sg)) for i, sg in zip(idx, sign)]
+    return [(int(i), int(sg)) for i, sg in zip(idx, sign, strict=True)]
+
+
+def _row_slices(k: np.ndarray, sign: np.ndarray) -> tuple[slice, slice] | None:
+    """The ``hi`` rows' and the ``lo`` rows' coordinates as slices, if they are consecutive."""
+    out = []
+    for part in (k[sign > 0.0], k[sign < 0.0]):
+        if part.size and not np.array_equal(part, np.arange(part[0], part[0] + part.size)):
+            return None
+        out.append(slice(int(part[0]), int(part[0]) + part.size) if part.size else slice(0, 0))
+    return out[0], out[1]
+
+
+class _RowLayout(NamedTuple):
+    """Which rows the bounded coordinates give: ``hi`` rows first, then ``lo`` rows."""
+
+    k: np.ndarray  # coordinate of each row
+    sign: np.ndarray  # +1 for a hi row, -1 for a lo row
+    rate: list[float] | None  # recovery rate of each row (None: recovery off)
+    pairs: list[tuple[int, int]]  # (k, side) of each row, as Python ints
+    slices: tuple[slice, slice] | None  # the hi and lo rows' coordinates, if consecutive
+
+
+def _signed_rows(jacobian: np.ndarray, rows: _RowLayout) -> np.ndarray:
+    """``G = sign_r J_{k_r}``: the ``hi`` rows (``+J``) then the ``lo`` rows (``-J``).
+
+    With consecutive coordinates on each side, ``[J_hi; -J_lo]`` from two slices (the
+    same numbers: a negation is exact) instead of an indexed copy and a product.
+    """
+    if rows.slices is None:
+        return jacobian[rows.k] * rows.sign[:, None]
+    return np.concatenate((jacobian[rows.slices[0]], -jacobian[rows.slices[1]]))
 
 
 class RegionLimit(mink.Limit):
@@ -188,39 +218,57 @@ class RegionLimit(mink.Limit):
         self.last_braking = np.zeros(0, dtype=bool)
         self.previous_velocity: np.ndarray | None = None
         self._tracked_jacobian: np.ndarray | None = None
-        self._deceleration_memo: tuple | None = None
+        self._deceleration_memo: tuple | None = None  # (inputs' key, deceleration)
         self.t = 0.0
         self.prediction_error: np.ndarray | None = None
         self.memory = PredictionMemory()
         self._probe: mink.Configuration | None = None
         self.last_rows: list[tuple[int, int]] = []
         self.last_coordinates: BoundedCoordinates | None = None
-        self._rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None] | None = None
-        self._row_list: list[tuple[int, int]] = []
+        # Which rows there are (constant region: once; else per pattern of finite bounds).
+        self._rows: _RowLayout | None = None
+        self._bands: list[float] = []
+        self._layout_memo: tuple[tuple, _RowLayout] | None = None
         if not region.is_time_varying:
             lo, hi = coordinate_bounds(region, region.bounds())
             self._rows = self._make_rows(lo, hi, coordinate_axes(region))
-            self._row_list = _row_list(self._rows[0], self._rows[1])
+            self._bands = self._row_bands(self._rows, lo.tolist(), hi.tolist())
 
-    def _make_rows(
-        self, lo: np.ndarray, hi: np.ndarray, axes: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """Rows of the bounded coordinates with bounds ``lo``, ``hi``.
+    def _make_rows(self, lo: np.ndarray, hi: np.ndarray, axes: np.ndarray) -> _RowLayout:
+        """The rows of the bounded coordinates with bounds ``lo``, ``hi`` (finite ones only).
 
-        Returns:
-            ``(k, sign, width band, recovery rate)``: coordinate index ``k`` of each row,
-            ``+1`` for a ``hi`` row and ``-1`` for a ``lo`` row, the recovery band and the
-            recovery rate of each row.
+        ``hi`` rows first, then ``lo`` rows; each row's coordinate, side and recovery rate.
         """
         m = np.arange(lo.size)
         up, down = m[np.isfinite(hi)], m[np.isfinite(lo)]
         k = np.concatenate((up, down)).astype(int)
         sign = np.concatenate((np.ones(up.size), -np.ones(down.size)))
-        bound = np.concatenate((hi[up], lo[down]))
-        width = hi[k] - lo[k]
-        scale = np.where(np.isfinite(width), width, np.abs(bound))
-        rate = None if self.recovery_rate is None else self.recovery_rate[axes[k]]
-        return k, sign, self.recovery_band * scale, rate
+        rate = None if self.recovery_rate is None else self.recovery_rate[axes[k]].tolist()
+        return _RowLayout(k, sign, rate, _row_list(k, sign), _row_slices(k, sign))
+
+    def _row_bands(self, rows: _RowLayout, lo: list[float], hi: list[float]) -> list[float]:
+        """Recovery band of each row: ``recovery_band`` times the bound width.
+
+        A one-sided coordinate (infinite width) uses its finite bound's magnitude.
+        """
+        bands = []
+        for i, side in rows.pairs:
+            width = hi[i] - lo[i]
+            scale = width if math.isfinite(width) else abs(hi[i] if side > 0 else lo[i])
+            bands.append(self.recovery_band * scale)
+        return bands
+
+    def _layout(self, coordinates: BoundedCoordinates) -> tuple[_RowLayout, list[float]]:
+        """The rows and their recovery bands for the coordinates' bounds at ``t + dt``."""
+        if self._rows is not None:
+            return self._rows, self._bands
+        lo, hi = coordinates.lo_next.tolist(), coordinates.hi_next.tolist()
+        key = (tuple(map(math.isfinite, lo)), tuple(map(math.isfinite, hi)), coordinates.names)
+        memo = self._layout_memo
+        if memo is None or memo[0] != key:
+            rows = self._make_rows(coordinates.lo_next, coordinates.hi_next, coordinates.axes)
+            memo = self._layout_memo = (key, rows)
+        return memo[1], self._row_bands(memo[1], lo, hi)
 
     def set_last_integration(self, velocity: np.ndarray, dt: float) -> None:
         """Tell the limit which velocity was applied, for ``dt``, after the last solve.
@@ -300,7 +348,7 @@ class RegionLimit(mink.Limit):
         """
         if error is not None:
             error = np.asarray(error, dtype=float)
-            if error.shape != (6,) or not math.isfinite(float(np.sum(error))):
+            if error.shape != (6,) or not all(map(math.isfinite, error.tolist())):
                 # A NaN here would turn every region row into NaN: no bound held.
                 raise InvalidParameterError(
                     f"prediction error must be 6 finite numbers, got {error.tolist()}"
@@ -370,7 +418,8 @@ class RegionLimit(mink.Limit):
             ``mink.Constraint(G, h)`` in displacement units, or ``mink.Constraint()``.
 
         """
-        self._tracked_jacobian = deviation.jacobian[self.region.tracked]
+        if self.acceleration_limits is not None:  # what the viability cap needs
+            self._tracked_jacobian = deviation.jacobian[self.region.tracked]
         coordinates = bounded_coordinates(self.region, deviation, rate, dt, bounds, bounds_next)
         return self.constraint(coordinates, dt)
 
@@ -478,34 +527,61 @@ class RegionLimit(mink.Limit):
 
         """
         self.last_coordinates = coordinates
-        rows = self._rows
-        if rows is None:
-            rows = self._make_rows(coordinates.lo_next, coordinates.hi_next, coordinates.axes)
-        k, sign, band, rate = rows
-        self.last_rows = self._row_list if self._rows is not None else _row_list(k, sign)
-        if k.size == 0:
+        rows, bands = self._layout(coordinates)
+        self.last_rows = row_list = rows.pairs
+        if not row_list:
             return mink.Constraint()
-        bound = np.where(sign > 0.0, coordinates.hi_next[k], coordinates.lo_next[k])
-        d = sign * (bound - coordinates.value[k])  # signed distance to the bound (< 0 outside)
-        h = self.gain * d
-        if rate is not None and d.min() < 0.0:
-            # Recovery is measured from the bound at t (the excess the frame has now);
-            # the bound's own motion over the step, d - d_now, is followed in full.
-            now = np.where(sign > 0.0, coordinates.hi[k], coordinates.lo[k])
-            d_now = sign * (now - coordinates.value[k])
-            r = np.minimum(self.gain, rate * dt)
-            back = np.where(d_now < 0.0, np.minimum(r * d_now, -band), 0.0) + (d - d_now)
-            h = np.where(d < 0.0, np.maximum(d, back), h)
+        # The row bounds on Python floats: a few rows, cheaper than numpy's per-call cost,
+        # and the same IEEE operations (d, then g d, then h - side ff dt).
+        value, ff = coordinates.value.tolist(), coordinates.feedforward.tolist()
+        hi, lo = coordinates.hi_next.tolist(), coordinates.lo_next.tolist()
+        d = [side * ((hi[i] if side > 0 else lo[i]) - value[i]) for i, side in row_list]
+        shift = [side * ff[i] * dt for i, side in row_list]
+        rows_h = [self.gain * di for di in d]
+        if rows.rate is not None and min(d) < 0.0:
+            rows_h = self._recovery_rows(coordinates, rows.rate, bands, d, rows_h, dt)
         if self.acceleration_limits is not None:
             if tracked_jacobian is None:
                 tracked_jacobian = self._tracked_jacobian
             alpha = self._deceleration(coordinates, tracked_jacobian)
             down, up = region_viable_rows(coordinates, alpha, dt)
-            cap = np.where(sign > 0.0, up[k], -down[k])
-            self.last_braking = cap < h
-            h = np.minimum(h, cap)
-        G = coordinates.jacobian[k] * sign[:, None]
-        return mink.Constraint(G=G, h=h - sign * coordinates.feedforward[k] * dt)
+            rows_h = self._capped(rows_h, down.tolist(), up.tolist())
+        G = _signed_rows(coordinates.jacobian, rows)
+        return mink.Constraint(G=G, h=np.array([a - b for a, b in zip(rows_h, shift, strict=True)]))
+
+    def _capped(self, h: list[float], down: list[float], up: list[float]) -> list[float]:
+        """``min(h, cap)`` per row, the viability cap ``up_k`` (hi row) or ``-down_k`` (lo row).
+
+        Sets :attr:`last_braking` (``cap < h``). ``h if h <= cap else cap`` is numpy's
+        ``minimum(h, cap)``, a NaN cap included.
+        """
+        caps = [up[i] if side > 0 else -down[i] for i, side in self.last_rows]
+        self.last_braking = np.array([c < hr for hr, c in zip(h, caps, strict=True)], dtype=bool)
+        return [hr if hr <= c else c for hr, c in zip(h, caps, strict=True)]
+
+    def _recovery_rows(
+        self,
+        coordinates: BoundedCoordinates,
+        rate: list[float],
+        band: list[float],
+        d: list[float],
+        h: list[float],
+        dt: float,
+    ) -> list[float]:
+        """The rows' ``h`` with the recovery rule where a row's distance ``d`` is negative."""
+        value = coordinates.value.tolist()
+        hi, lo = coordinates.hi.tolist(), coordinates.lo.tolist()
+        out = []
+        for (i, side), di, hk, bk, rk in zip(self.last_rows, d, h, band, rate, strict=True):
+            if di < 0.0:
+                # Recovery is measured from the bound at t (the excess the frame has now);
+                # the bound's own motion over the step, d - d_now, is followed in full.
+                d_now = side * ((hi[i] if side > 0 else lo[i]) - value[i])
+                r = min(self.gain, rk * dt)
+                back = (min(r * d_now, -bk) if d_now < 0.0 else 0.0) + (di - d_now)
+                hk = max(di, back)
+            out.append(hk)
+        return out
 
     def _deceleration(
         self, coordinates: BoundedCoordinates, tracked_jacobian: np.ndarray | None
@@ -514,18 +590,15 @@ class RegionLimit(mink.Limit):
 
         A step solved again from the same state (the landing check) has the same
         Jacobians and usually the same coordinates approaching a bound: the last value
-        is reused when all three are equal.
+        is reused when all three are the same, bit for bit (compared as bytes: cheaper
+        than ``array_equal``, and a hit means the very same inputs).
         """
         assert self.acceleration_limits is not None
         hold = self._approaching(coordinates)
+        key = (hold.tobytes(), _array_key(coordinates.jacobian), _array_key(tracked_jacobian))
         memo = self._deceleration_memo
-        if (
-            memo is not None
-            and np.array_equal(memo[2], hold)
-            and np.array_equal(memo[0], coordinates.jacobian)
-            and _same(memo[1], tracked_jacobian)
-        ):
-            return memo[3]
+        if memo is not None and memo[0] == key:
+            return memo[1]
         alpha = region_deceleration(
             coordinates.jacobian,
             self.acceleration_limits,
@@ -533,7 +606,7 @@ class RegionLimit(mink.Limit):
             self.braking_share,
             hold_others=hold,
         )
-        self._deceleration_memo = (coordinates.jacobian, tracked_jacobian, hold, alpha)
+        self._deceleration_memo = (key, alpha)
         return alpha
 
     def set_previous_velocity(self, qdot: np.ndarray | None) -> None:
@@ -546,12 +619,22 @@ class RegionLimit(mink.Limit):
         self.previous_velocity = None if qdot is None else np.asarray(qdot, dtype=float)
 
     def _approaching(self, coordinates: BoundedCoordinates) -> np.ndarray:
-        """Mask of the coordinates moving towards one of their finite bounds."""
-        rate = coordinates.feedforward.copy()
+        """Mask of the coordinates moving towards one of their finite bounds.
+
+        The rate is ``feedforward + J qdot_prev``; on Python floats (a few coordinates).
+        """
+        rate = coordinates.feedforward.tolist()
         if self.previous_velocity is not None:
-            rate = rate + coordinates.jacobian @ self.previous_velocity
-        return ((rate > 0.0) & np.isfinite(coordinates.hi)) | (
-            (rate < 0.0) & np.isfinite(coordinates.lo)
+            moved = (coordinates.jacobian @ self.previous_velocity).tolist()
+            rate = [r + m for r, m in zip(rate, moved, strict=True)]
+        return np.array(
+            [
+                (r > 0.0 and math.isfinite(hi)) or (r < 0.0 and math.isfinite(lo))
+                for r, lo, hi in zip(
+                    rate, coordinates.lo.tolist(), coordinates.hi.tolist(), strict=True
+                )
+            ],
+            dtype=bool,
         )
 
     def row_names(self) -> list[str]:
