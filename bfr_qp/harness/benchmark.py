@@ -63,6 +63,7 @@ from .methods import build_method, get_method
 from .report import versions
 from .runner import simulate_interleaved
 from .scenarios import available_scenarios, load_scenario
+from .timings import PhaseClock
 
 __all__ = [
     "ACCEL_OFF",
@@ -201,46 +202,11 @@ def _time_states(entries: dict[str, Any], points: list[tuple], dt: float, rounds
     return times, failures
 
 
-def run_benchmark(
-    scenario_name: str = "panda_spray",
-    states: int = 200,
-    rounds: int = 10,
-    solvers: tuple[str, ...] = DEFAULT_SOLVERS,
-    profile: bool = True,
-    closed_loop_duration: float | None = 2.0,
-) -> dict[str, Any]:
-    """Time every method's step against plain mink, interleaved, in this process.
-
-    Args:
-        scenario_name: Scenario giving robot, path, region, gains and the states.
-        states: Number of states along the classic run, >= 1.
-        rounds: Passes over all states (each after one untimed warm-up pass), >= 1.
-        solvers: QP solvers of ``bfr-qp``.
-        profile: Profile the analytic law's and bfr-qp's steps (where the time goes).
-        closed_loop_duration: Seconds of each scenario's closed-loop run
-            (:func:`run_closed_loop`); ``None`` or 0 skips it.
-
-    Returns:
-        ``{"entries": {name: {"median_s", "p95_s", "ratio_to_plain_mink", "target",
-        "meets_target"}}, "closed_loop": ..., "profile_bfr_analytic": text or None, ...}``.
-
-    Raises:
-        InvalidParameterError: ``states`` or ``rounds`` below 1.
-
-    """
-    _check_sizes(states, rounds)
-    warnings.filterwarnings("ignore", message="Converted matrix")  # qpsolvers -> osqp
-    warnings.filterwarnings("ignore", message="OSQP exited with status")
-    scenario = load_scenario(scenario_name)
-    robot, path, region = scenario.build()
-    dt = scenario.dt
-    entries = _entries(scenario, robot, path, region, tuple(solvers))
-    points = _states(scenario, robot, path, region, states)
-    times, failures = _time_states(entries, points, dt, rounds)
-    targets = step_targets(robot.acceleration_limits is not None)
+def _entry_stats(times: dict[str, list[float]], failures: dict[str, int], targets: dict) -> dict:
+    """Median, p95, p99, ratio to plain mink and target of every entry's step times."""
     base = float(np.median(times["plain-mink"]))
     result: dict[str, Any] = {}
-    for n in entries:
+    for n in times:
         arr = np.array(times[n]) if times[n] else np.array([np.nan])
         med = float(np.median(arr))
         target = targets.get(n)
@@ -254,14 +220,64 @@ def run_benchmark(
             "target": target,
             "meets_target": None if target is None else bool(med / base <= target),
         }
+    return result
+
+
+def run_benchmark(
+    scenario_name: str = "panda_spray",
+    states: int = 200,
+    rounds: int = 10,
+    solvers: tuple[str, ...] = DEFAULT_SOLVERS,
+    profile: bool = True,
+    closed_loop_duration: float | None = 2.0,
+    clock: PhaseClock | None = None,
+) -> dict[str, Any]:
+    """Time every method's step against plain mink, interleaved, in this process.
+
+    Args:
+        scenario_name: Scenario giving robot, path, region, gains and the states.
+        states: Number of states along the classic run, >= 1.
+        rounds: Passes over all states (each after one untimed warm-up pass), >= 1.
+        solvers: QP solvers of ``bfr-qp``.
+        profile: Profile the analytic law's and bfr-qp's steps (where the time goes).
+        closed_loop_duration: Seconds of each scenario's closed-loop run
+            (:func:`run_closed_loop`); ``None`` or 0 skips it.
+        clock: Optional :class:`~bfr_qp.harness.timings.PhaseClock` receiving the time
+            of each part (``bfr-qp benchmark --timings``).
+
+    Returns:
+        ``{"entries": {name: {"median_s", "p95_s", "ratio_to_plain_mink", "target",
+        "meets_target"}}, "closed_loop": ..., "profile_bfr_analytic": text or None, ...}``.
+
+    Raises:
+        InvalidParameterError: ``states`` or ``rounds`` below 1.
+
+    """
+    _check_sizes(states, rounds)
+    clock = clock or PhaseClock()
+    warnings.filterwarnings("ignore", message="Converted matrix")  # qpsolvers -> osqp
+    warnings.filterwarnings("ignore", message="OSQP exited with status")
+    with clock("build"):
+        scenario = load_scenario(scenario_name)
+        robot, path, region = scenario.build()
+        dt = scenario.dt
+        entries = _entries(scenario, robot, path, region, tuple(solvers))
+    with clock("states"):
+        points = _states(scenario, robot, path, region, states)
+    with clock("timed rounds"):
+        times, failures = _time_states(entries, points, dt, rounds)
+    targets = step_targets(robot.acceleration_limits is not None)
+    result = _entry_stats(times, failures, targets)
     profiles = {}
-    if profile:
-        profiles["bfr-analytic"] = _profile(entries["bfr-analytic"], points, dt, reset=False)
-        if "bfr-qp[daqp]" in entries:
-            profiles["bfr-qp[daqp]"] = _profile(entries["bfr-qp[daqp]"], points, dt, reset=True)
+    with clock("profiles"):
+        if profile:
+            profiles["bfr-analytic"] = _profile(entries["bfr-analytic"], points, dt, reset=False)
+            if "bfr-qp[daqp]" in entries:
+                profiles["bfr-qp[daqp]"] = _profile(entries["bfr-qp[daqp]"], points, dt, reset=True)
     closed = None
-    if closed_loop_duration:
-        closed = run_closed_loop(closed_loop_duration)
+    with clock("closed loop"):
+        if closed_loop_duration:
+            closed = run_closed_loop(closed_loop_duration)
     return {
         "scenario": scenario.name,
         "robot": scenario.robot_name,

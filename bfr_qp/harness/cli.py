@@ -20,6 +20,7 @@ import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from bfr_qp.exceptions import BfrError, MethodUnavailableError
 
@@ -86,10 +87,34 @@ def add_compare_arguments(parser: argparse.ArgumentParser) -> None:
         "--physics", action="store_true", help="also run with MuJoCo physics in the loop"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_timings_argument(parser)
     parser.add_argument("--list", action="store_true", help="list scenarios and methods, exit")
     from . import compare_outputs
 
     compare_outputs.add_arguments(parser)  # --export, --no-video, --video-format
+
+
+def _add_timings_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--timings",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write where the time went (phases, JSON) to FILE and print it on stderr; "
+        "the report does not change",
+    )
+
+
+def _write_timings(args: argparse.Namespace, record: dict) -> None:
+    """``--timings``: the JSON record into its file and the table on stderr."""
+    import json
+
+    from .timings import timings_lines
+
+    if getattr(args, "timings", None) is None:
+        return
+    Path(args.timings).write_text(json.dumps(record, indent=1), encoding="utf-8")
+    print("\n".join(timings_lines(record)), file=sys.stderr)
 
 
 def _list() -> int:
@@ -196,10 +221,13 @@ def run_compare(args: argparse.Namespace, command: str) -> int:
     is refused.
     """
     from .report_folder import OutputFolderError, ReportFolder
+    from .timings import PhaseClock
 
     if args.list:
         return _list()
-    request = _compare_request(args)
+    clock = PhaseClock()
+    with clock("check"):  # every method built on every scenario
+        request = _compare_request(args)
     if isinstance(request, int):
         return request
     folder = ReportFolder(args.output)
@@ -209,7 +237,7 @@ def run_compare(args: argparse.Namespace, command: str) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
-        status, shown = _compare_into(args, command, request, staging)
+        status, shown = _compare_into(args, command, request, staging, clock)
         if status == 0:
             folder.commit()
     finally:
@@ -225,7 +253,11 @@ def run_compare(args: argparse.Namespace, command: str) -> int:
 
 
 def _compare_into(
-    args: argparse.Namespace, command: str, request: tuple[list[str], list[str]], staging: Path
+    args: argparse.Namespace,
+    command: str,
+    request: tuple[list[str], list[str]],
+    staging: Path,
+    clock: Any,
 ) -> tuple[int, str]:
     """Run the comparison and write its report into ``staging``; (exit status, stdout)."""
     import contextlib
@@ -250,7 +282,8 @@ def _compare_into(
         keep_trajectories=compare_outputs.keeps_trajectories(args),
     )
     try:
-        results = run_comparison(options)
+        with clock("run"):
+            results = run_comparison(options)
     except MethodUnavailableError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1, ""
@@ -258,9 +291,12 @@ def _compare_into(
     staged = argparse.Namespace(**{**vars(args), "output": staging})
     shown = io.StringIO()
     with contextlib.redirect_stdout(shown):
-        results["clips"] = compare_outputs.render_clips(staged, trajectories, scenarios)
-        files = write_report(results, staging, command)
+        with clock("clips"):
+            results["clips"] = compare_outputs.render_clips(staged, trajectories, scenarios)
+        with clock("report"):
+            files = write_report(results, staging, command)
         print(f"report: {files['report']}")
+    _write_timings(args, _compare_timings(results, clock))
     dropped = [
         f"{name}: {m} ({why})"
         for name, res in results["scenarios"].items()
@@ -273,6 +309,22 @@ def _compare_into(
     with contextlib.redirect_stdout(shown):
         status = compare_outputs.write_outputs(staged, trajectories, scenarios)
     return status, shown.getvalue()
+
+
+def _compare_timings(results: dict[str, Any], clock: Any) -> dict[str, Any]:
+    """The ``--timings`` record of a comparison: its worker tasks and the main phases."""
+    tasks = {}
+    for name, res in results["scenarios"].items():
+        tasks[name] = res.get("timings")
+        if res.get("physics_timings"):
+            tasks[f"{name} (physics)"] = res["physics_timings"]
+    return {
+        "command": "compare",
+        "started": clock.began,
+        "pool": results.get("timings"),
+        "tasks": {k: v for k, v in tasks.items() if v},
+        "main": dict(clock.phases),
+    }
 
 
 def _at_least_one(text: str) -> int:
@@ -319,6 +371,7 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"folder for benchmark.md/json (default: {DEFAULT_OUTPUT})",
     )
     parser.add_argument("--no-profile", action="store_true", help="skip the cProfile")
+    _add_timings_argument(parser)
 
 
 def run_benchmark_command(args: argparse.Namespace, command: str) -> int:
@@ -326,7 +379,9 @@ def run_benchmark_command(args: argparse.Namespace, command: str) -> int:
     from .benchmark import run_benchmark, write_benchmark
     from .benchmark_table import benchmark_summary
     from .report_folder import OutputFolderError, ReportFolder
+    from .timings import PhaseClock
 
+    clock = PhaseClock()
     solvers = tuple(s for v in args.solvers for s in v.split(",") if s)
     if not args.closed_loop >= 0.0:
         print(f"error: --closed-loop must be >= 0, got {args.closed_loop}", file=sys.stderr)
@@ -345,6 +400,7 @@ def run_benchmark_command(args: argparse.Namespace, command: str) -> int:
             solvers,
             not args.no_profile,
             args.closed_loop,
+            clock=clock,
         )
     except MethodUnavailableError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -353,11 +409,12 @@ def run_benchmark_command(args: argparse.Namespace, command: str) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
-        with folder.locked():  # not while a compare run builds its report there
+        with clock("write"), folder.locked():  # not while a compare run builds its report
             md, _ = write_benchmark(result, args.output, command)
     except OutputFolderError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    _write_timings(args, {"command": "benchmark", "started": clock.began, "main": clock.phases})
     for line in benchmark_summary(result):
         print(line)
     print(f"benchmark: {md}")

@@ -30,6 +30,7 @@ from bfr_qp.simulation import Trajectory, TrajectoryRecorder, step_count
 
 from .methods import available_methods, build_method, get_method
 from .scenarios import Scenario, load_scenario
+from .timings import PhaseClock, task_record
 from .workers import worker_pool
 
 __all__ = ["RunOptions", "run_comparison", "run_physics", "run_scenario", "simulate_interleaved"]
@@ -113,6 +114,7 @@ def simulate_interleaved(
     duration: float,
     progress: Any = None,
     physics: bool = False,
+    plant_time: dict[str, float] | None = None,
 ) -> dict[str, tuple[Trajectory, str | None]]:
     """Run several controllers from ``q0`` in lockstep, interleaving their steps.
 
@@ -128,6 +130,8 @@ def simulate_interleaved(
         duration: Run length, s.
         progress: Optional callable ``progress(k, n)``.
         physics: Integrate each arm with MuJoCo physics (``simulate(..., physics=True)``).
+        plant_time: Optional dictionary receiving, per method, the seconds spent in its
+            physics plant (``--timings``).
 
     Returns:
         Method name -> ``(trajectory, error)``: ``error`` is ``None``, or the message of
@@ -144,6 +148,8 @@ def simulate_interleaved(
     errors: dict[str, str | None] = {m: None for m in names}
     plants, n_sub = _plants(controllers, q, dt) if physics else ({}, 0)
     every = max(1, n // 50)
+    spent = {m: 0.0 for m in names}
+    clock = time.perf_counter
     for k in range(n + 1):
         t = min(k * dt, path_duration)
         shift = k % len(names)
@@ -151,17 +157,21 @@ def simulate_interleaved(
             if errors[m] is not None:
                 continue
             try:
-                start = time.perf_counter()
+                start = clock()
                 result = controllers[m].step(q[m], t, dt)
-                elapsed = time.perf_counter() - start
+                elapsed = clock() - start
             except Exception as exc:  # a failing method must not stop the others
                 errors[m] = f"{type(exc).__name__} at t={t:.4f} s: {exc}"
                 continue
             rec[m].record(t, q[m], result, elapsed)
             if k < n:
+                start = clock()
                 q[m] = _advance(plants.get(m), q[m], result.qdot, dt, n_sub)
+                spent[m] += clock() - start
         if progress is not None and (k % every == 0 or k == n):
             progress(k, n)
+    if plant_time is not None and physics:
+        plant_time.update(spent)
     out = {m: (rec[m].trajectory(), errors[m]) for m in names}
     for m, plant in plants.items():
         out[m][0].physics = finish_record(plant, out[m][0])
@@ -239,29 +249,44 @@ def _nominal_speeds(traj: Trajectory | None, region: Any) -> tuple[float, float]
 
 
 def _physics_runs(
-    scenario: Any, methods: list[str], solver: str, run_duration: float, progress: Any
+    scenario: Any,
+    methods: list[str],
+    solver: str,
+    run_duration: float,
+    progress: Any,
+    clock: PhaseClock,
 ) -> dict[str, Any]:
     """Every method again with MuJoCo physics in the loop, and the physics metrics."""
-    robot, path, region = scenario.build()
-    dt = scenario.physics_dt
-    controllers = {m: build_method(m, robot, path, region, scenario.gains, solver) for m in methods}
+    with clock("build"):
+        robot, path, region = scenario.build()
+        dt = scenario.physics_dt
+        controllers = {
+            m: build_method(m, robot, path, region, scenario.gains, solver) for m in methods
+        }
     skipped: dict[str, str] = {}
-    runs = simulate_interleaved(controllers, scenario.start, dt, run_duration, progress, True)
+    plant_time: dict[str, float] = {}
+    with clock("simulate"):
+        runs = simulate_interleaved(
+            controllers, scenario.start, dt, run_duration, progress, True, plant_time
+        )
+    clock.phases["steps"] = sum(float(np.sum(tr.step_time)) for tr, _ in runs.values())
+    clock.phases["plant"] = sum(plant_time.values())
     results: dict[str, Any] = {}
-    for m, (traj, error) in runs.items():
-        if len(traj.t) == 0:
-            skipped[m] = f"failed at the first step: {error}"
-            continue
-        entry = bmetrics.physics_metrics(
-            traj.physics, robot.model, region, path, robot.acceleration_limits
-        )
-        entry["command"] = bmetrics.motion_limits(
-            traj.qdot, dt, robot.acceleration_limits, robot.jerk_limits
-        )
-        entry["error"] = error
-        entry["completed"] = error is None
-        entry["duration"] = float(traj.t[-1])
-        results[m] = entry
+    with clock("metrics"):
+        for m, (traj, error) in runs.items():
+            if len(traj.t) == 0:
+                skipped[m] = f"failed at the first step: {error}"
+                continue
+            entry = bmetrics.physics_metrics(
+                traj.physics, robot.model, region, path, robot.acceleration_limits
+            )
+            entry["command"] = bmetrics.motion_limits(
+                traj.qdot, dt, robot.acceleration_limits, robot.jerk_limits
+            )
+            entry["error"] = error
+            entry["completed"] = error is None
+            entry["duration"] = float(traj.t[-1])
+            results[m] = entry
     return {"dt": dt, "methods": results, "skipped": skipped}
 
 
@@ -275,10 +300,12 @@ def run_physics(
     """The physics runs of one scenario alone (spawn-safe worker; see :func:`run_scenario`).
 
     Returns:
-        ``{"dt", "methods": {name: physics metrics}, "skipped"}``; progress goes to
+        ``{"dt", "methods": {name: physics metrics}, "skipped", "timings"}``
+        (``timings``: :func:`.timings.task_record`); progress goes to
         ``progress_queue`` as ``("<scenario> (physics)", k, n)``.
 
     """
+    clock = PhaseClock()
     warnings.filterwarnings("ignore", message="Converted matrix")  # qpsolvers -> osqp
     scenario = load_scenario(scenario_name)
     run_duration = scenario.duration if duration is None else min(duration, scenario.duration)
@@ -287,7 +314,8 @@ def run_physics(
         if progress_queue is not None:
             progress_queue.put((f"{scenario.name} (physics)", k, n))
 
-    return _physics_runs(scenario, methods, solver, run_duration, progress)
+    result = _physics_runs(scenario, methods, solver, run_duration, progress, clock)
+    return {**result, "timings": task_record(clock)}
 
 
 def run_scenario(
@@ -314,38 +342,50 @@ def run_scenario(
 
     Returns:
         ``{"scenario", "methods": {name: metrics}, "skipped", "max_nominal_speed", ...,
-        "physics": None, "wall_time"}`` (:func:`run_comparison` fills ``physics``).
+        "physics": None, "wall_time", "timings"}`` (:func:`run_comparison` fills
+        ``physics``; ``timings``: :func:`.timings.task_record`, not part of the report).
 
     """
     began = time.perf_counter()
+    clock = PhaseClock()
     warnings.filterwarnings("ignore", message="Converted matrix")  # qpsolvers -> osqp
-    scenario = load_scenario(scenario_name)
-    robot, path, region = scenario.build()
+    with clock("build"):
+        scenario = load_scenario(scenario_name)
+        robot, path, region = scenario.build()
+        # MethodUnavailableError: a comparison never silently drops a method
+        controllers = {
+            m: build_method(m, robot, path, region, scenario.gains, solver) for m in methods
+        }
     run_duration = scenario.duration if duration is None else min(duration, scenario.duration)
-    # MethodUnavailableError: a comparison never silently drops a method
-    controllers = {m: build_method(m, robot, path, region, scenario.gains, solver) for m in methods}
     skipped: dict[str, str] = {}
 
     def progress(k: int, n: int) -> None:
         if progress_queue is not None:
             progress_queue.put((scenario.name, k, n))
 
-    runs = simulate_interleaved(controllers, scenario.start, scenario.dt, run_duration, progress)
-    results = _method_metrics(runs, robot, region, path, skipped)
-    nominal_speed, tracked_speed = _nominal_speeds(
-        next(iter(runs.values()))[0] if runs else None, region
-    )
+    with clock("simulate"):
+        runs = simulate_interleaved(
+            controllers, scenario.start, scenario.dt, run_duration, progress
+        )
+    clock.phases["steps"] = sum(float(np.sum(tr.step_time)) for tr, _ in runs.values())
+    with clock("metrics"):
+        results = _method_metrics(runs, robot, region, path, skipped)
+        nominal_speed, tracked_speed = _nominal_speeds(
+            next(iter(runs.values()))[0] if runs else None, region
+        )
+    trajectories = {m: runs[m][0] for m in results}
     plot_files: dict[str, str] = {}
-    if plots and output is not None and runs:
-        from .plots import plot_scenario
+    with clock("plots"):
+        if plots and output is not None and runs:
+            from .plots import plot_scenario
 
-        trajectories = {m: runs[m][0] for m in results}
-        plot_files = plot_scenario(scenario, trajectories, region, path, robot, Path(output))
-    from .clearance_report import add_clearance  # matplotlib, like plots
+            plot_files = plot_scenario(scenario, trajectories, region, path, robot, Path(output))
+    with clock("clearance"):
+        from .clearance_report import add_clearance  # matplotlib, like plots
 
-    figures = Path(output) if plots and output is not None else None
-    add_clearance(scenario, robot, {m: runs[m][0] for m in results}, results, plot_files, figures)
-    kept = {"trajectories": {m: runs[m][0] for m in results}} if keep_trajectories else {}
+        figures = Path(output) if plots and output is not None else None
+        add_clearance(scenario, robot, trajectories, results, plot_files, figures)
+    kept = {"trajectories": trajectories} if keep_trajectories else {}
     return {
         **kept,
         "scenario": scenario.describe(),
@@ -357,6 +397,7 @@ def run_scenario(
         "plots": plot_files,
         "physics": None,
         "wall_time": time.perf_counter() - began,
+        "timings": task_record(clock),
     }
 
 
@@ -448,6 +489,7 @@ def _run_serial(
         if physics:
             results[name]["physics"] = run_physics(*args[name][:4], _Direct)
             bar.done(f"{name} (physics)")
+    _split_timings(results)
     return results
 
 
@@ -517,7 +559,16 @@ def _run_parallel(
                 bar.done(task)
     for name, phys in physics_results.items():
         results[name]["physics"] = phys
+    _split_timings(results)
     return results
+
+
+def _split_timings(results: dict[str, Any]) -> None:
+    """Move each physics result's ``timings`` out of it (the report keeps ``physics`` whole)."""
+    for res in results.values():
+        phys = res.get("physics")
+        if phys is not None and "timings" in phys:
+            res["physics_timings"] = phys.pop("timings")
 
 
 def run_comparison(options: RunOptions) -> dict[str, Any]:
@@ -528,7 +579,8 @@ def run_comparison(options: RunOptions) -> dict[str, Any]:
 
     Returns:
         ``{"scenarios": {name: run_scenario(...)}, "methods": [...], "solver": ...,
-        "wall_time": ...}`` in the requested scenario order.
+        "wall_time": ..., "timings": {"start", "end"}}`` in the requested scenario
+        order (each scenario's physics task's timings as its ``"physics_timings"``).
 
     """
     for m in options.methods:
@@ -545,7 +597,7 @@ def run_comparison(options: RunOptions) -> dict[str, Any]:
         os.makedirs(output, exist_ok=True)
     tasks = names + ([f"{n} (physics)" for n in names] if options.physics else [])
     bar = _ProgressBar(tasks, options.progress)
-    began = time.perf_counter()
+    began, began_epoch = time.perf_counter(), time.time()
     args = {
         name: (sources[name], methods, options.solver, options.duration, output, options.plots)
         for name in names
@@ -564,4 +616,5 @@ def run_comparison(options: RunOptions) -> dict[str, Any]:
         "physics": options.physics,
         "jobs": options.jobs,
         "wall_time": time.perf_counter() - began,
+        "timings": {"start": began_epoch, "end": time.time()},
     }
