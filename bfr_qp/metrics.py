@@ -46,7 +46,7 @@ from .coordinates import coordinate_bounds, coordinate_names, coordinate_values
 from .exceptions import InvalidParameterError
 from .joint_limits import JointLimitPotential
 from .paths import NominalPath
-from .region import AXIS_NAMES, AxisKind, Region
+from .region import AXIS_NAMES, AxisKind, Region, RegionBounds
 from .simulation import Trajectory, check_trajectory_model
 
 #: Relative tolerance above which a bound ratio counts as outside the region (docs/conventions.md, section 5).
@@ -120,25 +120,38 @@ def _bounds_at_samples(region: Region, t: np.ndarray, path: NominalPath | None) 
 
 
 def coordinate_bounds_series(
-    region: Region, t: np.ndarray, path: NominalPath | None = None
+    region: Region,
+    t: np.ndarray,
+    path: NominalPath | None = None,
+    series: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds ``(lo, hi)`` of the bounded coordinates at every time of ``t``, shape (N, m).
 
     The coordinates of :func:`bfr_qp.coordinates.coordinate_bounds` (docs/conventions.md,
     section 8: at each sample's ``t`` and ``s(t)``).
 
+    Args:
+        region: Region A.
+        t: Sample times, s.
+        path: Path whose parameter ``s(t)`` feeds a time-varying ``region``.
+        series: :func:`region_bounds_series` at ``t`` when the caller has it already
+            (the region is then not evaluated again).
+
     Raises:
-        InvalidParameterError: A time-varying ``region`` without its ``path``.
+        InvalidParameterError: A time-varying ``region`` without its ``path``, or a
+            ``series`` of the wrong shape.
 
     """
-    m = len(coordinate_names(region))
-    if not region.is_time_varying:
-        lo, hi = coordinate_bounds(region, region.bounds())
-        return np.tile(lo, (len(t), 1)), np.tile(hi, (len(t), 1))
-    pairs = [coordinate_bounds(region, b) for b in _bounds_at_samples(region, t, path)]
-    lo = np.array([p[0] for p in pairs]).reshape(len(t), m)
-    hi = np.array([p[1] for p in pairs]).reshape(len(t), m)
-    return lo, hi
+    lo, hi = region_bounds_series(region, t, path) if series is None else series
+    if np.shape(lo) != (len(t), 6) or np.shape(hi) != (len(t), 6):
+        raise InvalidParameterError(
+            f"series must be two arrays of shape ({len(t)}, 6), got {np.shape(lo)} and "
+            f"{np.shape(hi)}"
+        )
+    # coordinate_bounds indexes the axes first: with (6, N) bounds it gives (m, N), the
+    # same numbers as sample by sample (one implementation of the coordinates' bounds).
+    c_lo, c_hi = coordinate_bounds(region, RegionBounds(lo=np.asarray(lo).T, hi=np.asarray(hi).T))
+    return np.ascontiguousarray(c_lo.T), np.ascontiguousarray(c_hi.T)
 
 
 def _axis_kinds(lo: np.ndarray, hi: np.ndarray) -> list[AxisKind]:
@@ -550,6 +563,7 @@ def physics_metrics(
     region: Region | None = None,
     path: NominalPath | None = None,
     acceleration_limits: np.ndarray | None = None,
+    bounds_series: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """Metrics of a physics run at every physics step (:class:`bfr_qp.physics.PhysicsRecord`).
 
@@ -559,6 +573,8 @@ def physics_metrics(
         region: Region to judge the run against (default: the record's own bounds).
         path: Path for the parameter ``s(t)`` of a time-varying ``region``.
         acceleration_limits: Joint acceleration limits for the measured acceleration.
+        bounds_series: ``region``'s bounds at the record's samples
+            (:func:`region_bounds_series`) when the caller has them already.
 
     Returns:
         ``{"samples", "bounds", "tracking", "joints", "torque", "servo",
@@ -576,7 +592,7 @@ def physics_metrics(
     if region is None or not has_dev:
         lo, hi = record.lo, record.hi
     else:
-        lo, hi = region_bounds_series(region, record.t, path)
+        lo, hi = _series(region, record.t, path, bounds_series)
     follow = np.abs(record.qvel[1:] - record.qdot_command)
     servo = {
         "velocity_error_max": float(np.max(follow)) if follow.size else 0.0,
@@ -596,6 +612,24 @@ def physics_metrics(
     }
 
 
+def _series(
+    region: Region,
+    t: np.ndarray,
+    path: NominalPath | None,
+    series: tuple[np.ndarray, np.ndarray] | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``series`` checked against ``t``, or :func:`region_bounds_series` when ``None``."""
+    if series is None:
+        return region_bounds_series(region, t, path)
+    lo, hi = series
+    if np.shape(lo) != (len(t), 6) or np.shape(hi) != (len(t), 6):
+        raise InvalidParameterError(
+            f"bounds_series must be two arrays of shape ({len(t)}, 6), got {np.shape(lo)} "
+            f"and {np.shape(hi)}"
+        )
+    return lo, hi
+
+
 def step_time_stats(step_time: np.ndarray) -> dict[str, float]:
     """Median and 95th percentile of the per-step compute time, s."""
     st = np.asarray(step_time, dtype=float)
@@ -613,6 +647,7 @@ def compute_metrics(
     velocity_limits: np.ndarray | None = None,
     acceleration_limits: np.ndarray | None = None,
     jerk_limits: np.ndarray | None = None,
+    bounds_series: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """Every metric of docs/conventions.md, section 5 for one run (except the reductions vs classic).
 
@@ -628,6 +663,9 @@ def compute_metrics(
         acceleration_limits: Joint acceleration limits for the ratios of ``motion``
             (``None``: raw peaks only).
         jerk_limits: Joint jerk limits, likewise.
+        bounds_series: ``region``'s bounds at the trajectory's samples
+            (:func:`region_bounds_series`) when the caller has them already (the runs
+            of one scenario share them); computed here otherwise.
 
     Returns:
         ``{"bounds": ..., "tracking": ..., "joints": ..., "effort": ..., "timing": ...,
@@ -648,8 +686,8 @@ def compute_metrics(
         lo, hi = trajectory.lo, trajectory.hi
         bounds = bound_use(trajectory.delta, lo, hi)
     else:
-        lo, hi = region_bounds_series(region, trajectory.t, path)
-        c_lo, c_hi = coordinate_bounds_series(region, trajectory.t, path)
+        lo, hi = _series(region, trajectory.t, path, bounds_series)
+        c_lo, c_hi = coordinate_bounds_series(region, trajectory.t, series=(lo, hi))
         values = coordinate_values(region, trajectory.delta)
         bounds = coordinate_bound_use(values, c_lo, c_hi, coordinate_names(region))
     potential = JointLimitPotential(model)

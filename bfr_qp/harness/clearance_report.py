@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 
 from bfr_qp.clearance_metrics import clearance_metrics  # noqa: E402
 
-from .plots import COLORS  # noqa: E402
+from .plots import COLORS, save_png  # noqa: E402
 
 __all__ = ["add_clearance", "clearance_section", "plot_clearance"]
 
@@ -68,8 +68,7 @@ def plot_clearance(name: str, series: dict[str, tuple[np.ndarray, np.ndarray]], 
     ax.legend(loc="best", fontsize=8, ncol=3)
     fig.tight_layout()
     file = f"{name}_clearance.png"
-    fig.savefig(out / file, dpi=110)
-    plt.close(fig)
+    save_png(fig, out / file, dpi=110)
     return file
 
 

@@ -28,9 +28,16 @@ from bfr_qp.coordinates import (  # noqa: E402
     coordinate_values,
 )
 from bfr_qp.joint_limits import JointLimitPotential  # noqa: E402
-from bfr_qp.region import AXIS_NAMES, RegionBounds  # noqa: E402
+from bfr_qp.region import AXIS_NAMES  # noqa: E402
 
-__all__ = ["COLORS", "LEAVES_A_RATIO", "leaves_region", "plot_scenario", "plot_summary"]
+__all__ = [
+    "COLORS",
+    "LEAVES_A_RATIO",
+    "leaves_region",
+    "plot_scenario",
+    "plot_summary",
+    "save_png",
+]
 
 #: One colour per method, shared by every plot.
 COLORS = {
@@ -49,6 +56,16 @@ _STYLES = {
     "mink-soft": "-",
     "mink-clamp": "-.",
 }
+
+
+def save_png(fig: Any, path: Path, dpi: int) -> None:
+    """Write ``fig`` as a PNG and close it.
+
+    zlib level 1 instead of PIL's default 6: the same pixels, a few per cent larger
+    files, and the encoding no longer a third of a plot's time.
+    """
+    fig.savefig(path, dpi=dpi, pil_kwargs={"compress_level": 1})
+    plt.close(fig)
 
 
 def _axis_scale(i: int) -> tuple[float, str]:
@@ -86,9 +103,17 @@ def _mark_off_scale(
 
 
 def _plot_axis(
-    ax: Any, row: int, i: int, trajectories: dict[str, Any], region: Any, path: Any
+    ax: Any,
+    row: int,
+    i: int,
+    trajectories: dict[str, Any],
+    region: Any,
+    coordinate_series: tuple[np.ndarray, np.ndarray],
 ) -> None:
-    """Bounded coordinate ``row`` (deviation axis ``i``) of every method against A's bounds."""
+    """Bounded coordinate ``row`` (deviation axis ``i``) of every method against A's bounds.
+
+    ``coordinate_series``: the coordinates' bounds at the first run's samples (N, m).
+    """
     scale, unit = _axis_scale(i)
     values = {m: coordinate_values(region, tr.delta)[:, row] for m, tr in trajectories.items()}
     drawn_bounds = False
@@ -99,11 +124,7 @@ def _plot_axis(
             traj.t, values[m] * scale, _STYLES.get(m, "-"), color=COLORS.get(m), lw=1.3, label=m
         )
         if not drawn_bounds:
-            lo, hi = bmetrics.region_bounds_series(region, traj.t, path)
-            pairs = [coordinate_bounds(region, RegionBounds(lo=a, hi=b)) for a, b in zip(lo, hi)]
-            lo_s = np.array([pair[0][row] for pair in pairs])
-            hi_s = np.array([pair[1][row] for pair in pairs])
-            for b in (lo_s, hi_s):
+            for b in (coordinate_series[0][:, row], coordinate_series[1][:, row]):
                 if np.all(np.isfinite(b)):
                     ax.plot(traj.t, b * scale, color="black", lw=1.0, ls=(0, (5, 3)))
             drawn_bounds = True
@@ -114,25 +135,32 @@ def _plot_axis(
 
 
 def _plot_bounds(
-    name: str, trajectories: dict[str, Any], region: Any, path: Any, out: Path
+    name: str,
+    trajectories: dict[str, Any],
+    region: Any,
+    path: Any,
+    out: Path,
+    bounds_series: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> str | None:
     """Every bounded coordinate over time (one panel each); the file name, if any."""
     # One panel per bounded coordinate (bfr_qp.coordinates): box axes, a cone's tilt.
     bounded = list(coordinate_axes(region))
     if not bounded:
         return None
+    first = next((tr for tr in trajectories.values() if len(tr.t)), None)
+    t = np.zeros(0) if first is None else first.t
+    series = bmetrics.coordinate_bounds_series(region, t, path, bounds_series)
     fig, axes = plt.subplots(
         len(bounded), 1, figsize=(8.0, 2.3 * len(bounded) + 0.8), sharex=True, squeeze=False
     )
     for row, i in enumerate(bounded):
-        _plot_axis(axes[row, 0], row, i, trajectories, region, path)
+        _plot_axis(axes[row, 0], row, i, trajectories, region, series)
     axes[0, 0].legend(loc="upper left", ncol=3, fontsize=8, framealpha=0.9)
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(f"{name}: bounded coordinates (dashed black: bounds of A)")
     fig.tight_layout()
     file = f"{name}_bounds.png"
-    fig.savefig(out / file, dpi=110)
-    plt.close(fig)
+    save_png(fig, out / file, dpi=110)
     return file
 
 
@@ -154,8 +182,7 @@ def _plot_margin(name: str, trajectories: dict[str, Any], robot: Any, out: Path)
     ax.legend(loc="best", fontsize=8, ncol=3)
     fig.tight_layout()
     file = f"{name}_margin.png"
-    fig.savefig(out / file, dpi=110)
-    plt.close(fig)
+    save_png(fig, out / file, dpi=110)
     return file
 
 
@@ -189,13 +216,18 @@ def _plot_acceleration(name: str, trajectories: dict[str, Any], robot: Any, out:
     ax.legend(loc="best", fontsize=8, ncol=3)
     fig.tight_layout()
     file = f"{name}_acceleration.png"
-    fig.savefig(out / file, dpi=110)
-    plt.close(fig)
+    save_png(fig, out / file, dpi=110)
     return file
 
 
 def plot_scenario(
-    scenario: Any, trajectories: dict[str, Any], region: Any, path: Any, robot: Any, out: Path
+    scenario: Any,
+    trajectories: dict[str, Any],
+    region: Any,
+    path: Any,
+    robot: Any,
+    out: Path,
+    bounds_series: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, str]:
     """Bounded coordinates and minimum joint margin of one scenario.
 
@@ -206,6 +238,8 @@ def plot_scenario(
         path: Nominal path (for time-varying bounds).
         robot: The robot (joint limits).
         out: Folder for the PNG files.
+        bounds_series: Region A's bounds at the first run's samples
+            (:func:`bfr_qp.metrics.region_bounds_series`), when already computed.
 
     Returns:
         ``{"bounds": ..., "margin": ..., "acceleration": ...}`` file names (relative to
@@ -215,7 +249,7 @@ def plot_scenario(
     """
     out.mkdir(parents=True, exist_ok=True)
     files: dict[str, str] = {}
-    bounds = _plot_bounds(scenario.name, trajectories, region, path, out)
+    bounds = _plot_bounds(scenario.name, trajectories, region, path, out, bounds_series)
     if bounds is not None:
         files["bounds"] = bounds
     files["margin"] = _plot_margin(scenario.name, trajectories, robot, out)
@@ -370,6 +404,5 @@ def plot_summary(results: dict[str, Any], out: Path) -> str:
     )
     fig.tight_layout()
     name = "summary.png"
-    fig.savefig(out / name, dpi=100)
-    plt.close(fig)
+    save_png(fig, out / name, dpi=100)
     return name

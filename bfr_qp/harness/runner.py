@@ -178,6 +178,31 @@ def simulate_interleaved(
     return out
 
 
+class _SharedBounds:
+    """Region A's bounds at a scenario's samples, evaluated once for all its runs.
+
+    Every method of a scenario samples the same times (a run stopped early samples a
+    prefix of them), so :func:`bfr_qp.metrics.region_bounds_series` is evaluated on the
+    longest grid asked for and sliced for the others.
+    """
+
+    def __init__(self, region: Any, path: Any):
+        self.region, self.path = region, path
+        self.t: np.ndarray | None = None
+        self.series: tuple[np.ndarray, np.ndarray] | None = None
+
+    def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds ``(lo, hi)`` at the times ``t``, shape (len(t), 6) each (read-only)."""
+        n = len(t)
+        if self.t is None or len(self.t) < n or not np.array_equal(self.t[:n], t):
+            self.t = np.array(t, dtype=float)
+            lo, hi = bmetrics.region_bounds_series(self.region, self.t, self.path)
+            lo.flags.writeable = hi.flags.writeable = False  # shared by the runs
+            self.series = (lo, hi)
+        assert self.series is not None
+        return self.series[0][:n], self.series[1][:n]
+
+
 def _info_summary(traj: Trajectory) -> dict[str, Any]:
     fallbacks = sum(1 for i in traj.info if i.get("fallback"))
     scaled = sum(1 for i in traj.info if i.get("speed_scale", 1.0) < 1.0)
@@ -201,9 +226,11 @@ def _method_metrics(
     region: Any,
     path: Any,
     skipped: dict[str, str],
+    series: _SharedBounds | None = None,
 ) -> dict[str, Any]:
     """Metrics of every run that completed at least one step, with reductions vs classic."""
     results: dict[str, Any] = {}
+    series = series or _SharedBounds(region, path)
     for m, (traj, error) in runs.items():
         if len(traj.t) == 0:
             skipped[m] = f"failed at the first step: {error}"
@@ -216,6 +243,7 @@ def _method_metrics(
             velocity_limits=robot.velocity_limits,
             acceleration_limits=robot.acceleration_limits,
             jerk_limits=robot.jerk_limits,
+            bounds_series=series.at(traj.t),
         )
         entry["info"] = _info_summary(traj)
         entry["error"] = error
@@ -273,12 +301,19 @@ def _physics_runs(
     clock.phases["plant"] = sum(plant_time.values())
     results: dict[str, Any] = {}
     with clock("metrics"):
+        series = _SharedBounds(region, path)
         for m, (traj, error) in runs.items():
             if len(traj.t) == 0:
                 skipped[m] = f"failed at the first step: {error}"
                 continue
+            record = traj.physics
             entry = bmetrics.physics_metrics(
-                traj.physics, robot.model, region, path, robot.acceleration_limits
+                record,
+                robot.model,
+                region,
+                path,
+                robot.acceleration_limits,
+                bounds_series=series.at(record.t) if record.delta is not None else None,
             )
             entry["command"] = bmetrics.motion_limits(
                 traj.qdot, dt, robot.acceleration_limits, robot.jerk_limits
@@ -368,8 +403,9 @@ def run_scenario(
             controllers, scenario.start, scenario.dt, run_duration, progress
         )
     clock.phases["steps"] = sum(float(np.sum(tr.step_time)) for tr, _ in runs.values())
+    series = _SharedBounds(region, path)
     with clock("metrics"):
-        results = _method_metrics(runs, robot, region, path, skipped)
+        results = _method_metrics(runs, robot, region, path, skipped, series)
         nominal_speed, tracked_speed = _nominal_speeds(
             next(iter(runs.values()))[0] if runs else None, region
         )
@@ -379,7 +415,11 @@ def run_scenario(
         if plots and output is not None and runs:
             from .plots import plot_scenario
 
-            plot_files = plot_scenario(scenario, trajectories, region, path, robot, Path(output))
+            first = next(iter(trajectories.values()), None)
+            shared = None if first is None else series.at(first.t)
+            plot_files = plot_scenario(
+                scenario, trajectories, region, path, robot, Path(output), shared
+            )
     with clock("clearance"):
         from .clearance_report import add_clearance  # matplotlib, like plots
 
