@@ -131,7 +131,7 @@ def clip_frames(
     """
     import mujoco
 
-    from .view import _fit_offscreen, default_camera, region_series, render_frame
+    from .view import _fit_offscreen, default_camera, render_frame
 
     options = options or ClipOptions()
     if not trajectories:
@@ -140,12 +140,13 @@ def clip_frames(
     model = _drawn_model(scenario, options.skin)
     camera = default_camera(runs[0][1], model)
     n = min(len(traj.t) for _, traj in runs)
-    bounds = {m: region_series(scenario, traj) for m, traj in runs}
+    shown = sample_indices(n, options.frames)
+    bounds = _frame_bounds(scenario, runs, shown)
     _fit_offscreen(model, (options.height, options.width))
     data = mujoco.MjData(model)
     frames = []
     with mujoco.Renderer(model, options.height, options.width) as renderer:
-        for k in sample_indices(n, options.frames):
+        for k in shown:
             panels = [
                 _label(
                     render_frame(renderer, data, traj, int(k), camera, None, bounds[method]),
@@ -155,6 +156,31 @@ def clip_frames(
             ]
             frames.append(np.concatenate(panels, axis=1))
     return frames
+
+
+def _frame_bounds(
+    scenario: Scenario, runs: list[tuple[str, Trajectory]], shown: np.ndarray
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per run, region A's bounds ``(lo, hi)`` at the shown samples (NaN elsewhere).
+
+    :func:`~bfr_qp.harness.view.region_series` at those samples only, once for the runs
+    that show the same times (every run of a comparison).
+    """
+    from .view import region_series
+
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    done: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = []
+    for method, traj in runs:
+        times = traj.t[shown]
+        at = next((b for t, b in done if np.array_equal(t, times)), None)
+        if at is None:
+            at = region_series(scenario, traj, shown)
+            done.append((times, at))
+        lo = np.full((len(traj.t), 6), np.nan)
+        hi = np.full((len(traj.t), 6), np.nan)
+        lo[shown], hi[shown] = at
+        out[method] = (lo, hi)
+    return out
 
 
 def write_clip(frames: Sequence[np.ndarray], path: str | Path, options: ClipOptions) -> Path:

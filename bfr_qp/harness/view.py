@@ -95,12 +95,18 @@ def record_run(
     }
 
 
-def region_series(scenario: Scenario, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """The scenario's region A bounds ``(lo, hi)`` at the run's samples, (N, 6) each."""
+def region_series(
+    scenario: Scenario, trajectory: Trajectory, samples: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The scenario's region A bounds ``(lo, hi)`` at the run's samples, (N, 6) each.
+
+    ``samples``: indices of the samples wanted (default: all of them).
+    """
     from bfr_qp.metrics import region_bounds_series
 
     _, path, region = scenario.build()
-    return region_bounds_series(region, trajectory.t, path)
+    t = trajectory.t if samples is None else trajectory.t[samples]
+    return region_bounds_series(region, t, path)
 
 
 def default_camera(trajectory: Trajectory, model: Any = None) -> mujoco.MjvCamera:
