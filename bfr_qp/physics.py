@@ -226,6 +226,10 @@ class PhysicsPlant:
         step: Physics step ``h``, s.
         controller: Optional controller whose ``path`` and ``region`` are used to record
             the deviation at every physics sample (:attr:`PhysicsRecord.delta`).
+        references: Optional dictionary ``t -> (nominal pose, region bounds)`` shared by
+            plants that follow the same path and region in lockstep (the methods of one
+            comparison): each time's nominal pose and bounds are evaluated once for all
+            of them, the same numbers.
 
     """
 
@@ -237,6 +241,7 @@ class PhysicsPlant:
         limits: np.ndarray | None = None,
         step: float = PHYSICS_STEP,
         controller: Any = None,
+        references: dict[float, tuple[Any, Any]] | None = None,
     ):
         self.robot = robot
         self.servo = ServoSettings() if servo is None else servo
@@ -256,6 +261,7 @@ class PhysicsPlant:
         self.kp = w**2
         self.kd = 2.0 * zeta * w
         self._acc = np.zeros(model.nv)
+        self._rate = np.zeros(model.nv)
         self._tau = np.zeros(model.nv)
         self.q_ref = q.copy()
         self._neg_limits = None if self.limits is None else -self.limits
@@ -269,6 +275,7 @@ class PhysicsPlant:
         )
         self.t = 0.0
         self._controller = controller
+        self._references = references
         self._frame = (
             None if controller is None else Frame(model, robot.frame_name, robot.frame_type)
         )
@@ -300,10 +307,12 @@ class PhysicsPlant:
 
         Needs ``mj_step1`` (or ``mj_forward``) on :attr:`data` at the current state.
         """
-        acc = self._acc
+        acc, rate = self._acc, self._rate
         np.subtract(self.q_ref, self._qpos, out=acc)
         acc *= self.kp
-        acc += self.kd * (qdot_command - self._qvel)
+        np.subtract(qdot_command, self._qvel, out=rate)
+        rate *= self.kd
+        acc += rate
         mujoco.mj_mulM(self.model, self.data, self._tau, acc)
         tau = self._tau + self._bias if self.servo.gravity_compensation else self._tau.copy()
         if self.limits is None:
@@ -312,31 +321,42 @@ class PhysicsPlant:
 
     def step(self, qdot_command: np.ndarray) -> np.ndarray:
         """One physics step ``h`` under the held command; returns the clipped-joint flags."""
-        qdot_command = np.asarray(qdot_command, dtype=float)
+        held = np.array(qdot_command, dtype=float)
+        return self._step(held, held * self.step_length)
+
+    def advance(self, qdot_command: np.ndarray, n: int) -> int:
+        """``n`` physics steps under one held command; returns how many clipped a torque."""
+        held = np.array(qdot_command, dtype=float)  # the record's copy, shared by the n
+        increment = held * self.step_length
+        clipped = 0
+        for _ in range(n):
+            if self._step(held, increment).any():
+                clipped += 1
+        return clipped
+
+    def _step(self, held: np.ndarray, increment: np.ndarray) -> np.ndarray:
+        """One physics step under ``held`` (a copy no one changes; ``increment = held h``)."""
         d, applied = self.data, self._applied
         mujoco.mj_step1(self.model, d)
-        tau, saturated = self.command_torque(qdot_command)
+        tau, saturated = self.command_torque(held)
         if self.limits is None or self._neg_limits is None:
             applied[:] = tau
         else:
             np.minimum(tau, self.limits, out=applied)
             np.maximum(applied, self._neg_limits, out=applied)
         mujoco.mj_step2(self.model, d)
-        self.q_ref += qdot_command * self.step_length
+        self.q_ref += increment
         self.t += self.step_length
         s = self._samples
         s["t"].append(self.t)
         s["q"].append(self._qpos.copy())
         s["qvel"].append(self._qvel.copy())
-        s["qdot_command"].append(qdot_command.copy())
+        s["qdot_command"].append(held)
         s["tau"].append(tau)
         s["saturated"].append(saturated)
-        self._record_deviation()
+        if self._controller is not None:
+            self._record_deviation()
         return saturated
-
-    def advance(self, qdot_command: np.ndarray, n: int) -> int:
-        """``n`` physics steps under one held command; returns how many clipped a torque."""
-        return sum(bool(self.step(qdot_command).any()) for _ in range(n))
 
     def _record_deviation(self) -> None:
         """Deviation and bounds at the current sample, when a controller was given."""
@@ -344,13 +364,23 @@ class PhysicsPlant:
         if ctrl is None or self._frame is None:
             return
         mujoco.mj_kinematics(self.model, self.data)
-        t = min(self.t, ctrl.path.duration)
-        nominal = ctrl.path.sample(t)
+        nominal, b = self._reference(min(self.t, ctrl.path.duration))
         R, p = self._frame.pose(self.data)
-        b = ctrl.region.bounds(t, nominal.s)
         self._samples["delta"].append(deviation_from_pose(R, p, nominal))
         self._samples["lo"].append(b.lo)
         self._samples["hi"].append(b.hi)
+
+    def _reference(self, t: float) -> tuple[Any, Any]:
+        """Nominal pose and region bounds at ``t`` (from :attr:`references` when shared)."""
+        shared = self._references
+        if shared is not None and t in shared:
+            return shared[t]
+        ctrl = self._controller
+        nominal = ctrl.path.sample(t)
+        entry = (nominal, ctrl.region.bounds(t, nominal.s))
+        if shared is not None:
+            shared[t] = entry
+        return entry
 
     def record(self) -> PhysicsRecord:
         """Everything measured so far as a :class:`PhysicsRecord`."""

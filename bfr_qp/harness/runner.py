@@ -92,8 +92,16 @@ def _plants(
     from bfr_qp.physics import PhysicsPlant, substeps
 
     n_sub = substeps(dt)
+    # One nominal pose and bounds per time for the plants whose controllers share the
+    # path and the region (classic may track a region of its own).
+    shared: dict[tuple[int, int], dict[float, Any]] = {}
     plants = {
-        m: PhysicsPlant(c.robot, q[m], controller=c if n_sub > 1 else None)
+        m: PhysicsPlant(
+            c.robot,
+            q[m],
+            controller=c if n_sub > 1 else None,
+            references=shared.setdefault((id(c.path), id(c.region)), {}),
+        )
         for m, c in controllers.items()
     }
     return plants, n_sub
