@@ -10,7 +10,7 @@ steps against the loop around them). Nothing is cached between runs.
 Usage::
 
     python tools/report_timings.py [--runs 3] [--no-video] [--no-physics] [--compare-only]
-        [--bench-only] [--json FILE]
+        [--bench-only] [--json FILE] [--keep FOLDER]
 
 Times depend on the machine and its load: quote medians (docs/comparison.md, "Where the
 time goes").
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import statistics
 import subprocess
 import sys
@@ -56,6 +57,12 @@ def _compare_phases(rec: dict[str, Any]) -> dict[str, float]:
         out[f"task {name} total"] = task["end"] - task["start"]
         for k, v in task["phases"].items():
             sums[f"sum {kind} {k}"] = sums.get(f"sum {kind} {k}", 0.0) + v
+    if tasks and pool:
+        busy: dict[int, float] = {}
+        for task in tasks.values():
+            busy[task["pid"]] = busy.get(task["pid"], 0.0) + task["end"] - task["start"]
+        span = pool["end"] - pool["start"]
+        out["compare workers idle (sum over workers)"] = sum(span - b for b in busy.values())
     for kind in ("kinematic", "physics"):
         sim = sums.get(f"sum {kind} simulate")
         if sim is not None:
@@ -81,8 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bench-only", action="store_true")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--json", type=Path, default=None, help="write every run's phases")
+    parser.add_argument(
+        "--keep", type=Path, default=None, help="copy the last run's report folder here"
+    )
     args = parser.parse_args(argv)
     runs: list[dict[str, float]] = []
+    raw: list[dict[str, Any]] = []
     for _ in range(args.runs):
         phases: dict[str, float] = {}
         with tempfile.TemporaryDirectory() as tmp:
@@ -91,11 +102,16 @@ def main(argv: list[str] | None = None) -> int:
                 cmd = [str(BIN), "compare", "--output", str(out), "--jobs", str(args.jobs)]
                 cmd += [] if args.no_physics else ["--physics"]
                 cmd += ["--no-video"] if args.no_video else []
-                phases.update(_compare_phases(_run(cmd + ["--timings", str(timings)], timings)))
+                record = _run(cmd + ["--timings", str(timings)], timings)
+                raw.append(record)
+                phases.update(_compare_phases(record))
             if not args.compare_only:
                 cmd = [str(BIN), "benchmark", "--output", str(out), "--states", "40"]
                 cmd += ["--rounds", "3", "--timings", str(timings)]
                 phases.update(_bench_phases(_run(cmd, timings)))
+            if args.keep is not None:
+                shutil.rmtree(args.keep, ignore_errors=True)
+                shutil.copytree(out, args.keep)
         phases["make report (compare + benchmark)"] = phases.get("compare wall", 0.0) + phases.get(
             "benchmark wall", 0.0
         )
@@ -107,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
         values = [r[k] for r in runs if k in r]
         print(f"| {k} | {statistics.median(values):.2f} | {min(values):.2f} | {max(values):.2f} |")
     if args.json is not None:
-        args.json.write_text(json.dumps(runs, indent=1), encoding="utf-8")
+        doc = {"phases": runs, "compare_records": raw}
+        args.json.write_text(json.dumps(doc, indent=1), encoding="utf-8")
     return 0
 
 

@@ -566,8 +566,9 @@ def _run_parallel(
 ) -> dict[str, Any]:
     """Run the scenarios in ``jobs`` spawned worker processes, one scenario each.
 
-    With ``physics`` the physics runs of each scenario are tasks of their own (submitted
-    first: they are the longest), merged into the scenario's result as ``"physics"``.
+    With ``physics`` the physics runs of each scenario are tasks of their own, merged into
+    the scenario's result as ``"physics"``. Tasks are submitted longest first
+    (:func:`_longest_first`), so that the last ones to finish are short.
     Ctrl-C or a failing task ends every worker at once (:func:`.workers.worker_pool`).
     """
     results: dict[str, Any] = {}
@@ -575,20 +576,19 @@ def _run_parallel(
     q = multiprocessing.get_context("spawn").Queue()
     with worker_pool(jobs, _set_worker_queue, (q,)) as pool:
         futures = {}
-        if physics:
-            for name in names:
-                a = args[name]
+        for name, is_physics in _longest_first(names, args, physics):
+            if is_physics:
                 futures[f"{name} (physics)"] = (
                     name,
                     physics_results,
-                    pool.submit(_in_worker, run_physics, a[:4], {}),
+                    pool.submit(_in_worker, run_physics, args[name][:4], {}),
                 )
-        for name in names:
-            futures[name] = (
-                name,
-                results,
-                pool.submit(_in_worker, run_scenario, args[name], {"keep_trajectories": keep}),
-            )
+            else:
+                futures[name] = (
+                    name,
+                    results,
+                    pool.submit(_in_worker, run_scenario, args[name], {"keep_trajectories": keep}),
+                )
         pending = set(futures)
         while pending:
             time.sleep(0.2)
@@ -609,6 +609,27 @@ def _run_parallel(
         results[name]["physics"] = phys
     _split_timings(results)
     return results
+
+
+def _longest_first(
+    names: list[str], args: dict[str, _ScenarioArgs], physics: bool
+) -> list[tuple[str, bool]]:
+    """The tasks ``(scenario, is_physics)``, most controller steps first (physics on ties).
+
+    A scenario's kinematic run takes ``duration / dt`` steps of every method, its physics
+    run ``duration / physics_dt``; the order does not change any result.
+    """
+    tasks = []
+    for name in names:
+        sc = load_scenario(args[name][0])
+        override = args[name][3]
+        duration = sc.duration if override is None else min(override, sc.duration)
+        tasks.append((duration / sc.dt, 1, name, False))
+        if physics:
+            tasks.append((duration / (sc.physics_dt or sc.dt), 0, name, True))
+    return [
+        (name, is_physics) for _, _, name, is_physics in sorted(tasks, key=lambda t: (-t[0], t[1]))
+    ]
 
 
 def _split_timings(results: dict[str, Any]) -> None:
