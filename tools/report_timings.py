@@ -46,6 +46,7 @@ def _compare_phases(rec: dict[str, Any]) -> dict[str, float]:
     """Flat phase -> seconds of one compare run."""
     out = {"compare wall": rec["wall"], "compare start+imports": rec["start_and_imports"]}
     out.update({f"compare main {k}": v for k, v in rec["main"].items()})
+    out.update({f"compare main cpu {k}": v for k, v in rec.get("main_cpu", {}).items()})
     pool = rec.get("pool") or {}
     tasks = rec["tasks"]
     if tasks and pool:
@@ -57,6 +58,8 @@ def _compare_phases(rec: dict[str, Any]) -> dict[str, float]:
         out[f"task {name} total"] = task["end"] - task["start"]
         for k, v in task["phases"].items():
             sums[f"sum {kind} {k}"] = sums.get(f"sum {kind} {k}", 0.0) + v
+        for k, v in task.get("cpu", {}).items():
+            sums[f"cpu sum {kind} {k}"] = sums.get(f"cpu sum {kind} {k}", 0.0) + v
     if tasks and pool:
         busy: dict[int, float] = {}
         for task in tasks.values():
@@ -75,6 +78,7 @@ def _compare_phases(rec: dict[str, Any]) -> dict[str, float]:
 def _bench_phases(rec: dict[str, Any]) -> dict[str, float]:
     out = {"benchmark wall": rec["wall"], "benchmark start+imports": rec["start_and_imports"]}
     out.update({f"benchmark {k}": v for k, v in rec["main"].items()})
+    out.update({f"benchmark cpu {k}": v for k, v in rec.get("main_cpu", {}).items()})
     return out
 
 

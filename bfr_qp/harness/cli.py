@@ -324,6 +324,7 @@ def _compare_timings(results: dict[str, Any], clock: Any) -> dict[str, Any]:
         "pool": results.get("timings"),
         "tasks": {k: v for k, v in tasks.items() if v},
         "main": dict(clock.phases),
+        "main_cpu": dict(clock.cpu),
     }
 
 
@@ -414,7 +415,15 @@ def run_benchmark_command(args: argparse.Namespace, command: str) -> int:
     except OutputFolderError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    _write_timings(args, {"command": "benchmark", "started": clock.began, "main": clock.phases})
+    _write_timings(
+        args,
+        {
+            "command": "benchmark",
+            "started": clock.began,
+            "main": clock.phases,
+            "main_cpu": clock.cpu,
+        },
+    )
     for line in benchmark_summary(result):
         print(line)
     print(f"benchmark: {md}")

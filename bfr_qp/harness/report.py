@@ -19,8 +19,6 @@ from typing import Any
 
 from bfr_qp.region import AXIS_NAMES
 
-from .plots import LEAVES_A_RATIO as _LEAVES_A
-
 __all__ = ["explain", "explain_physics", "flatten", "versions", "write_report"]
 
 _PACKAGES = ("bfr_qp", "mink", "mujoco", "qpsolvers", "numpy", "matplotlib")
@@ -199,9 +197,11 @@ def _explain_bounds(m: str, e: dict[str, Any]) -> str | None:
         f"**{m}** leaves region A in {b['steps_outside']} of {e['samples']} samples "
         f"(worst r_{axis} = {b['worst_ratio']:.6g}, {excess} beyond the bound)"
     )
+    from .plots import LEAVES_A_RATIO  # matplotlib: not imported with the module
+
     why = _bounds_reason(m, e)
     ratio = e["reductions"].get("margin_ratio")
-    if b["worst_ratio"] > _LEAVES_A and ratio is not None and ratio > 1.05:
+    if b["worst_ratio"] > LEAVES_A_RATIO and ratio is not None and ratio > 1.05:
         why += (
             f"; its minimum joint margin ({ratio:.3g} times classic's) is bought with "
             "deviations that A forbids, so it is not comparable with the others'"

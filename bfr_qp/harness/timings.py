@@ -23,26 +23,33 @@ __all__ = ["PhaseClock", "task_record", "timings_lines"]
 
 
 class PhaseClock:
-    """Wall-clock seconds per named phase (a phase entered twice adds up)."""
+    """Wall-clock and CPU seconds per named phase (a phase entered twice adds up).
+
+    The CPU time (of this process) is what a phase costs on a machine shared with other
+    work; the wall-clock time what it takes there.
+    """
 
     def __init__(self) -> None:
         self.phases: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
         self.began = time.time()
 
     @contextmanager
     def __call__(self, name: str) -> Iterator[None]:
         """Time the ``with`` block as phase ``name``."""
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         try:
             yield
         finally:
             self.phases[name] = self.phases.get(name, 0.0) + time.perf_counter() - start
+            self.cpu[name] = self.cpu.get(name, 0.0) + time.process_time() - start_cpu
 
 
 def task_record(clock: PhaseClock, **extra: Any) -> dict[str, Any]:
-    """A task's timings: its phases, process id, start and end (epoch seconds), ``extra``."""
+    """A task's timings: phases (wall, CPU), process id, start and end (epoch s), ``extra``."""
     return {
         "phases": dict(clock.phases),
+        "cpu": dict(clock.cpu),
         "pid": os.getpid(),
         "start": clock.began,
         "end": time.time(),
