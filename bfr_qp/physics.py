@@ -328,9 +328,10 @@ class PhysicsPlant:
         """``n`` physics steps under one held command; returns how many clipped a torque."""
         held = np.array(qdot_command, dtype=float)  # the record's copy, shared by the n
         increment = held * self.step_length
+        step, count = self._step, np.count_nonzero  # count_nonzero: a fast any()
         clipped = 0
         for _ in range(n):
-            if self._step(held, increment).any():
+            if count(step(held, increment)):
                 clipped += 1
         return clipped
 

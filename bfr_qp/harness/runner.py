@@ -81,7 +81,7 @@ def _small_info(info: dict[str, Any]) -> dict[str, Any]:
         key: info[key] for key in ("status", "fallback", "speed_scale") if key in info
     }
     if "saturated" in info:
-        small["saturated"] = bool(np.any(info["saturated"]))
+        small["saturated"] = bool(np.count_nonzero(info["saturated"]))  # any(), faster
     return small
 
 
