@@ -146,8 +146,9 @@ class DeviationController:
         # (evaluate) and zero secondary velocity; the secondary gains per step length.
         self.controlled = robot.controlled
         self._lower, self._upper = robot.lower, robot.upper
+        self._limit_lists = (np.asarray(robot.lower).tolist(), np.asarray(robot.upper).tolist())
         self._holds_joints = not bool(robot.controlled.all())
-        self._gains: tuple[float | None, np.ndarray] | None = None
+        self._gains: tuple[float | None, np.ndarray, np.ndarray] | None = None
         self.secondary_objective: SecondaryObjective = (
             self.potential if objective is None else check_objective(objective, robot.nv)
         )
@@ -310,11 +311,12 @@ class DeviationController:
 
         Every controller's step ``info`` carries it (an empty tuple inside the limits).
         """
-        beyond = (q < self._lower) | (q > self._upper)
-        if not beyond.any():
+        limits = self._limit_lists
+        beyond = [j for j, (x, lo, hi) in enumerate(zip(q.tolist(), *limits)) if x < lo or x > hi]
+        if not beyond:
             return {"joints_beyond_limits": ()}
         names = self.robot.joint_names
-        return {"joints_beyond_limits": tuple(names[j] for j in np.flatnonzero(beyond))}
+        return {"joints_beyond_limits": tuple(names[j] for j in beyond)}
 
     def secondary_gains(self, dt: float | None = None) -> np.ndarray:
         """Per-joint gains of ``qdot_n`` (:func:`bfr_qp.joint_selection.secondary_gains`).
@@ -323,9 +325,12 @@ class DeviationController:
         :data:`~bfr_qp.joint_selection.MAX_PULL` of its range, less on a joint of tiny
         range, 0 on held joints.
         """
-        if self._gains is None or self._gains[0] != dt:
-            self._gains = (dt, secondary_gains(self.potential, self.kn, dt, self.controlled))
-        return self._gains[1]
+        gains = self._gains
+        if gains is None or gains[0] != dt:
+            gains = secondary_gains(self.potential, self.kn, dt, self.controlled)
+            gains.setflags(write=False)
+            self._gains = gains = (dt, gains, -gains)
+        return gains[1]
 
     def secondary_velocity(self, q: np.ndarray, dt: float | None = None) -> np.ndarray:
         """``qdot_n = -k_n grad H(q)`` of the secondary objective (docs/conventions.md, section 3).
@@ -333,4 +338,9 @@ class DeviationController:
         With the step length ``dt`` each joint's pull is capped at
         :data:`~bfr_qp.joint_selection.MAX_PULL` of its range per step; held joints get 0.
         """
-        return secondary_velocity(self.secondary_objective, q, self.secondary_gains(dt))
+        gains = self._gains
+        if gains is None or gains[0] != dt:
+            self.secondary_gains(dt)
+            gains = self._gains
+        assert gains is not None
+        return secondary_velocity(self.secondary_objective, q, gains[1], gains[2])

@@ -183,7 +183,7 @@ def dead_zone(x: np.ndarray, e_lo: np.ndarray, e_hi: np.ndarray) -> np.ndarray:
         InvalidParameterError: ``x`` holds NaN (it is neither inside nor outside).
     """
     x = np.asarray(x, dtype=float)
-    if np.isnan(x).any():
+    if any(v != v for v in x.tolist()):  # NaN (a few entries: cheaper than np.isnan)
         raise InvalidParameterError(f"dead_zone: x must not be NaN, got {x!r}")
     return x - np.minimum(np.maximum(x, e_lo), e_hi)
 

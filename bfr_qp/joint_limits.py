@@ -44,6 +44,9 @@ class JointLimitPotential:
             raise InvalidModelError("every limited joint needs range[0] < range[1]")
         self.middle = 0.5 * (self.upper + self.lower)
         self.width = widths
+        # w_j^2 / 2: (q - m) / (w^2 / 2) is 2 (q - m) / w^2 to the last bit (scaling by 2
+        # is exact), in one operation.
+        self._half_width_squared = 0.5 * widths**2
         self.nv = model.nv
         # Every joint limited, in qpos order: no scatter into a zero vector needed.
         self._all_joints = bool(np.array_equal(self.indices, np.arange(model.nv)))
@@ -55,8 +58,10 @@ class JointLimitPotential:
 
     def gradient(self, q: np.ndarray) -> np.ndarray:
         """``grad H(q)``, shape (nv,); zero on unlimited joints."""
+        if self._all_joints:
+            return (q - self.middle) / self._half_width_squared
         g = np.zeros(self.nv)
-        g[self.indices] = 2.0 * (q[self.indices] - self.middle) / self.width**2
+        g[self.indices] = (q[self.indices] - self.middle) / self._half_width_squared
         return g
 
     def secondary_velocity(self, q: np.ndarray, gain: float | np.ndarray) -> np.ndarray:

@@ -449,7 +449,7 @@ class AnalyticController(DeviationController):
             asked = task_scale * (u_task[n_A:] + scale * u_secondary[n_A:])
             info["damping_cost"] = _damping_cost(coords, qdot, asked, dt)
         info["damping_costs_bounds"] = info["damping_cost"] > DAMPING_COST_TOLERANCE
-        if not math.isfinite(float(qdot.dot(qdot))):
+        if not math.isfinite(sum(qdot.tolist())):  # NaN or inf anywhere
             raise NumericalError(f"the law produced a non-finite joint velocity at t={t}")
         if self.drift_correction:
             # Prediction without the correction term: the next error measures the drift.

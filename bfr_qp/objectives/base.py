@@ -59,7 +59,19 @@ def check_objective(objective: object, nv: int, name: str = "objective") -> Seco
 
 
 def secondary_velocity(
-    objective: SecondaryObjective, q: np.ndarray, gain: float | np.ndarray
+    objective: SecondaryObjective,
+    q: np.ndarray,
+    gain: float | np.ndarray,
+    negative_gain: float | np.ndarray | None = None,
 ) -> np.ndarray:
-    """``qdot_n = -k_n grad H(q)`` (the ``qdot_n`` of eqs. 5 and 9)."""
-    return -gain * objective.gradient(q)
+    """``qdot_n = -k_n grad H(q)`` (the ``qdot_n`` of eqs. 5 and 9).
+
+    Args:
+        objective: The secondary objective ``H``.
+        q: Joint configuration.
+        gain: ``k_n``, or one gain per joint.
+        negative_gain: ``-gain`` when the caller keeps it (a controller, per step
+            length): the same product without negating ``gain`` every step.
+
+    """
+    return (-gain if negative_gain is None else negative_gain) * objective.gradient(q)
