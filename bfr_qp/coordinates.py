@@ -85,7 +85,7 @@ class _Layout:
     """What :func:`bounded_coordinates` needs of a region that does not change per step.
 
     Caches the selector of the bounded axes (a slice where they are consecutive, cheaper
-    than an index array) and the last bounds seen with their per-coordinate ``lo``,
+    than an index array) and the last few bounds seen with their per-coordinate ``lo``,
     ``hi`` and widths, so that a constant region's are computed once. The cached arrays
     are read-only: every step shares them.
     """
@@ -96,8 +96,9 @@ class _Layout:
         self.rows: slice | np.ndarray = slice(int(X[0]), int(X[-1]) + 1) if consecutive else X
         self.names = tuple(AXIS_NAMES[i] for i in X)
         self.zero = _read_only(np.zeros(X.size))
-        self._bounds: RegionBounds | None = None
-        self._cached: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # (bounds, (lo, hi, width)) of the last few bounds: a step of bounds that move
+        # reads those of t and of t + dt.
+        self._recent: list[tuple[RegionBounds, tuple[np.ndarray, np.ndarray, np.ndarray]]] = []
         self._empty: BoundedCoordinates | None = None
 
     def empty(self, nv: int) -> BoundedCoordinates:
@@ -118,12 +119,18 @@ class _Layout:
         self, region: Region, bounds: RegionBounds
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(lo, hi, width)`` of ``region``'s bounded coordinates for ``bounds`` (read-only)."""
-        if bounds is not self._bounds or self._cached is None:
-            lo, hi = _coordinate_bounds(region, bounds)
-            width = _widths(lo, hi)
-            self._cached = (_read_only(lo), _read_only(hi), _read_only(width))
-            self._bounds = bounds
-        return self._cached
+        for seen, cached in self._recent:
+            if seen is bounds:
+                return cached
+        lo, hi = _coordinate_bounds(region, bounds)
+        cached = (_read_only(lo), _read_only(hi), _read_only(_widths(lo, hi)))
+        if len(self._recent) == _RECENT:
+            del self._recent[0]
+        self._recent.append((bounds, cached))
+        return cached
+
+
+_RECENT = 3  # bounds whose coordinate bounds a _Layout keeps
 
 
 def _layout(region: Region) -> _Layout:

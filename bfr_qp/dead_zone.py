@@ -17,6 +17,8 @@ the restoring term needs to follow them, ``lo + r_lo / Kp`` and ``hi - r_hi / Kp
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .exceptions import DeadZoneError, InvalidParameterError
@@ -60,24 +62,29 @@ def dead_zone_limits(
         DeadZoneError: ``v_lo >= 0``, ``v_hi <= 0`` or ``hi - lo < (v_hi - v_lo) / Kp``.
 
     """
-    names = _names(lo, axes, t)
-    for k, name in enumerate(names):
-        if not (v_lo[k] < 0.0 < v_hi[k]) or np.isnan(v_lo[k]) or np.isnan(v_hi[k]):
+    lo_l, hi_l, vlo_l, vhi_l, kp_l = (
+        np.asarray(a, dtype=float).tolist() for a in (lo, hi, v_lo, v_hi, kp)
+    )
+    for k, (a, b) in enumerate(zip(vlo_l, vhi_l)):
+        if not a < 0.0 < b:  # also NaN
             raise DeadZoneError(
-                f"{name}: saturation limits need v_lo < 0 < v_hi, "
+                f"{_names(lo, axes, t)[k]}: saturation limits need v_lo < 0 < v_hi, "
                 f"got v_lo={v_lo[k]}, v_hi={v_hi[k]}"
             )
-    with np.errstate(invalid="ignore"):
-        e_lo = np.where(np.isinf(lo), lo, lo - v_lo / kp)
-        e_hi = np.where(np.isinf(hi), hi, hi - v_hi / kp)
-    for k, name in enumerate(names):
-        if e_lo[k] > e_hi[k] + 1e-15:
+    # An infinite bound keeps its dead-zone limit infinite (eq. 12 at infinity).
+    e_lo = [a if a in _INFINITIES else a - v / g for a, v, g in zip(lo_l, vlo_l, kp_l)]
+    e_hi = [b if b in _INFINITIES else b - v / g for b, v, g in zip(hi_l, vhi_l, kp_l)]
+    for k, (a, b) in enumerate(zip(e_lo, e_hi)):
+        if a > b + 1e-15:
             raise DeadZoneError(
-                f"{name}: bounds [{lo[k]}, {hi[k]}] are narrower than "
+                f"{_names(lo, axes, t)[k]}: bounds [{lo[k]}, {hi[k]}] are narrower than "
                 f"(v_hi - v_lo)/Kp = ({v_hi[k]} - {v_lo[k]})/{kp[k]}; eq. 12 cannot hold "
                 "the bound: widen the bounds, lower the saturation limits or raise Kp"
             )
-    return e_lo, e_hi
+    return np.array(e_lo), np.array(e_hi)
+
+
+_INFINITIES = (math.inf, -math.inf)
 
 
 def _names(lo: np.ndarray, axes: np.ndarray | None, t: float | None) -> list[str]:
@@ -105,12 +112,31 @@ def inward_speeds(
     step from inside land inside the bound of ``t + dt`` (docs/theory.md, "Bounds that
     move").
     """
-    with np.errstate(invalid="ignore"):
-        r_lo = np.maximum(np.maximum(lo_rate, (lo_next - lo) / dt), 0.0)
-        r_hi = np.maximum(np.maximum(-hi_rate, (hi - hi_next) / dt), 0.0)
-    r_lo = np.where(np.isfinite(lo) & np.isfinite(lo_next), r_lo, 0.0)
-    r_hi = np.where(np.isfinite(hi) & np.isfinite(hi_next), r_hi, 0.0)
-    return r_lo, r_hi
+    r_lo = [
+        _speed(rate, a, b, dt)
+        for rate, a, b in zip(_floats(lo_rate), _floats(lo), _floats(lo_next))
+    ]
+    r_hi = [
+        _speed(-rate, b, a, dt)
+        for rate, a, b in zip(_floats(hi_rate), _floats(hi), _floats(hi_next))
+    ]
+    return np.array(r_lo), np.array(r_hi)
+
+
+def _floats(values: np.ndarray) -> list[float]:
+    return np.asarray(values, dtype=float).tolist()
+
+
+def _speed(rate: float, start: float, end: float, dt: float) -> float:
+    """``max(rate, (end - start) / dt, 0)`` for finite ``start``, ``end``; else 0."""
+    if not (-math.inf < start < math.inf and -math.inf < end < math.inf):
+        return 0.0
+    return _maximum(_maximum(rate, (end - start) / dt), 0.0) + 0.0  # + 0.0: no -0.0
+
+
+def _maximum(a: float, b: float) -> float:
+    """``np.maximum`` of two floats (NaN wins, ``a`` on a tie)."""
+    return a if a >= b or a != a else b
 
 
 def moving_bounds(
@@ -149,24 +175,27 @@ def moving_bounds(
     """
     lo_s = lo + r_lo / kp
     hi_s = hi - r_hi / kp
-    for k, name in enumerate(_names(lo, axes, t)):
+    lo_l, hi_l, lo_sl, hi_sl, rlo_l, rhi_l, kp_l = (
+        _floats(a) for a in (lo, hi, lo_s, hi_s, r_lo, r_hi, kp)
+    )
+    for k in range(len(lo_l)):
         if saturation is None:
             for side, bound, shifted, speed in (
-                ("upper", hi[k], hi_s[k], r_hi[k]),
-                ("lower", lo[k], lo_s[k], r_lo[k]),
+                ("upper", hi_l[k], hi_sl[k], rhi_l[k]),
+                ("lower", lo_l[k], lo_sl[k], rlo_l[k]),
             ):
                 if speed > 0.0 and not (shifted * bound > 0.0):
                     raise DeadZoneError(
-                        f"{name}: the {side} bound {bound:.6g} closes in at "
+                        f"{_names(lo, axes, t)[k]}: the {side} bound {bound:.6g} closes in at "
                         f"{speed:.6g}/s, not slower than Kp |bound| = {kp[k] * abs(bound):.6g}/s; "
                         "the law cannot hold it (docs/theory.md, 'Bounds that move'): raise "
                         "Kp or slow the bound"
                     )
         else:
-            room = kp[k] * (hi[k] - lo[k]) - (saturation[1][k] - saturation[0][k])
-            if r_lo[k] + r_hi[k] > 0.0 and not r_lo[k] + r_hi[k] <= room:
+            room = kp_l[k] * (hi_l[k] - lo_l[k]) - float(saturation[1][k] - saturation[0][k])
+            if rlo_l[k] + rhi_l[k] > 0.0 and not rlo_l[k] + rhi_l[k] <= room:
                 raise DeadZoneError(
-                    f"{name}: the bounds [{lo[k]:.6g}, {hi[k]:.6g}] close in at "
+                    f"{_names(lo, axes, t)[k]}: the bounds [{lo[k]:.6g}, {hi[k]:.6g}] close in at "
                     f"{r_lo[k] + r_hi[k]:.6g}/s together, faster than Kp (hi - lo) - "
                     f"(v_hi - v_lo) = {room:.6g}/s; the law cannot hold them (docs/theory.md, "
                     "'Bounds that move'): raise Kp, lower the saturation limits or slow the bounds"

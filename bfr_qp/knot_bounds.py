@@ -22,6 +22,8 @@ Example:
 
 from __future__ import annotations
 
+import bisect
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any, cast
 
@@ -79,23 +81,29 @@ class KnotBounds:
             base_lo[i], base_hi[i] = lk[0], hk[0]
         base = validate_bounds(base_lo, base_hi)
         self.lo, self.hi = base.lo, base.hi
+        # The knots as floats: evaluated per step in scalar arithmetic (the same numbers).
+        self._tables = [
+            (i, sk.tolist(), lk.tolist(), hk.tolist()) for i, (sk, lk, hk) in self._knots.items()
+        ]
+        self._smooth = interpolation == "smooth"
 
     def __call__(self, t: float, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Bounds ``(lo, hi)`` at path parameter ``s`` (any ``t``)."""
-        lo, hi = self.lo.copy(), self.hi.copy()
-        for i, (sk, lk, hk) in self._knots.items():
-            lo[i], hi[i] = self._interpolate(s, sk, lk), self._interpolate(s, sk, hk)
-        return lo, hi
+        lo, hi = self.lo.tolist(), self.hi.tolist()
+        for i, sk, lk, hk in self._tables:
+            seg = self._segment(s, sk)
+            lo[i], hi[i] = self._interpolate(s, seg, sk, lk), self._interpolate(s, seg, sk, hk)
+        return np.array(lo), np.array(hi)
 
     def rate(
         self, t: float, s: float
     ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
         """Partial derivatives ``((d_t lo, d_t hi), (d_s lo, d_s hi))`` (``bounds_rate``)."""
-        zero = np.zeros(6)
-        d_lo, d_hi = np.zeros(6), np.zeros(6)
-        for i, (sk, lk, hk) in self._knots.items():
-            d_lo[i], d_hi[i] = self._slope(s, sk, lk), self._slope(s, sk, hk)
-        return (zero, zero.copy()), (d_lo, d_hi)
+        d_lo, d_hi = [0.0] * 6, [0.0] * 6
+        for i, sk, lk, hk in self._tables:
+            seg = self._segment(s, sk)
+            d_lo[i], d_hi[i] = self._slope(seg, sk, lk), self._slope(seg, sk, hk)
+        return (np.zeros(6), np.zeros(6)), (np.array(d_lo), np.array(d_hi))
 
     def region(self, rotation: str = "rotation_vector", tilt_cone: float | None = None) -> Region:
         """The :class:`~bfr_qp.region.Region` with these bounds and their exact rates.
@@ -106,32 +114,33 @@ class KnotBounds:
         """
         return Region(bounds=self, bounds_rate=self.rate, rotation=rotation, tilt_cone=tilt_cone)
 
-    def _segment(self, s: float, sk: np.ndarray) -> tuple[int, float] | None:
+    @staticmethod
+    def _segment(s: float, sk: list[float]) -> tuple[int, float] | None:
         """Segment index and ``u`` in ``[0, 1)`` of ``s``, ``None`` outside the knots."""
         if s < sk[0] or s >= sk[-1]:
             return None
-        k = int(np.searchsorted(sk, s, side="right")) - 1
+        k = bisect.bisect_right(sk, s) - 1
         return k, (s - sk[k]) / (sk[k + 1] - sk[k])
 
-    def _interpolate(self, s: float, sk: np.ndarray, values: np.ndarray) -> float:
-        if np.isinf(values[0]):
-            return float(values[0])
-        seg = self._segment(s, sk)
+    def _interpolate(
+        self, s: float, seg: tuple[int, float] | None, sk: list[float], values: list[float]
+    ) -> float:
+        first = values[0]
+        if first == math.inf or first == -math.inf:
+            return first
         if seg is None:
-            return float(values[0] if s < sk[0] else values[-1])
+            return first if s < sk[0] else values[-1]
         k, u = seg
-        w = u if self.interpolation == "linear" else u * u * (3.0 - 2.0 * u)
-        return float(values[k] + (values[k + 1] - values[k]) * w)
+        w = u * u * (3.0 - 2.0 * u) if self._smooth else u
+        return values[k] + (values[k + 1] - values[k]) * w
 
-    def _slope(self, s: float, sk: np.ndarray, values: np.ndarray) -> float:
-        if np.isinf(values[0]):
-            return 0.0
-        seg = self._segment(s, sk)
-        if seg is None:
+    def _slope(self, seg: tuple[int, float] | None, sk: list[float], values: list[float]) -> float:
+        first = values[0]
+        if first == math.inf or first == -math.inf or seg is None:
             return 0.0
         k, u = seg
-        dw = 1.0 if self.interpolation == "linear" else 6.0 * u * (1.0 - u)
-        return float((values[k + 1] - values[k]) * dw / (sk[k + 1] - sk[k]))
+        dw = 6.0 * u * (1.0 - u) if self._smooth else 1.0
+        return (values[k + 1] - values[k]) * dw / (sk[k + 1] - sk[k])
 
 
 def _check_knots(name: str, table: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -332,7 +332,7 @@ class AnalyticController(DeviationController):
         pair = None
         if self.saturation_pair is not None:
             pair = (self.saturation_pair[0][axes], self.saturation_pair[1][axes])
-        if r_lo is not None and r_hi is not None and (r_lo.any() or r_hi.any()):
+        if r_lo is not None and r_hi is not None and (any(r_lo.tolist()) or any(r_hi.tolist())):
             lo, hi = moving_bounds(lo, hi, r_lo, r_hi, kp, axes=axes, t=t, saturation=pair)
         if pair is None:
             assert self.saturation_fraction is not None

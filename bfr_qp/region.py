@@ -52,6 +52,8 @@ BoundsRateFunction = Callable[
 #: ``bounds_rate`` is supplied.
 RATE_STEP = 1e-5
 
+_RECENT = 4  # evaluations of a bounds function kept (Region.bounds)
+
 
 class AxisKind(enum.Enum):
     """Role of a deviation axis in the task."""
@@ -105,15 +107,16 @@ def axis_index(axis: str | int) -> int:
 
 
 def _classify(lo: np.ndarray, hi: np.ndarray) -> tuple[AxisKind, ...]:
-    kinds = []
-    for i in range(6):
-        if lo[i] == 0.0 and hi[i] == 0.0:
-            kinds.append(AxisKind.TRACKED)
-        elif np.isneginf(lo[i]) and np.isposinf(hi[i]):
-            kinds.append(AxisKind.FREE)
-        else:
-            kinds.append(AxisKind.BOUNDED)
-    return tuple(kinds)
+    return tuple(_kind(a, b) for a, b in zip(lo.tolist(), hi.tolist()))
+
+
+def _kind(lo: float, hi: float) -> AxisKind:
+    """The kind of an axis with bounds ``[lo, hi]`` (module docstring)."""
+    if lo == 0.0 and hi == 0.0:
+        return AxisKind.TRACKED
+    if lo == -math.inf and hi == math.inf:
+        return AxisKind.FREE
+    return AxisKind.BOUNDED
 
 
 def validate_bounds(
@@ -150,6 +153,13 @@ def validate_bounds(
             )
         arrays.append(arr)
     lo_a, hi_a = arrays
+    lo_l, hi_l = lo_a.tolist(), hi_a.tolist()
+    # lo <= 0 <= hi everywhere (false for NaN) is all the checks below ask: with it, a
+    # bounded axis has lo < hi. Only when it fails is the entry found and named.
+    if all(a <= 0.0 <= b for a, b in zip(lo_l, hi_l)):
+        if kinds is not None and any(k is not _kind(a, b) for k, a, b in zip(kinds, lo_l, hi_l)):
+            _check_kinds(lo_a, hi_a, kinds)
+        return RegionBounds(lo=lo_a, hi=hi_a)
     for i, axis in enumerate(AXIS_NAMES):
         where = f"axis '{axis}' (index {i})"
         if np.isnan(lo_a[i]) or np.isnan(hi_a[i]):
@@ -164,14 +174,18 @@ def validate_bounds(
                 f"{where}: bounded axis needs lo < hi, got [{lo_a[i]}, {hi_a[i]}]"
             )
     if kinds is not None:
-        now = _classify(lo_a, hi_a)
-        for i, (k0, k1) in enumerate(zip(kinds, now)):
-            if k0 is not k1:
-                raise InvalidRegionError(
-                    f"axis '{AXIS_NAMES[i]}' (index {i}) changed from {k0.value} to {k1.value}; "
-                    "an axis must keep its kind along the path"
-                )
+        _check_kinds(lo_a, hi_a, kinds)
     return RegionBounds(lo=lo_a, hi=hi_a)
+
+
+def _check_kinds(lo: np.ndarray, hi: np.ndarray, kinds: Sequence[AxisKind]) -> None:
+    """Raise if an axis of ``[lo, hi]`` is not of the kind ``kinds`` gives it."""
+    for i, (k0, k1) in enumerate(zip(kinds, _classify(lo, hi))):
+        if k0 is not k1:
+            raise InvalidRegionError(
+                f"axis '{AXIS_NAMES[i]}' (index {i}) changed from {k0.value} to {k1.value}; "
+                "an axis must keep its kind along the path"
+            )
 
 
 def _call_bounds(
@@ -266,6 +280,12 @@ class Region:
         for arr in (self.tracked, self.bounded, self.free, self.task):
             arr.setflags(write=False)
         self._coordinates_cache: Any = None  # bfr_qp.coordinates' per-region constants
+        self._bounded_list = [k is AxisKind.BOUNDED for k in self.kinds]
+        self._bounded_flags = np.array(self._bounded_list)
+        self._bounded_flags.setflags(write=False)
+        # The last few evaluations of the bounds function, by (t, s): a step asks for the
+        # bounds at t several times (and for those at t + dt, the next step's t).
+        self._recent: list[tuple[float, float, RegionBounds]] = []
 
     def _cone_box(self, lo: object, hi: object, where: str) -> tuple[Any, Any]:
         """``(lo, hi)`` with ``rx``, ``ry`` set to the cone's box; they must come free."""
@@ -394,7 +414,15 @@ class Region:
         """Bounds at time ``t`` and path parameter ``s``, validated."""
         if self._constant is not None:
             return self._constant
-        return self._call(t, s, self.kinds)
+        for entry in self._recent:
+            if entry[0] == t and entry[1] == s:
+                return entry[2]
+        bounds = self._call(t, s, self.kinds)
+        recent = self._recent
+        if len(recent) == _RECENT:
+            del recent[0]
+        recent.append((t, s, bounds))
+        return bounds
 
     def bound_rates(self, t: float = 0.0, s: float = 0.0, sdot: float = 0.0) -> BoundRates:
         """Bounds at ``(t, s)`` and their rates along a path moving at ``ds/dt = sdot``.
@@ -412,31 +440,28 @@ class Region:
 
         """
         b = self.bounds(t, s)
-        finite_lo = np.isfinite(b.lo) & (self._bounded_mask())
-        finite_hi = np.isfinite(b.hi) & (self._bounded_mask())
         if self._function is None:
             zero = np.zeros(6)
             return BoundRates(b.lo, b.hi, zero, zero.copy())
         if self._rate_function is not None:
-            d_t, d_s = self._call_rate(t, s)
-            lo_rate = d_t[0] + d_s[0] * sdot
-            hi_rate = d_t[1] + d_s[1] * sdot
-        else:
-            h = RATE_STEP
-            t0, s0, t1, s1 = t - h, s - sdot * h, t + h, s + sdot * h
-            span = 2.0 * h
-            if t0 < 0.0 or not 0.0 <= s0 <= 1.0:
-                t0, s0, span = t, s, h
-            if not 0.0 <= s1 <= 1.0:
-                t1, s1, span = t, s, span - h
-            if span <= 0.0:  # Both neighbours outside the path: no motion measurable.
-                zero = np.zeros(6)
-                return BoundRates(b.lo, b.hi, zero, zero.copy())
-            b0 = b if (t0, s0) == (t, s) else self.bounds(t0, s0)
-            b1 = b if (t1, s1) == (t, s) else self.bounds(t1, s1)
-            with np.errstate(invalid="ignore"):
-                lo_rate = (b1.lo - b0.lo) / span
-                hi_rate = (b1.hi - b0.hi) / span
+            return self._given_rates(b, t, s, sdot)
+        finite_lo = np.isfinite(b.lo) & self._bounded_flags
+        finite_hi = np.isfinite(b.hi) & self._bounded_flags
+        h = RATE_STEP
+        t0, s0, t1, s1 = t - h, s - sdot * h, t + h, s + sdot * h
+        span = 2.0 * h
+        if t0 < 0.0 or not 0.0 <= s0 <= 1.0:
+            t0, s0, span = t, s, h
+        if not 0.0 <= s1 <= 1.0:
+            t1, s1, span = t, s, span - h
+        if span <= 0.0:  # Both neighbours outside the path: no motion measurable.
+            zero = np.zeros(6)
+            return BoundRates(b.lo, b.hi, zero, zero.copy())
+        b0 = b if (t0, s0) == (t, s) else self.bounds(t0, s0)
+        b1 = b if (t1, s1) == (t, s) else self.bounds(t1, s1)
+        with np.errstate(invalid="ignore"):
+            lo_rate = (b1.lo - b0.lo) / span
+            hi_rate = (b1.hi - b0.hi) / span
         return BoundRates(
             b.lo,
             b.hi,
@@ -444,8 +469,18 @@ class Region:
             np.where(finite_hi, hi_rate, 0.0),
         )
 
-    def _bounded_mask(self) -> np.ndarray:
-        return np.array([k is AxisKind.BOUNDED for k in self.kinds])
+    def _given_rates(self, b: RegionBounds, t: float, s: float, sdot: float) -> BoundRates:
+        """:meth:`bound_rates` from ``bounds_rate``: ``d_t b + d_s b sdot`` per entry."""
+        (dt_lo, dt_hi), (ds_lo, ds_hi) = (part.tolist() for part in self._call_rate(t, s))
+        rates = []
+        for bound, d_t, d_s in ((b.lo, dt_lo, ds_lo), (b.hi, dt_hi, ds_hi)):
+            rates.append(
+                [
+                    a + c * sdot if bounded and -math.inf < x < math.inf else 0.0
+                    for a, c, x, bounded in zip(d_t, d_s, bound.tolist(), self._bounded_list)
+                ]
+            )
+        return BoundRates(b.lo, b.hi, np.array(rates[0]), np.array(rates[1]))
 
     def _call_rate(self, t: float, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Evaluate ``bounds_rate(t, s)``: arrays ``(d_t, d_s)`` of shape (2, 6)."""
@@ -465,8 +500,13 @@ class Region:
                     f"bounds_rate(t={t}, s={s}): the {which} part must be a (lo, hi) pair "
                     f"of 6 entries each, got shape {arr.shape}"
                 )
-            bad = ~np.isfinite(arr) & self._bounded_mask()[None, :]
-            if bad.any():
+            if not all(
+                -math.inf < x < math.inf
+                for row in arr.tolist()
+                for x, bounded in zip(row, self._bounded_list)
+                if bounded
+            ):
+                bad = ~np.isfinite(arr) & self._bounded_flags[None, :]
                 side, i = (int(v[0]) for v in np.nonzero(bad))
                 raise InvalidRegionError(
                     f"bounds_rate(t={t}, s={s}): {which} of {('lo', 'hi')[side]} on axis "
