@@ -138,7 +138,10 @@ class DeviationController:
         self.kp = as_gain_vector(kp, "kp")
         self.kn = as_nonnegative_float(kn, "kn")
         self._kp_max = float(np.max(self.kp))
-        self._last: tuple[np.ndarray, float, np.ndarray] | None = None
+        self._stored: tuple[np.ndarray, float, np.ndarray] | None = None
+        # A prediction kept as its ingredients (remember_step): formed when read.
+        self._pending: tuple[np.ndarray, float, Deviation, np.ndarray, np.ndarray, float] | None
+        self._pending = None
         self._q_shape = (robot.nq,)
         self.frame = Frame(robot.model, robot.frame_name, robot.frame_type)
         self.potential = JointLimitPotential(robot.model)
@@ -283,6 +286,39 @@ class DeviationController:
         """Store the deviation this step predicts for ``(q_next, t_next)`` (first order)."""
         self._last = (q_next, t_next, predicted)
 
+    def remember_step(
+        self,
+        q_next: np.ndarray,
+        t_next: float,
+        deviation: Deviation,
+        qdot: np.ndarray,
+        rate: np.ndarray,
+        dt: float,
+    ) -> None:
+        """:meth:`remember_prediction` of ``delta + (J_delta qdot + rate) dt``, formed when read.
+
+        The first-order prediction of a step ``qdot`` held over ``dt`` from ``deviation``
+        with the nominal's rate ``rate``; computed only when the next step follows from
+        this one (:meth:`prediction_error`).
+        """
+        self._stored = None
+        self._pending = (q_next, t_next, deviation, qdot, rate, dt)
+
+    @property
+    def _last(self) -> tuple[np.ndarray, float, np.ndarray] | None:
+        """``(q_next, t_next, predicted)`` of the last step, or ``None``."""
+        pending = self._pending
+        if pending is not None:
+            q_next, t_next, dev, qdot, rate, dt = pending
+            self._pending = None
+            self._stored = (q_next, t_next, dev.delta + (dev.jacobian.dot(qdot) + rate) * dt)
+        return self._stored
+
+    @_last.setter
+    def _last(self, value: tuple[np.ndarray, float, np.ndarray] | None) -> None:
+        self._pending = None
+        self._stored = value
+
     def forget_prediction(self) -> None:
         """Drop the stored prediction (a step that failed or was not applied)."""
         self._last = None
@@ -296,15 +332,17 @@ class DeviationController:
         previous step forward cancels the slowly varying part. ``None`` when ``q`` or
         ``t`` do not follow from the last step (a jump, a new run).
         """
-        last = self._last
+        last = self._pending or self._stored  # the pending prediction is formed only if used
         if last is None:
             return None
-        q_next, t_next, predicted = last
+        q_next, t_next = last[0], last[1]
         if abs(t - t_next) > 1e-9:
             return None
         if q is not q_next and not all(-1e-12 <= d <= 1e-12 for d in (q - q_next).tolist()):
             return None
-        return delta - predicted
+        stored = self._last
+        assert stored is not None
+        return delta - stored[2]
 
     def limits_info(self, q: np.ndarray) -> dict[str, Any]:
         """``{"joints_beyond_limits": names}``: the joints of ``q`` beyond their limits.

@@ -453,8 +453,7 @@ class AnalyticController(DeviationController):
             raise NumericalError(f"the law produced a non-finite joint velocity at t={t}")
         if self.drift_correction:
             # Prediction without the correction term: the next error measures the drift.
-            predicted = dev.delta + (dev.jacobian.dot(qdot) + ff) * dt
-            self.remember_prediction(q + qdot * dt, t + dt, predicted)
+            self.remember_step(q + qdot * dt, t + dt, dev, qdot, ff, dt)
         return ControlStep(qdot=qdot, deviation=dev, nominal=nominal, bounds=bounds, info=info)
 
 
