@@ -288,30 +288,32 @@ class DeviationController:
 
     def remember_step(
         self,
-        q_next: np.ndarray,
-        t_next: float,
+        q: np.ndarray,
+        t: float,
         deviation: Deviation,
         qdot: np.ndarray,
         rate: np.ndarray,
         dt: float,
     ) -> None:
-        """:meth:`remember_prediction` of ``delta + (J_delta qdot + rate) dt``, formed when read.
+        """:meth:`remember_prediction` of the step ``qdot`` held over ``dt`` from ``(q, t)``.
 
-        The first-order prediction of a step ``qdot`` held over ``dt`` from ``deviation``
-        with the nominal's rate ``rate``; computed only when the next step follows from
-        this one (:meth:`prediction_error`).
+        The prediction is ``delta + (J_delta qdot + rate) dt`` for ``(q + qdot dt, t + dt)``
+        (``rate``: the nominal's), formed only when read: when the next step follows
+        from this one (:meth:`prediction_error`). ``q`` must not change afterwards (the
+        controller's own copy of the step's configuration).
         """
         self._stored = None
-        self._pending = (q_next, t_next, deviation, qdot, rate, dt)
+        self._pending = (q, t + dt, deviation, qdot, rate, dt)
 
     @property
     def _last(self) -> tuple[np.ndarray, float, np.ndarray] | None:
         """``(q_next, t_next, predicted)`` of the last step, or ``None``."""
         pending = self._pending
         if pending is not None:
-            q_next, t_next, dev, qdot, rate, dt = pending
+            q, t_next, dev, qdot, rate, dt = pending
             self._pending = None
-            self._stored = (q_next, t_next, dev.delta + (dev.jacobian.dot(qdot) + rate) * dt)
+            predicted = dev.delta + (dev.jacobian.dot(qdot) + rate) * dt
+            self._stored = (q + qdot * dt, t_next, predicted)
         return self._stored
 
     @_last.setter
@@ -332,17 +334,18 @@ class DeviationController:
         previous step forward cancels the slowly varying part. ``None`` when ``q`` or
         ``t`` do not follow from the last step (a jump, a new run).
         """
-        last = self._pending or self._stored  # the pending prediction is formed only if used
+        pending = self._pending  # formed only when the time follows
+        if pending is not None and abs(t - pending[1]) > 1e-9:
+            return None
+        last = self._last
         if last is None:
             return None
-        q_next, t_next = last[0], last[1]
+        q_next, t_next, predicted = last
         if abs(t - t_next) > 1e-9:
             return None
         if q is not q_next and not all(-1e-12 <= d <= 1e-12 for d in (q - q_next).tolist()):
             return None
-        stored = self._last
-        assert stored is not None
-        return delta - stored[2]
+        return delta - predicted
 
     def limits_info(self, q: np.ndarray) -> dict[str, Any]:
         """``{"joints_beyond_limits": names}``: the joints of ``q`` beyond their limits.
@@ -363,12 +366,11 @@ class DeviationController:
         :data:`~bfr_qp.joint_selection.MAX_PULL` of its range, less on a joint of tiny
         range, 0 on held joints.
         """
-        gains = self._gains
-        if gains is None or gains[0] != dt:
+        kept = self._gains
+        if kept is None or kept[0] != dt:
             gains = secondary_gains(self.potential, self.kn, dt, self.controlled)
-            gains.setflags(write=False)
-            self._gains = gains = (dt, gains, -gains)
-        return gains[1]
+            self._gains = kept = (dt, gains, -gains)
+        return kept[1]
 
     def secondary_velocity(self, q: np.ndarray, dt: float | None = None) -> np.ndarray:
         """``qdot_n = -k_n grad H(q)`` of the secondary objective (docs/conventions.md, section 3).

@@ -135,6 +135,7 @@ class Frame:
         self._jac = np.zeros((6, model.nv))
         self._jac_p, self._jac_w = self._jac[:3], self._jac[3:]
         self._views: tuple[mujoco.MjData, np.ndarray, np.ndarray] | None = None
+        self._blocks = np.zeros((6, 6))  # blockdiag(R_d^T, M R^T) of compute_deviation
 
     def pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """World ``(R, p)`` of the frame (copies); needs ``mj_kinematics`` on ``data``."""
@@ -162,6 +163,13 @@ class Frame:
         else:
             mujoco.mj_jacBody(self.model, data, self._jac_p, self._jac_w, self.id)
         return self._jac
+
+
+#: Flat indices of the two 3x3 diagonal blocks of a 6x6 matrix, row-major.
+_BLOCK_ENTRIES = np.array(
+    [6 * i + j for i in range(3) for j in range(3)]
+    + [6 * i + j + 21 for i in range(3) for j in range(3)]
+)
 
 
 def _rotation_part(
@@ -232,15 +240,9 @@ def compute_deviation(
     assert M is not None
     MRt = so3.mat_mul_t(M, Rw)  # M(delta_r) R^T
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = Rd
-    m0, m1, m2, m3, m4, m5, m6, m7, m8 = MRt
-    # J_delta = blockdiag(R_d^T, M R^T) [J_p; J_w]: one matrix product.
-    T = np.array(
-        [
-            *(r0, r3, r6, 0.0, 0.0, 0.0, r1, r4, r7, 0.0, 0.0, 0.0),
-            *(r2, r5, r8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m0, m1, m2),
-            *(0.0, 0.0, 0.0, m3, m4, m5, 0.0, 0.0, 0.0, m6, m7, m8),
-        ]
-    ).reshape(6, 6)
+    # J_delta = blockdiag(R_d^T, M R^T) [J_p; J_w]: one matrix product (T's zeros stay).
+    T = frame._blocks
+    T.flat[_BLOCK_ENTRIES] = (r0, r3, r6, r1, r4, r7, r2, r5, r8, *MRt)
     # d_t(delta) = -[R_d^T (v_d + w_d x (p - p_d)); M R^T w_d]
     wx, wy, wz = w = nominal.w.tolist()
     vx, vy, vz = nominal.v.tolist()

@@ -37,6 +37,7 @@ from .dead_zone import (
     dead_zone_limits,
     inward_speeds,
     moving_bounds,
+    saturate,
     saturation_limits,
 )
 from .deviation import Deviation
@@ -45,7 +46,7 @@ from .feedforward import check_feedforward, step_feedforward
 from .objectives.base import SecondaryObjective
 from .paths import NominalPath
 from .pseudo_inverse import DampedLeastSquares
-from .region import Region
+from .region import Region, RegionBounds
 from .robots import Robot
 from .scaling import secondary_interval, secondary_scale
 
@@ -165,6 +166,7 @@ class AnalyticController(DeviationController):
             self._constant_limits = self._limits(lo, hi, coordinate_axes(region))
         vmax = robot.velocity_limits
         self._inv_vmax = None if vmax is None else 1.0 / np.asarray(vmax, dtype=float)
+        self._inv_vmax_list = [] if self._inv_vmax is None else self._inv_vmax.tolist()
         self._time_varying = region.is_time_varying
         # Per-step constants of the task rows [tracked axes; bounded coordinates]. A
         # tracked row is a bounded row with a dead zone and saturation limits of width 0
@@ -258,7 +260,7 @@ class AnalyticController(DeviationController):
         scale, task_scale = 1.0, 1.0
         vmax = self.robot.velocity_limits
         speed = self.limit_speed and vmax is not None
-        peak = max((np.abs(qdot) * self._inv_vmax).tolist()) if speed else 0.0
+        peak = self._peak(qdot) if speed else 0.0
         if peak > 1.0:
             assert vmax is not None
             # Scale the secondary part first: eq. 12 still holds the bounds.
@@ -269,13 +271,17 @@ class AnalyticController(DeviationController):
         if scale != 1.0:
             qdot = task + scale * secondary
             if speed:
-                peak = max((np.abs(qdot) * self._inv_vmax).tolist())
+                peak = self._peak(qdot)
         if peak > 1.0:  # The task part alone is too fast: the bounds may be lost.
             task_scale = 1.0 / peak
             qdot = qdot * task_scale
         info["task_speed_scale"] = task_scale
         self._qdot_prev = qdot
         return qdot, scale, task_scale
+
+    def _peak(self, qdot: np.ndarray) -> float:
+        """``max_j |qdot_j| / v_max_j``."""
+        return max([abs(v) * w for v, w in zip(qdot.tolist(), self._inv_vmax_list)])
 
     def _acceleration_scale(
         self, task: np.ndarray, secondary: np.ndarray, scale: float, dt: float, info: dict
@@ -366,9 +372,51 @@ class AnalyticController(DeviationController):
         )
         return self._limits(coords.lo, coords.hi, coords.axes, r_lo, r_hi, t)
 
-    def _task_jacobian(self, dev: Deviation, coords: BoundedCoordinates) -> np.ndarray:
-        """``J``: the rows of ``J_delta`` of the tracked axes, then the bounded coordinates'."""
-        return self._task_values(dev.jacobian, coords.jacobian)
+    def _secondary_rates(
+        self, xdot_A: np.ndarray, v_lo: np.ndarray, v_hi: np.ndarray
+    ) -> np.ndarray:
+        """The saturated term of eq. 10 on every task row: eq. 11, or one common scale.
+
+        Eq. 11 clips each row alone, so it runs over the tracked rows too, whose limits
+        of width 0 give 0; the common scale is taken over the bounded rows only.
+        """
+        if self.secondary_clip == "axis":
+            return saturate(xdot_A, v_lo, v_hi)
+        n_A = self.region.tracked.size
+        out = np.zeros(xdot_A.size)
+        out[n_A:] = clip_secondary(xdot_A[n_A:], v_lo[n_A:], v_hi[n_A:], self.secondary_clip)
+        return out
+
+    def _coordinates(
+        self, dev: Deviation, applied: np.ndarray, bounds: RegionBounds, t: float, dt: float
+    ) -> BoundedCoordinates:
+        """The bounded coordinates of this step (:func:`~bfr_qp.coordinates.bounded_coordinates`)."""
+        rates = bounds_next = None
+        if self._time_varying:
+            rates, bounds_next = self.bound_rates(t), self.bounds_after(t, dt)
+        return bounded_coordinates(self.region, dev, applied, dt, bounds, bounds_next, rates)
+
+    def _rows(
+        self, dev: Deviation, applied: np.ndarray, bounds: RegionBounds, t: float, dt: float
+    ) -> tuple[BoundedCoordinates | None, np.ndarray, np.ndarray, np.ndarray, tuple]:
+        """``(coordinates, J, x, rate, (v_lo, v_hi, e_lo, e_hi))`` of the task rows.
+
+        ``J``, ``x`` and ``rate`` are the rows of ``J_delta``, ``delta`` and the applied
+        feedforward of the tracked axes, then the bounded coordinates'. For a constant
+        box region the coordinates are deviation axes, read straight from ``delta``:
+        then ``coordinates`` is ``None`` (:meth:`_coordinates` gives them when needed).
+        """
+        rows, limits = self._task_rows, self._constant_row_limits
+        if rows is not None and limits is not None:
+            return None, dev.jacobian[rows], dev.delta[rows], applied[rows], limits
+        coords = self._coordinates(dev, applied, bounds, t, dt)
+        return (
+            coords,
+            self._task_values(dev.jacobian, coords.jacobian),
+            self._task_values(dev.delta, coords.value),
+            self._task_values(applied, coords.feedforward),
+            self._row_limits(coords, t, dt),
+        )
 
     def step(self, q: np.ndarray, t: float, dt: float) -> ControlStep:
         """Joint velocity of eq. 5 with the task velocity of eq. 10.
@@ -401,59 +449,50 @@ class AnalyticController(DeviationController):
         """
         q = self.check_step_arguments(q, t, dt)
         nominal, dev, bounds = self.evaluate(q, t)
-        A = self.region.tracked
-        n_A = A.size
+        n_A, m = self.region.tracked.size, self._neg_kp_rows.size - self.region.tracked.size
         qn = self.secondary_velocity(q, dt)
         ff, applied = self._feedforward(q, t, dt, dev)
-        rates = bounds_next = None
-        if self._time_varying:
-            rates, bounds_next = self.bound_rates(t), self.bounds_after(t, dt)
-        coords = bounded_coordinates(self.region, dev, applied, dt, bounds, bounds_next, rates)
-        J = self._task_jacobian(dev, coords)
         # Task part: tracked rows (eq. 6) and the dead-zone feedback of the bounded rows
         # (eqs. 8, 12), each with the feedforward. Secondary part: the null-space motion
         # and the saturated term of eq. 10 (eqs. 9, 11). qdot = task + secondary (eq. 5).
-        x = self._task_values(dev.delta, coords.value)
-        rate = self._task_values(applied, coords.feedforward)
-        v_lo, v_hi, e_lo, e_hi = self._row_limits(coords, t, dt)
+        coords, J, x, rate, (v_lo, v_hi, e_lo, e_hi) = self._rows(dev, applied, bounds, t, dt)
         acting = self._acting_rows(x, e_hi)
         J_pinv = DampedLeastSquares(
             J if acting is None else J[acting], self.damping, self.damping_threshold
         )
         info: dict = {"damping_squared": J_pinv.lambda_squared}
-        dz = dead_zone(x, e_lo, e_hi) if coords.size else x  # eqs. 8, 12 (tracked rows: x)
+        dz = dead_zone(x, e_lo, e_hi) if m else x  # eqs. 8, 12 (tracked rows: x)
         u_task = self._neg_kp_rows * dz - rate  # eqs. 6, 10
         J_qn = J.dot(qn)
         u_secondary = self._zero_tracked
-        if coords.size:
+        if m:
             # Cauchy interlacing: s_min(J_A) >= s_min(J), so J_A needs no damping
             # whenever J needs none (and then shares J's factorisation).
             qn_A = qn - J_pinv.apply_leading(n_A, J_qn[:n_A])  # (I - J_A^# J_A) qdot_n
             xdot_A = J.dot(qn_A)  # eq. 9
-            u_secondary = np.zeros(J.shape[0])  # 0 on the tracked rows
-            u_secondary[n_A:] = clip_secondary(  # eq. 11, or one common scale
-                xdot_A[n_A:], v_lo[n_A:], v_hi[n_A:], self.secondary_clip
-            )
+            u_secondary = self._secondary_rates(xdot_A, v_lo, v_hi)  # eq. 11 (0 when tracked)
             info["xdot_A"] = xdot_A
             info["dead_zone_active"] = dz[n_A:] != 0.0
-            info["saturated"] = u_secondary[n_A:] != xdot_A[n_A:]
+            info["saturated"] = (u_secondary != xdot_A)[n_A:]
         if acting is not None:  # a resting tilt row (see _acting_rows) does not act
             u_task, u_secondary, J_qn = u_task[acting], u_secondary[acting], J_qn[acting]
         task = J_pinv.apply(u_task)
         secondary = qn + J_pinv.apply(u_secondary - J_qn)
         qdot, scale, task_scale = self._meet_limits(task, secondary, dt, info)
-        info.update(region_info(self.region, dev.delta, bounds, coords.value))
+        info.update(region_info(self.region, dev.delta, bounds, x[n_A:] if m else None))
         info.update(self.limits_info(q))
         info["damping_cost"] = 0.0
-        if coords.size and J_pinv.lambda_squared > 0.0:
+        if m and J_pinv.lambda_squared > 0.0:
             asked = task_scale * (u_task[n_A:] + scale * u_secondary[n_A:])
+            coords = coords or self._coordinates(dev, applied, bounds, t, dt)
             info["damping_cost"] = _damping_cost(coords, qdot, asked, dt)
         info["damping_costs_bounds"] = info["damping_cost"] > DAMPING_COST_TOLERANCE
         if not math.isfinite(sum(qdot.tolist())):  # NaN or inf anywhere
             raise NumericalError(f"the law produced a non-finite joint velocity at t={t}")
         if self.drift_correction:
             # Prediction without the correction term: the next error measures the drift.
-            self.remember_step(q + qdot * dt, t + dt, dev, qdot, ff, dt)
+            assert self._evaluated is not None  # (q copied, t) of this step's evaluate
+            self.remember_step(self._evaluated[0], t, dev, qdot, ff, dt)
         return ControlStep(qdot=qdot, deviation=dev, nominal=nominal, bounds=bounds, info=info)
 
 

@@ -80,11 +80,11 @@ class DampedLeastSquares:
                 s_min_squared = threshold**2
             else:
                 s_min_squared = float(np.linalg.eigvalsh(M)[0])
-        self.lambda_squared = damping_squared(
+        self.lambda_squared = lam2 = damping_squared(
             s_min_squared if s_min_squared is not None else 0.0, damping, threshold
         )
-        if self.lambda_squared > 0.0:
-            M.flat[:: m + 1] += self.lambda_squared
+        if lam2 > 0.0:
+            M.flat[:: m + 1] += lam2
         self._chol = M
         mindiag = 1e-12 * max(M.diagonal().tolist()) if m else 0.0
         self._rank = mujoco.mju_cholFactor(M, mindiag) if m else 0
