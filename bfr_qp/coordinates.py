@@ -418,6 +418,8 @@ def excess_in_widths(value: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.nd
 def _widths(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Bound widths: ``hi - lo``, or the finite bound's distance from 0 (one-sided)."""
     width = hi - lo
+    if width.ndim == 1 and all(-math.inf < w < math.inf for w in width.tolist()):
+        return width  # both sides finite everywhere: np.where would return width
     return np.where(np.isfinite(width), width, np.where(np.isfinite(hi), hi, -lo))
 
 

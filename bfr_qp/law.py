@@ -180,6 +180,7 @@ class AnalyticController(DeviationController):
             consecutive = rows.size > 0 and np.array_equal(rows, np.arange(rows[0], rows[-1] + 1))
             self._task_rows = slice(int(rows[0]), int(rows[-1]) + 1) if consecutive else rows
         self._constant_row_limits: tuple[np.ndarray, ...] | None = None
+        self._row_buffers: tuple[np.ndarray, ...] | None = None  # limits of moving bounds
         if self._constant_limits is not None:
             self._constant_row_limits = self._stack_tracked(self._constant_limits)
         elif not X.size:
@@ -189,6 +190,17 @@ class AnalyticController(DeviationController):
         """Limits of the bounded rows with the tracked rows' zeros in front."""
         return tuple(np.concatenate((self._zero_tracked, x)) for x in limits)
 
+    def _stack_into_rows(self, limits: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+        """:meth:`_stack_tracked` into arrays kept per controller (read within a step only)."""
+        rows = self._row_buffers
+        if rows is None:
+            rows = self._row_buffers = self._stack_tracked(limits)
+            return rows
+        n_A = self._zero_tracked.size
+        for row, x in zip(rows, limits):
+            row[n_A:] = x
+        return rows
+
     def _row_limits(
         self, coords: BoundedCoordinates, t: float, dt: float
     ) -> tuple[np.ndarray, ...]:
@@ -197,7 +209,7 @@ class AnalyticController(DeviationController):
             return self._constant_row_limits
         if not coords.size:
             return (self._zero_tracked,) * 4
-        return self._stack_tracked(self._coordinate_limits(coords, t, dt))
+        return self._stack_into_rows(self._coordinate_limits(coords, t, dt))
 
     def _acting_rows(self, x: np.ndarray, e_hi: np.ndarray) -> np.ndarray | None:
         """The task rows that act, or ``None`` for all of them.

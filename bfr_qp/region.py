@@ -29,7 +29,7 @@ import enum
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -51,6 +51,8 @@ BoundsRateFunction = Callable[
 #: Step (s) of the central difference that gives the bounds' rates when no
 #: ``bounds_rate`` is supplied.
 RATE_STEP = 1e-5
+
+_T = TypeVar("_T")
 
 _RECENT = 4  # evaluations of a bounds function kept (Region.bounds)
 
@@ -94,6 +96,17 @@ class BoundRates:
     hi: np.ndarray
     lo_rate: np.ndarray
     hi_rate: np.ndarray
+
+
+def _fields(cls: type[_T], *values: np.ndarray) -> _T:
+    """An instance of the frozen dataclass ``cls`` with its fields set to ``values``.
+
+    The instance the generated ``__init__`` gives, without its per-field
+    ``object.__setattr__`` (several times faster; these are built every step).
+    """
+    out = object.__new__(cls)
+    out.__dict__.update(zip(cls.__dataclass_fields__, values))  # type: ignore[attr-defined]
+    return out
 
 
 def axis_index(axis: str | int) -> int:
@@ -157,9 +170,9 @@ def validate_bounds(
     # lo <= 0 <= hi everywhere (false for NaN) is all the checks below ask: with it, a
     # bounded axis has lo < hi. Only when it fails is the entry found and named.
     if all(a <= 0.0 <= b for a, b in zip(lo_l, hi_l)):
-        if kinds is not None and any(k is not _kind(a, b) for k, a, b in zip(kinds, lo_l, hi_l)):
+        if kinds is not None and tuple(map(_kind, lo_l, hi_l)) != tuple(kinds):
             _check_kinds(lo_a, hi_a, kinds)
-        return RegionBounds(lo=lo_a, hi=hi_a)
+        return _fields(RegionBounds, lo_a, hi_a)
     for i, axis in enumerate(AXIS_NAMES):
         where = f"axis '{axis}' (index {i})"
         if np.isnan(lo_a[i]) or np.isnan(hi_a[i]):
@@ -471,7 +484,7 @@ class Region:
 
     def _given_rates(self, b: RegionBounds, t: float, s: float, sdot: float) -> BoundRates:
         """:meth:`bound_rates` from ``bounds_rate``: ``d_t b + d_s b sdot`` per entry."""
-        (dt_lo, dt_hi), (ds_lo, ds_hi) = (part.tolist() for part in self._call_rate(t, s))
+        (dt_lo, dt_hi), (ds_lo, ds_hi) = self._call_rate(t, s)
         rates = []
         for bound, d_t, d_s in ((b.lo, dt_lo, ds_lo), (b.hi, dt_hi, ds_hi)):
             rates.append(
@@ -480,10 +493,13 @@ class Region:
                     for a, c, x, bounded in zip(d_t, d_s, bound.tolist(), self._bounded_list)
                 ]
             )
-        return BoundRates(b.lo, b.hi, np.array(rates[0]), np.array(rates[1]))
+        return _fields(BoundRates, b.lo, b.hi, np.array(rates[0]), np.array(rates[1]))
 
-    def _call_rate(self, t: float, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Evaluate ``bounds_rate(t, s)``: arrays ``(d_t, d_s)`` of shape (2, 6)."""
+    def _call_rate(self, t: float, s: float) -> tuple[list[list[float]], list[list[float]]]:
+        """Evaluate ``bounds_rate(t, s)``: ``(d_t, d_s)``, each ``[lo, hi]`` of 6 floats.
+
+        Non-finite entries of axes that are not bounded are replaced by 0.
+        """
         assert self._rate_function is not None
         value = self._rate_function(t, s)
         out = []
@@ -500,19 +516,17 @@ class Region:
                     f"bounds_rate(t={t}, s={s}): the {which} part must be a (lo, hi) pair "
                     f"of 6 entries each, got shape {arr.shape}"
                 )
-            if not all(
-                -math.inf < x < math.inf
-                for row in arr.tolist()
-                for x, bounded in zip(row, self._bounded_list)
-                if bounded
-            ):
+            rows = arr.tolist()
+            if not all(-math.inf < x < math.inf for row in rows for x in row):
                 bad = ~np.isfinite(arr) & self._bounded_flags[None, :]
-                side, i = (int(v[0]) for v in np.nonzero(bad))
-                raise InvalidRegionError(
-                    f"bounds_rate(t={t}, s={s}): {which} of {('lo', 'hi')[side]} on axis "
-                    f"'{AXIS_NAMES[i]}' must be finite, got {arr[side, i]}"
-                )
-            out.append(np.where(np.isfinite(arr), arr, 0.0))
+                if bad.any():
+                    side, i = (int(v[0]) for v in np.nonzero(bad))
+                    raise InvalidRegionError(
+                        f"bounds_rate(t={t}, s={s}): {which} of {('lo', 'hi')[side]} on axis "
+                        f"'{AXIS_NAMES[i]}' must be finite, got {arr[side, i]}"
+                    )
+                rows = np.where(np.isfinite(arr), arr, 0.0).tolist()
+            out.append(rows)
         return out[0], out[1]
 
     def __repr__(self) -> str:
