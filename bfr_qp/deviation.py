@@ -197,11 +197,16 @@ def deviation_from_pose(
     (:func:`rotation_deviation`).
     """
     Rd = so3.mat9(nominal.R)
-    px, py, pz = p.tolist()
-    dx, dy, dz = nominal.p.tolist()
-    delta_p = so3.mat_t_vec(Rd, (px - dx, py - dy, pz - dz))
+    delta_p = position_deviation(Rd, p, nominal.p)
     delta_r, _ = _rotation_part(so3.mat_t_mul(Rd, so3.mat9(R)), chart, twist_reference, False)
     return np.array([*delta_p, *delta_r])
+
+
+def position_deviation(Rd: so3.Mat3, p: np.ndarray, p_d: np.ndarray) -> so3.Vec3:
+    """``delta_p = R_d^T (p - p_d)`` with ``R_d`` row-major (:data:`~bfr_qp.so3.Mat3`)."""
+    px, py, pz = p.tolist()
+    dx, dy, dz = p_d.tolist()
+    return so3.mat_t_vec(Rd, (px - dx, py - dy, pz - dz))
 
 
 def compute_deviation(

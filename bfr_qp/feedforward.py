@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .deviation import Deviation, deviation_from_pose
+from . import so3
+from .deviation import Deviation, deviation_from_pose, position_deviation
 from .exceptions import InvalidParameterError
-from .paths import NominalPath
+from .paths import FixedOrientation, NominalPath
 
 _END_TOLERANCE = 1e-9  # s: a step ending this close past the path's end ends at its end.
 
@@ -53,7 +54,8 @@ def step_feedforward(
         dt: Step length, s.
         form: ``"step"``: ``(delta(q, t + dt) - delta(q, t)) / dt``; ``"derivative"``:
             ``d_t(delta)``. Past the end of the path (``t + dt > duration``) both use
-            ``d_t(delta)``.
+            ``d_t(delta)``. With a fixed orientation (rotation-vector chart) the step
+            form computes only the position's change: the rotation's is exactly 0.
 
     Returns:
         The feedforward rate, shape (6,).
@@ -63,9 +65,29 @@ def step_feedforward(
     duration = path.duration
     if form == "derivative" or t_next > duration + _END_TOLERANCE:
         return deviation.time_derivative
-    nominal_next = path.sample(t_next if t_next < duration else duration)
+    t_end = t_next if t_next < duration else duration
+    orientation = path.orientation
+    if deviation.chart == "rotation_vector" and isinstance(orientation, FixedOrientation):
+        return _fixed_orientation_step(deviation, path, orientation.rotation, t_end, dt)
+    nominal_next = path.sample(t_end)
     # The swing-twist chart's twist at t + dt is unwrapped against this step's twist.
     delta_next = deviation_from_pose(
         deviation.R, deviation.p, nominal_next, deviation.chart, float(deviation.delta[5])
     )
     return (delta_next - deviation.delta) / dt
+
+
+def _fixed_orientation_step(
+    deviation: Deviation, path: NominalPath, R_d: np.ndarray, t_end: float, dt: float
+) -> np.ndarray:
+    """The step feedforward of a nominal whose orientation ``R_d`` does not move.
+
+    ``delta_r = log(R_d^T R)`` is then the same at ``t + dt``, computed from the same
+    numbers: its change is exactly 0, and only the position's is computed (from
+    ``p_d(s(t + dt))``; the nominal's velocities are not needed).
+    """
+    s, _ = path.parameter(t_end)
+    p_next, _ = path.position.evaluate(s)
+    x, y, z = position_deviation(so3.mat9(R_d), deviation.p, p_next)
+    d = deviation.delta.tolist()
+    return np.array([(x - d[0]) / dt, (y - d[1]) / dt, (z - d[2]) / dt, 0.0, 0.0, 0.0])

@@ -23,6 +23,7 @@ from bfr_qp.paths import (
     LinearTiming,
     MinimumJerkTiming,
     NominalPath,
+    OrientationCurve,
     RotationAboutAxis,
 )
 from bfr_qp.region import Region
@@ -382,6 +383,27 @@ def test_step_feedforward_is_the_change_of_delta_over_the_step(panda) -> None:
     for h in (1e-4, 1e-6):
         ff = step_feedforward(step.deviation, path, 3.0, h)
         assert np.abs(ff - step.deviation.time_derivative).max() < 50.0 * h
+
+
+def test_step_feedforward_of_a_fixed_orientation_is_the_general_one_exactly(panda) -> None:
+    """A fixed R_d: the step feedforward computes only the position's change, and gives the
+    numbers of the general formula (delta at t + dt from the pose) to the last bit."""
+
+    class SameRotation(OrientationCurve):  # a fixed orientation the shortcut does not know
+        def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+            return fixed.rotation, np.zeros(3)
+
+    R0, p0 = panda.frame_pose(panda.home)
+    fixed = FixedOrientation(R0)
+    line = Line(p0, p0 + np.array([-0.05, 0.22, -0.35]))
+    shortcut = NominalPath(line, fixed, MinimumJerkTiming(6.0))
+    general = NominalPath(line, SameRotation(), MinimumJerkTiming(6.0))
+    q = panda.home + np.array([0.05, 0.1, -0.1, 0.2, 0.1, -0.3, 0.2])
+    for t in (0.0, 1.3, 3.0, 5.999):
+        dev = AnalyticController(panda, shortcut, Region.all_tracked()).evaluate(q, t)[1]
+        ff = step_feedforward(dev, shortcut, t, DT)
+        assert np.array_equal(ff, step_feedforward(dev, general, t, DT))
+        assert np.array_equal(ff[3:], np.zeros(3)) and np.abs(ff[:3]).max() > 0.0
 
 
 def test_derivative_feedforward_biases_a_held_bound_on_an_accelerating_path() -> None:
