@@ -255,6 +255,32 @@ class AnalyticController(DeviationController):
             self._qdot_prev = np.array(arr, dtype=float)
         self.forget_prediction()
 
+    def _command(
+        self,
+        J_pinv: DampedLeastSquares,
+        qn: np.ndarray,
+        u_task: np.ndarray,
+        u_secondary: np.ndarray,
+        dt: float,
+        info: dict,
+    ) -> tuple[np.ndarray, float, float]:
+        """Eq. 5, ``qdot = J^# u_task + (qn + J^# u_secondary)``, within the limits.
+
+        ``u_secondary`` is the saturated term of eq. 10 less ``J qn``. One solve gives
+        ``qdot`` when it needs no scaling (the common case); else the task and
+        secondary parts are formed apart and :meth:`_meet_limits` scales them.
+
+        Returns:
+            ``(qdot, c, task_speed_scale)`` as :meth:`_meet_limits`.
+        """
+        if not self.limit_acceleration:
+            qdot = qn + J_pinv.apply(u_task + u_secondary)
+            if not (self.limit_speed and self._inv_vmax is not None and self._peak(qdot) > 1.0):
+                info["speed_scale"] = info["task_speed_scale"] = 1.0
+                self._qdot_prev = qdot
+                return qdot, 1.0, 1.0
+        return self._meet_limits(J_pinv.apply(u_task), qn + J_pinv.apply(u_secondary), dt, info)
+
     def _meet_limits(
         self, task: np.ndarray, secondary: np.ndarray, dt: float, info: dict
     ) -> tuple[np.ndarray, float, float]:
@@ -488,9 +514,7 @@ class AnalyticController(DeviationController):
             info["saturated"] = (u_secondary != xdot_A)[n_A:]
         if acting is not None:  # a resting tilt row (see _acting_rows) does not act
             u_task, u_secondary, J_qn = u_task[acting], u_secondary[acting], J_qn[acting]
-        task = J_pinv.apply(u_task)
-        secondary = qn + J_pinv.apply(u_secondary - J_qn)
-        qdot, scale, task_scale = self._meet_limits(task, secondary, dt, info)
+        qdot, scale, task_scale = self._command(J_pinv, qn, u_task, u_secondary - J_qn, dt, info)
         info.update(region_info(self.region, dev.delta, bounds, x[n_A:] if m else None))
         info.update(self.limits_info(q))
         info["damping_cost"] = 0.0
