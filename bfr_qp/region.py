@@ -29,7 +29,7 @@ import enum
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -51,8 +51,6 @@ BoundsRateFunction = Callable[
 #: Step (s) of the central difference that gives the bounds' rates when no
 #: ``bounds_rate`` is supplied.
 RATE_STEP = 1e-5
-
-_T = TypeVar("_T")
 
 _RECENT = 4  # evaluations of a bounds function kept (Region.bounds)
 
@@ -98,17 +96,6 @@ class BoundRates:
     hi_rate: np.ndarray
 
 
-def _fields(cls: type[_T], *values: np.ndarray) -> _T:
-    """An instance of the frozen dataclass ``cls`` with its fields set to ``values``.
-
-    The instance the generated ``__init__`` gives, without its per-field
-    ``object.__setattr__`` (several times faster; these are built every step).
-    """
-    out = object.__new__(cls)
-    out.__dict__.update(zip(cls.__dataclass_fields__, values))  # type: ignore[attr-defined]
-    return out
-
-
 def axis_index(axis: str | int) -> int:
     """Index in ``0..5`` of an axis given by name (``"x"`` ... ``"rz"``) or index."""
     if isinstance(axis, (int, np.integer)) and not isinstance(axis, bool):
@@ -119,6 +106,9 @@ def axis_index(axis: str | int) -> int:
     raise InvalidRegionError(f"unknown axis {axis!r}; valid axes are {', '.join(AXIS_NAMES)}")
 
 
+_TRACKED, _FREE, _BOUNDED = AxisKind.TRACKED, AxisKind.FREE, AxisKind.BOUNDED
+
+
 def _classify(lo: np.ndarray, hi: np.ndarray) -> tuple[AxisKind, ...]:
     return tuple(_kind(a, b) for a, b in zip(lo.tolist(), hi.tolist()))
 
@@ -126,10 +116,8 @@ def _classify(lo: np.ndarray, hi: np.ndarray) -> tuple[AxisKind, ...]:
 def _kind(lo: float, hi: float) -> AxisKind:
     """The kind of an axis with bounds ``[lo, hi]`` (module docstring)."""
     if lo == 0.0 and hi == 0.0:
-        return AxisKind.TRACKED
-    if lo == -math.inf and hi == math.inf:
-        return AxisKind.FREE
-    return AxisKind.BOUNDED
+        return _TRACKED
+    return _FREE if lo == -math.inf and hi == math.inf else _BOUNDED
 
 
 def validate_bounds(
@@ -170,9 +158,9 @@ def validate_bounds(
     # lo <= 0 <= hi everywhere (false for NaN) is all the checks below ask: with it, a
     # bounded axis has lo < hi. Only when it fails is the entry found and named.
     if all(a <= 0.0 <= b for a, b in zip(lo_l, hi_l)):
-        if kinds is not None and tuple(map(_kind, lo_l, hi_l)) != tuple(kinds):
+        if kinds is not None and [_kind(a, b) for a, b in zip(lo_l, hi_l)] != list(kinds):
             _check_kinds(lo_a, hi_a, kinds)
-        return _fields(RegionBounds, lo_a, hi_a)
+        return RegionBounds(lo=lo_a, hi=hi_a)
     for i, axis in enumerate(AXIS_NAMES):
         where = f"axis '{axis}' (index {i})"
         if np.isnan(lo_a[i]) or np.isnan(hi_a[i]):
@@ -493,7 +481,7 @@ class Region:
                     for a, c, x, bounded in zip(d_t, d_s, bound.tolist(), self._bounded_list)
                 ]
             )
-        return _fields(BoundRates, b.lo, b.hi, np.array(rates[0]), np.array(rates[1]))
+        return BoundRates(b.lo, b.hi, np.array(rates[0]), np.array(rates[1]))
 
     def _call_rate(self, t: float, s: float) -> tuple[list[list[float]], list[list[float]]]:
         """Evaluate ``bounds_rate(t, s)``: ``(d_t, d_s)``, each ``[lo, hi]`` of 6 floats.
@@ -517,7 +505,8 @@ class Region:
                     f"of 6 entries each, got shape {arr.shape}"
                 )
             rows = arr.tolist()
-            if not all(-math.inf < x < math.inf for row in rows for x in row):
+            if not math.isfinite(sum(rows[0]) + sum(rows[1])):  # some entry is not finite
+                # (or the sum overflows: then nothing is replaced and nothing raised)
                 bad = ~np.isfinite(arr) & self._bounded_flags[None, :]
                 if bad.any():
                     side, i = (int(v[0]) for v in np.nonzero(bad))
