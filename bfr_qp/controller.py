@@ -56,7 +56,8 @@ def region_info(
 
     """
     excess = coordinate_excess(region, delta, bounds, values)
-    inside = all(e <= INSIDE_TOLERANCE for e in excess.tolist())
+    widths = excess.tolist()  # each >= 0 (or NaN): a small sum bounds every entry
+    inside = sum(widths) <= INSIDE_TOLERANCE or all(e <= INSIDE_TOLERANCE for e in widths)
     return {"inside": inside, "excess": excess}
 
 

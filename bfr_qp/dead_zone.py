@@ -212,7 +212,9 @@ def dead_zone(x: np.ndarray, e_lo: np.ndarray, e_hi: np.ndarray) -> np.ndarray:
         InvalidParameterError: ``x`` holds NaN (it is neither inside nor outside).
     """
     x = np.asarray(x, dtype=float)
-    if any(v != v for v in x.tolist()):  # NaN (a few entries: cheaper than np.isnan)
+    values = x.tolist()
+    total = sum(values)  # NaN if an entry is (or if +inf meets -inf: then look closer)
+    if total != total and any(v != v for v in values):
         raise InvalidParameterError(f"dead_zone: x must not be NaN, got {x!r}")
     return x - np.minimum(np.maximum(x, e_lo), e_hi)
 

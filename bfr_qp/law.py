@@ -174,6 +174,7 @@ class AnalyticController(DeviationController):
         A, axes = region.tracked, coordinate_axes(region)
         rows = np.concatenate((A, axes))
         self._neg_kp_rows = -self.kp[rows]
+        self._row_counts = (A.size, rows.size - A.size)  # tracked rows, bounded coordinates
         self._zero_tracked = np.zeros(A.size)
         self._task_rows: slice | np.ndarray | None = None  # the rows in delta, if they are
         if region.tilt_cone is None:
@@ -487,7 +488,7 @@ class AnalyticController(DeviationController):
         """
         q = self.check_step_arguments(q, t, dt)
         nominal, dev, bounds = self.evaluate(q, t)
-        n_A, m = self.region.tracked.size, self._neg_kp_rows.size - self.region.tracked.size
+        n_A, m = self._row_counts
         qn = self.secondary_velocity(q, dt)
         ff, applied = self._feedforward(q, t, dt, dev)
         # Task part: tracked rows (eq. 6) and the dead-zone feedback of the bounded rows
