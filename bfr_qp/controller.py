@@ -176,7 +176,9 @@ class DeviationController:
             InvalidPathError: ``t`` outside the path's time range.
 
         """
-        q_arr = np.asarray(q, dtype=float) if isinstance(q, np.ndarray) else None
+        q_arr = q if type(q) is np.ndarray and q.dtype == np.float64 else None
+        if q_arr is None and isinstance(q, np.ndarray):
+            q_arr = np.asarray(q, dtype=float)
         if q_arr is None or q_arr.shape != self._q_shape or not math.isfinite(sum(q_arr.tolist())):
             q_arr = self.robot.check_configuration(q, "q")  # Raises with a clear message.
         if not (isinstance(dt, float) and 0.0 < dt < math.inf):

@@ -530,7 +530,7 @@ class AnalyticController(DeviationController):
             # Prediction without the correction term: the next error measures the drift.
             assert self._evaluated is not None  # (q copied, t) of this step's evaluate
             self.remember_step(self._evaluated[0], t, dev, qdot, ff, dt)
-        return ControlStep(qdot=qdot, deviation=dev, nominal=nominal, bounds=bounds, info=info)
+        return ControlStep(qdot, dev, nominal, bounds, info)
 
 
 def classic_controller(

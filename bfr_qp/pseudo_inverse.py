@@ -100,7 +100,7 @@ class DampedLeastSquares:
         """
         if self.lambda_squared > 0.0 or self._pinv is not None or k == 0:
             return self.leading(k).apply(y)
-        x = np.empty(k)
+        x = self._x[:k]  # scratch, as apply's
         mujoco.mju_cholSolve(x, self._chol[:k, :k].copy(), np.ascontiguousarray(y, dtype=float))
         return x.dot(self.J[:k])
 
