@@ -412,7 +412,12 @@ class Region:
         return self._function is not None
 
     def bounds(self, t: float = 0.0, s: float = 0.0) -> RegionBounds:
-        """Bounds at time ``t`` and path parameter ``s``, validated."""
+        """Bounds at time ``t`` and path parameter ``s``, validated.
+
+        A ``bounds(t, s)`` function is evaluated once per ``(t, s)`` among the last few
+        asked for (a step reads the bounds of ``t`` several times): the same
+        :class:`RegionBounds` is returned again, as a constant region's always is.
+        """
         if self._constant is not None:
             return self._constant
         for entry in self._recent:
