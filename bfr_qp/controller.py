@@ -56,7 +56,8 @@ def region_info(
 
     """
     excess = coordinate_excess(region, delta, bounds, values)
-    inside = all(e <= INSIDE_TOLERANCE for e in excess.tolist())
+    widths = excess.tolist()  # each >= 0 (or NaN): a small sum bounds every entry
+    inside = sum(widths) <= INSIDE_TOLERANCE or all(e <= INSIDE_TOLERANCE for e in widths)
     return {"inside": inside, "excess": excess}
 
 
@@ -138,7 +139,10 @@ class DeviationController:
         self.kp = as_gain_vector(kp, "kp")
         self.kn = as_nonnegative_float(kn, "kn")
         self._kp_max = float(np.max(self.kp))
-        self._last: tuple[np.ndarray, float, np.ndarray] | None = None
+        self._stored: tuple[np.ndarray, float, np.ndarray] | None = None
+        # A prediction kept as its ingredients (remember_step): formed when read.
+        self._pending: tuple[np.ndarray, float, Deviation, np.ndarray, np.ndarray, float] | None
+        self._pending = None
         self._q_shape = (robot.nq,)
         self.frame = Frame(robot.model, robot.frame_name, robot.frame_type)
         self.potential = JointLimitPotential(robot.model)
@@ -146,8 +150,9 @@ class DeviationController:
         # (evaluate) and zero secondary velocity; the secondary gains per step length.
         self.controlled = robot.controlled
         self._lower, self._upper = robot.lower, robot.upper
+        self._limit_lists = (np.asarray(robot.lower).tolist(), np.asarray(robot.upper).tolist())
         self._holds_joints = not bool(robot.controlled.all())
-        self._gains: tuple[float | None, np.ndarray] | None = None
+        self._gains: tuple[float | None, np.ndarray, np.ndarray] | None = None
         self.secondary_objective: SecondaryObjective = (
             self.potential if objective is None else check_objective(objective, robot.nv)
         )
@@ -171,7 +176,9 @@ class DeviationController:
             InvalidPathError: ``t`` outside the path's time range.
 
         """
-        q_arr = np.asarray(q, dtype=float) if isinstance(q, np.ndarray) else None
+        q_arr = q if type(q) is np.ndarray and q.dtype == np.float64 else None
+        if q_arr is None and isinstance(q, np.ndarray):
+            q_arr = np.asarray(q, dtype=float)
         if q_arr is None or q_arr.shape != self._q_shape or not math.isfinite(sum(q_arr.tolist())):
             q_arr = self.robot.check_configuration(q, "q")  # Raises with a clear message.
         if not (isinstance(dt, float) and 0.0 < dt < math.inf):
@@ -282,6 +289,41 @@ class DeviationController:
         """Store the deviation this step predicts for ``(q_next, t_next)`` (first order)."""
         self._last = (q_next, t_next, predicted)
 
+    def remember_step(
+        self,
+        q: np.ndarray,
+        t: float,
+        deviation: Deviation,
+        qdot: np.ndarray,
+        rate: np.ndarray,
+        dt: float,
+    ) -> None:
+        """:meth:`remember_prediction` of the step ``qdot`` held over ``dt`` from ``(q, t)``.
+
+        The prediction is ``delta + (J_delta qdot + rate) dt`` for ``(q + qdot dt, t + dt)``
+        (``rate``: the nominal's), formed only when read: when the next step follows
+        from this one (:meth:`prediction_error`). ``q`` must not change afterwards (the
+        controller's own copy of the step's configuration).
+        """
+        self._stored = None
+        self._pending = (q, t + dt, deviation, qdot, rate, dt)
+
+    @property
+    def _last(self) -> tuple[np.ndarray, float, np.ndarray] | None:
+        """``(q_next, t_next, predicted)`` of the last step, or ``None``."""
+        pending = self._pending
+        if pending is not None:
+            q, t_next, dev, qdot, rate, dt = pending
+            self._pending = None
+            predicted = dev.delta + (dev.jacobian.dot(qdot) + rate) * dt
+            self._stored = (q + qdot * dt, t_next, predicted)
+        return self._stored
+
+    @_last.setter
+    def _last(self, value: tuple[np.ndarray, float, np.ndarray] | None) -> None:
+        self._pending = None
+        self._stored = value
+
     def forget_prediction(self) -> None:
         """Drop the stored prediction (a step that failed or was not applied)."""
         self._last = None
@@ -295,6 +337,9 @@ class DeviationController:
         previous step forward cancels the slowly varying part. ``None`` when ``q`` or
         ``t`` do not follow from the last step (a jump, a new run).
         """
+        pending = self._pending  # formed only when the time follows
+        if pending is not None and abs(t - pending[1]) > 1e-9:
+            return None
         last = self._last
         if last is None:
             return None
@@ -310,11 +355,12 @@ class DeviationController:
 
         Every controller's step ``info`` carries it (an empty tuple inside the limits).
         """
-        beyond = (q < self._lower) | (q > self._upper)
-        if not beyond.any():
+        limits = self._limit_lists
+        beyond = [j for j, (x, lo, hi) in enumerate(zip(q.tolist(), *limits)) if x < lo or x > hi]
+        if not beyond:
             return {"joints_beyond_limits": ()}
         names = self.robot.joint_names
-        return {"joints_beyond_limits": tuple(names[j] for j in np.flatnonzero(beyond))}
+        return {"joints_beyond_limits": tuple(names[j] for j in beyond)}
 
     def secondary_gains(self, dt: float | None = None) -> np.ndarray:
         """Per-joint gains of ``qdot_n`` (:func:`bfr_qp.joint_selection.secondary_gains`).
@@ -323,9 +369,11 @@ class DeviationController:
         :data:`~bfr_qp.joint_selection.MAX_PULL` of its range, less on a joint of tiny
         range, 0 on held joints.
         """
-        if self._gains is None or self._gains[0] != dt:
-            self._gains = (dt, secondary_gains(self.potential, self.kn, dt, self.controlled))
-        return self._gains[1]
+        kept = self._gains
+        if kept is None or kept[0] != dt:
+            gains = secondary_gains(self.potential, self.kn, dt, self.controlled)
+            self._gains = kept = (dt, gains, -gains)
+        return kept[1]
 
     def secondary_velocity(self, q: np.ndarray, dt: float | None = None) -> np.ndarray:
         """``qdot_n = -k_n grad H(q)`` of the secondary objective (docs/conventions.md, section 3).
@@ -333,4 +381,9 @@ class DeviationController:
         With the step length ``dt`` each joint's pull is capped at
         :data:`~bfr_qp.joint_selection.MAX_PULL` of its range per step; held joints get 0.
         """
-        return secondary_velocity(self.secondary_objective, q, self.secondary_gains(dt))
+        gains = self._gains
+        if gains is None or gains[0] != dt:
+            self.secondary_gains(dt)
+            gains = self._gains
+        assert gains is not None
+        return secondary_velocity(self.secondary_objective, q, gains[1], gains[2])
