@@ -345,7 +345,7 @@ class ProblemAssembler:
                 memo = self._hessian = (W, self.damping, H, identity)
             target = self.objective.target_displacement(configuration.data.qpos)
             # W = I: W @ target is target exactly (one product 1 * t_j per entry).
-            return memo[2], -(target if memo[3] else W @ target)
+            return memo[2], -(target if memo[3] else W.dot(target))
         H, c = self.objective.compute_qp_objective(configuration)
         nv = H.shape[0]
         H.flat[:: nv + 1] += self.damping

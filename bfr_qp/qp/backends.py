@@ -94,6 +94,7 @@ class DaqpBackend(SolverBackend):
         if _daqp is None:  # pragma: no cover - daqp is a runtime dependency
             raise UnknownNameError("solver 'daqp' needs the daqp package, which is not installed")
         self._cache: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
+        self._last: tuple[tuple[int, ...], tuple[np.ndarray, ...]] | None = None
         bad = sorted(_QPSOLVERS_ONLY_OPTIONS & set(self.options))
         if bad:
             raise InvalidParameterError(
@@ -140,6 +141,9 @@ class DaqpBackend(SolverBackend):
         5 (equality) on ``A``.
         """
         key = (ms, mineq, meq, n)
+        last = self._last
+        if last is not None and last[0] == key:  # the common case: the shape of the last call
+            return last[1]
         cached = self._cache.get(key)
         if cached is None:
             m = ms + mineq + meq
@@ -157,6 +161,7 @@ class DaqpBackend(SolverBackend):
             if len(self._cache) > 16:
                 self._cache.clear()
             self._cache[key] = cached
+        self._last = (key, cached)
         return cached
 
 

@@ -418,7 +418,8 @@ class QPController(DeviationController):
         region = self._region_rows(state, dev, correction)
         tracked = None
         if self.tracking_task is not None:
-            tracked = (dev.jacobian[self.tracking_task.axes], self._tracked_b(state, correction))
+            rows = self.tracking_task.row_index  # J_A is read, never written (a view)
+            tracked = (dev.jacobian[rows], self._tracked_b(state, correction))
         state.problem = problem = self.assembler.assemble(self.configuration, dt, region, tracked)
         if self._holds_joints:  # held joints: 0 <= dq_j <= 0 (bfr_qp.joint_selection)
             problem.box.lb = np.where(self.controlled, problem.box.lb, 0.0)
@@ -513,7 +514,7 @@ class QPController(DeviationController):
         info.update(state.region_info)
         info.update(state.limits_info)
         if self.curvature_correction:
-            predicted = dev.delta + dev.jacobian @ x + state.feedforward * dt
+            predicted = dev.delta + dev.jacobian.dot(x) + state.feedforward * dt
             self.remember_prediction(state.q + x, t + dt, predicted)
             self.memory.record_step(x)
         self.last_qdot = chain.v

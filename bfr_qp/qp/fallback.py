@@ -70,6 +70,8 @@ def satisfies(problem: QPProblem, x: np.ndarray, tolerance: float) -> bool:
 
     The same test without forming the ratios, on Python floats (a dozen rows: cheaper
     than numpy's per-call overhead; the same IEEE arithmetic, so the same verdict).
+    The products are ``ndarray.dot``: the same BLAS call as ``@`` (bitwise the same
+    numbers) at half its per-call cost for a small matrix and vector.
     Infinite right-hand sides pass, a NaN fails.
     """
     p = problem
@@ -78,11 +80,11 @@ def satisfies(problem: QPProblem, x: np.ndarray, tolerance: float) -> bool:
         if not (v - hi <= tol * (1.0 + abs(hi)) and lo - v <= tol * (1.0 + abs(lo))):
             return False
     if p.G is not None and p.h is not None:
-        for v, hi in zip((p.G @ x).tolist(), p.h.tolist(), strict=True):
+        for v, hi in zip(p.G.dot(x).tolist(), p.h.tolist(), strict=True):
             if not v - hi <= tol * (1.0 + abs(hi)):
                 return False
     if p.A is not None and p.b is not None:
-        for v, rhs in zip((p.A @ x).tolist(), p.b.tolist(), strict=True):
+        for v, rhs in zip(p.A.dot(x).tolist(), p.b.tolist(), strict=True):
             if not abs(v - rhs) <= tol * (1.0 + abs(rhs)):
                 return False
     return True

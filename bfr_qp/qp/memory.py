@@ -103,7 +103,7 @@ class CurvatureEstimate:
 
     def record_step(self, dq: np.ndarray) -> None:
         """Record the displacement of the step just solved."""
-        self._last_dq_sq = float(dq @ dq)
+        self._last_dq_sq = float(dq.dot(dq))
 
     def margin(self, dq: np.ndarray) -> np.ndarray | None:
         """Estimated miss of a step ``dq``'s prediction on the bounded coordinates.
@@ -119,7 +119,7 @@ class CurvatureEstimate:
         """:meth:`margin` as Python floats (what the landing check compares)."""
         if self.kappa is None or self.last_error is None or self._miss is None:
             return None
-        sq = float(dq @ dq)
+        sq = float(dq.dot(dq))
         return [
             2.0 * (k * sq + m)
             for k, m in zip(self.kappa.tolist(), self._miss.tolist(), strict=True)

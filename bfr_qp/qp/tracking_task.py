@@ -91,6 +91,11 @@ class TrackingTask(mink.Task):
         self.kp_ref = float(np.max(self.kp))
         self._kp_ratio = self.kp / self.kp_ref
         self._axes_list = [int(i) for i in self.axes]
+        first, last = self._axes_list[0], self._axes_list[-1]
+        consecutive = self._axes_list == list(range(first, last + 1))
+        #: ``axes`` as a slice when they are consecutive (a view of ``J_delta``'s rows,
+        #: cheaper than the index array; the same numbers), else the index array.
+        self.row_index: slice | np.ndarray = slice(first, last + 1) if consecutive else self.axes
         self._ratio_list = self._kp_ratio.tolist()
         super().__init__(cost=np.zeros(self.k), gain=1.0, lm_damping=0.0)
         self.set_cost(cost)
