@@ -115,7 +115,7 @@ class DaqpBackend(SolverBackend):
         ms = p.ub.size
         mineq = 0 if p.G is None else p.G.shape[0]
         meq = 0 if p.A is None else p.A.shape[0]
-        Atot, bupper, blower, sense, sense_template = self._buffers(ms, mineq, meq, p.c.size)
+        Atot, bupper, blower, _, sense_template = self._buffers(ms, mineq, meq, p.c.size)
         end = ms + mineq
         bupper[:ms] = p.ub
         blower[:ms] = p.lb
@@ -126,8 +126,8 @@ class DaqpBackend(SolverBackend):
             Atot[mineq:] = p.A
             bupper[end:] = p.b
         # blower[ms:] holds -inf from the buffers' creation (DAQP reads, never writes it);
-        # DAQP marks its working set in sense: reset every call.
-        np.copyto(sense, sense_template)
+        # DAQP marks its working set in sense: a fresh copy every call (cheaper than copyto).
+        sense = sense_template.copy()
         x, _, exitflag, _ = _daqp.solve(
             p.H, p.c, Atot, bupper, blower, sense, primal_start=None, **self.options
         )
