@@ -94,6 +94,7 @@ class DaqpBackend(SolverBackend):
         if _daqp is None:  # pragma: no cover - daqp is a runtime dependency
             raise UnknownNameError("solver 'daqp' needs the daqp package, which is not installed")
         self._cache: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
+        self._last: tuple[tuple[int, ...], tuple[np.ndarray, ...]] | None = None
         bad = sorted(_QPSOLVERS_ONLY_OPTIONS & set(self.options))
         if bad:
             raise InvalidParameterError(
@@ -114,7 +115,7 @@ class DaqpBackend(SolverBackend):
         ms = p.ub.size
         mineq = 0 if p.G is None else p.G.shape[0]
         meq = 0 if p.A is None else p.A.shape[0]
-        Atot, bupper, blower, sense, sense_template = self._buffers(ms, mineq, meq, p.c.size)
+        Atot, bupper, blower, _, sense_template = self._buffers(ms, mineq, meq, p.c.size)
         end = ms + mineq
         bupper[:ms] = p.ub
         blower[:ms] = p.lb
@@ -125,8 +126,8 @@ class DaqpBackend(SolverBackend):
             Atot[mineq:] = p.A
             bupper[end:] = p.b
         # blower[ms:] holds -inf from the buffers' creation (DAQP reads, never writes it);
-        # DAQP marks its working set in sense: reset every call.
-        np.copyto(sense, sense_template)
+        # DAQP marks its working set in sense: a fresh copy every call (cheaper than copyto).
+        sense = sense_template.copy()
         x, _, exitflag, _ = _daqp.solve(
             p.H, p.c, Atot, bupper, blower, sense, primal_start=None, **self.options
         )
@@ -140,6 +141,9 @@ class DaqpBackend(SolverBackend):
         5 (equality) on ``A``.
         """
         key = (ms, mineq, meq, n)
+        last = self._last
+        if last is not None and last[0] == key:  # the common case: the shape of the last call
+            return last[1]
         cached = self._cache.get(key)
         if cached is None:
             m = ms + mineq + meq
@@ -157,6 +161,7 @@ class DaqpBackend(SolverBackend):
             if len(self._cache) > 16:
                 self._cache.clear()
             self._cache[key] = cached
+        self._last = (key, cached)
         return cached
 
 
