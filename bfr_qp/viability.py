@@ -102,32 +102,42 @@ def max_viable_displacement(d: np.ndarray | float, c: np.ndarray | float) -> np.
 _INF = math.inf
 
 
-def _step_max_of(d: float, c: float) -> float:
-    """``step_max(d, c)`` of one coordinate (checked: ``d`` not NaN, ``c >= 0``).
+def _step_maxes(ds: list[float], cs: list[float], beyond: float | None = None) -> list[float]:
+    """``step_max(d, c)`` of each pair of Python floats (checked: ``d`` not NaN, ``c >= 0``).
 
     ``n`` is the largest integer with ``c n (n + 1) / 2 <= d``, the root of the quadratic
     rounded down; the answer is ``min(d / (n + 1) + c n / 2, d)``, with the special
-    values of :func:`max_viable_displacement`. Python floats: the viability rows apply
-    it to a few coordinates per step, where this is several times faster than numpy's
-    small-array operations (the numbers are the same IEEE operations).
+    values of :func:`max_viable_displacement`. With ``beyond`` given, a distance that is
+    negative or infinite (a crossed or absent bound: no viability row) gives ``beyond``
+    instead. Python floats in one loop: the viability rows apply it to a few
+    coordinates per step, where this is several times faster than numpy's small-array
+    operations (the numbers are the same IEEE operations).
     """
-    if d < 0.0 or c == _INF:
-        return d
-    if not c > 0.0:
-        return 0.0
-    if d == _INF:
-        return d
-    root = (math.sqrt(1.0 + 8.0 * d / c) - 1.0) / 2.0
-    n = float(math.floor(root)) if root < _INF else 0.0
-    out = d / (n + 1.0) + c * n / 2.0
-    return out if out < d else d
+    sqrt, floor = math.sqrt, math.floor
+    out = []
+    for d, c in zip(ds, cs):
+        if beyond is not None and not 0.0 <= d < _INF:
+            out.append(beyond)
+        elif d < 0.0 or c == _INF:
+            out.append(d)
+        elif not c > 0.0:
+            out.append(0.0)
+        elif d == _INF:
+            out.append(d)
+        else:
+            root = (sqrt(1.0 + 8.0 * d / c) - 1.0) / 2.0
+            n = float(floor(root)) if root < _INF else 0.0
+            step = d / (n + 1.0) + c * n / 2.0
+            out.append(step if step < d else d)
+    return out
 
 
 def _step_max(d: np.ndarray, c: np.ndarray) -> np.ndarray:
     """:func:`max_viable_displacement` of checked float arrays (no NaN, ``c >= 0``)."""
     d, c = np.broadcast_arrays(d, c)
-    flat = [_step_max_of(x, y) for x, y in zip(d.ravel().tolist(), c.ravel().tolist())]
-    return np.array(flat, dtype=float).reshape(d.shape)
+    return np.array(_step_maxes(d.ravel().tolist(), c.ravel().tolist()), dtype=float).reshape(
+        d.shape
+    )
 
 
 def joint_viable_box(
@@ -158,7 +168,7 @@ def joint_viable_box(
     d_up = np.asarray(upper, dtype=float) - q
     d_lo = q - np.asarray(lower, dtype=float)
     lo_steps, up_steps = _viable_steps(d_up, d_lo, acceleration, dt, nan_raises=True)
-    return -np.array(lo_steps), np.array(up_steps)
+    return np.array([-x for x in lo_steps]), np.array(up_steps)
 
 
 def _viable_steps(
@@ -178,9 +188,7 @@ def _viable_steps(
         nan_raises and math.isnan(sum(ups) + sum(los))
     ):
         max_viable_displacement(np.concatenate((d_up, d_lo)), np.array(cs + cs))  # raises
-    up_steps = [_step_max_of(x, y) if 0.0 <= x < _INF else _INF for x, y in zip(ups, cs)]
-    lo_steps = [_step_max_of(x, y) if 0.0 <= x < _INF else _INF for x, y in zip(los, cs)]
-    return lo_steps, up_steps
+    return _step_maxes(los, cs, _INF), _step_maxes(ups, cs, _INF)
 
 
 def region_deceleration(
