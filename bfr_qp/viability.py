@@ -172,7 +172,11 @@ def joint_viable_box(
 
 
 def _viable_steps(
-    d_up: np.ndarray, d_lo: np.ndarray, deceleration: np.ndarray, dt: float, nan_raises: bool
+    d_up: np.ndarray,
+    d_lo: np.ndarray,
+    deceleration: np.ndarray | list[float],
+    dt: float,
+    nan_raises: bool,
 ) -> tuple[list[float], list[float]]:
     """``step_max`` of the distances to both bounds of each row, ``c = deceleration dt^2``.
 
@@ -181,7 +185,9 @@ def _viable_steps(
     :func:`max_viable_displacement` for a negative or NaN ``c`` (and a NaN distance
     with ``nan_raises``).
     """
-    cs = [x * dt * dt for x in np.asarray(deceleration, dtype=float).tolist()]
+    if not isinstance(deceleration, list):
+        deceleration = np.asarray(deceleration, dtype=float).tolist()
+    cs = [x * dt * dt for x in deceleration]
     ups, los = d_up.tolist(), d_lo.tolist()
     total = sum(cs)  # NaN if any is
     if not (min(cs, default=0.0) >= 0.0 and total == total) or (
@@ -232,6 +238,19 @@ def region_deceleration(
         InvalidParameterError: ``share`` outside ``(0, 1]``.
 
     """
+    return np.array(
+        _region_decelerations(jacobian, acceleration, tracked_jacobian, share, hold_others)
+    )
+
+
+def _region_decelerations(
+    jacobian: np.ndarray,
+    acceleration: np.ndarray,
+    tracked_jacobian: np.ndarray | None,
+    share: float,
+    hold_others: bool | np.ndarray | tuple[bool, ...],
+) -> list[float]:
+    """:func:`region_deceleration` as a list of Python floats (what the region rows read)."""
     share = _checked_share(share)
     J = np.asarray(jacobian, dtype=float)
     m = J.shape[0]
@@ -239,20 +258,20 @@ def region_deceleration(
     alpha = _decelerations(J, _tracked(tracked_jacobian), held, np.asarray(acceleration, float))
     h = held.size
     if not h:
-        return np.array([share * x for x in alpha])
+        return [share * x for x in alpha]
     # The m coordinates braking at once share the acceleration box: the mean of
     # their m braking changes dv_k is in the box (it is convex), so each gets 1/m.
     shares = [share / (1.0 + h)] * m
     for k in held.tolist():
         shares[k] = share / h
-    return np.array([s * x for s, x in zip(shares, alpha)])
+    return [s * x for s, x in zip(shares, alpha)]
 
 
 _NONE_HELD = np.zeros(0, dtype=int)
 _NONE_HELD.setflags(write=False)
 
 
-def _held_rows(hold_others: bool | np.ndarray, m: int) -> np.ndarray:
+def _held_rows(hold_others: bool | np.ndarray | tuple[bool, ...], m: int) -> np.ndarray:
     """Indices of the rows held while another brakes (none for a single row)."""
     if m < 2 or hold_others is False:
         return _NONE_HELD
@@ -485,15 +504,23 @@ def region_viable_rows(
         crossed (the region rows' recovery rule applies there).
 
     """
+    down, up = _region_caps(coordinates, np.asarray(deceleration, dtype=float).tolist(), dt)
+    return np.array(down), np.array(up)
+
+
+def _region_caps(
+    coordinates: BoundedCoordinates, deceleration: list[float], dt: float
+) -> tuple[list[float], list[float]]:
+    """:func:`region_viable_rows` as lists of Python floats (what the region rows read)."""
     x = coordinates.value
     lo_steps, up_steps = _viable_steps(
         coordinates.hi - x, x - coordinates.lo, deceleration, dt, nan_raises=False
     )
-    up, down = np.array(up_steps), -np.array(lo_steps)
+    down = [-v for v in lo_steps]
     move = _bound_motion(coordinates.hi, coordinates.hi_next, coordinates.hi_rate, dt)
     if move is not None:
-        up += move
+        up_steps = [v + w for v, w in zip(up_steps, move.tolist())]
     move = _bound_motion(coordinates.lo, coordinates.lo_next, coordinates.lo_rate, dt)
     if move is not None:
-        down += move
-    return down, up
+        down = [v + w for v, w in zip(down, move.tolist())]
+    return down, up_steps

@@ -58,7 +58,7 @@ from ..exceptions import InvalidParameterError
 from ..feedforward import check_feedforward
 from ..paths import NominalPath
 from ..region import Region, RegionBounds
-from ..viability import region_deceleration, region_viable_rows
+from ..viability import _region_caps, _region_decelerations
 from .kinematics import DeviationCache, resolve_cache
 from .memory import PredictionMemory, lands_inside
 
@@ -544,8 +544,8 @@ class RegionLimit(mink.Limit):
             if tracked_jacobian is None:
                 tracked_jacobian = self._tracked_jacobian
             alpha = self._deceleration(coordinates, tracked_jacobian)
-            down, up = region_viable_rows(coordinates, alpha, dt)
-            rows_h = self._capped(rows_h, down.tolist(), up.tolist())
+            down, up = _region_caps(coordinates, alpha, dt)  # region_viable_rows' lists
+            rows_h = self._capped(rows_h, down, up)
         G = _signed_rows(coordinates.jacobian, rows)
         return mink.Constraint(G=G, h=np.array([a - b for a, b in zip(rows_h, shift, strict=True)]))
 
@@ -585,21 +585,22 @@ class RegionLimit(mink.Limit):
 
     def _deceleration(
         self, coordinates: BoundedCoordinates, tracked_jacobian: np.ndarray | None
-    ) -> np.ndarray:
+    ) -> list[float]:
         """:func:`~bfr_qp.viability.region_deceleration` of the coordinates (memoised).
 
         A step solved again from the same state (the landing check) has the same
         Jacobians and usually the same coordinates approaching a bound: the last value
-        is reused when all three are the same, bit for bit (compared as bytes: cheaper
-        than ``array_equal``, and a hit means the very same inputs).
+        is reused when all three are the same, bit for bit (the Jacobians compared as
+        bytes: cheaper than ``array_equal``, and a hit means the very same inputs; the
+        mask as a tuple of bools). Python floats: what :meth:`constraint` reads.
         """
         assert self.acceleration_limits is not None
         hold = self._approaching(coordinates)
-        key = (hold.tobytes(), _array_key(coordinates.jacobian), _array_key(tracked_jacobian))
+        key = (hold, _array_key(coordinates.jacobian), _array_key(tracked_jacobian))
         memo = self._deceleration_memo
         if memo is not None and memo[0] == key:
             return memo[1]
-        alpha = region_deceleration(
+        alpha = _region_decelerations(
             coordinates.jacobian,
             self.acceleration_limits,
             tracked_jacobian,
@@ -618,8 +619,8 @@ class RegionLimit(mink.Limit):
         """
         self.previous_velocity = None if qdot is None else np.asarray(qdot, dtype=float)
 
-    def _approaching(self, coordinates: BoundedCoordinates) -> np.ndarray:
-        """Mask of the coordinates moving towards one of their finite bounds.
+    def _approaching(self, coordinates: BoundedCoordinates) -> tuple[bool, ...]:
+        """Mask of the coordinates moving towards one of their finite bounds, as a tuple.
 
         The rate is ``feedforward + J qdot_prev``; on Python floats (a few coordinates).
         """
@@ -627,14 +628,11 @@ class RegionLimit(mink.Limit):
         if self.previous_velocity is not None:
             moved = (coordinates.jacobian @ self.previous_velocity).tolist()
             rate = [r + m for r, m in zip(rate, moved, strict=True)]
-        return np.array(
-            [
-                (r > 0.0 and math.isfinite(hi)) or (r < 0.0 and math.isfinite(lo))
-                for r, lo, hi in zip(
-                    rate, coordinates.lo.tolist(), coordinates.hi.tolist(), strict=True
-                )
-            ],
-            dtype=bool,
+        return tuple(
+            (r > 0.0 and math.isfinite(hi)) or (r < 0.0 and math.isfinite(lo))
+            for r, lo, hi in zip(
+                rate, coordinates.lo.tolist(), coordinates.hi.tolist(), strict=True
+            )
         )
 
     def row_names(self) -> list[str]:
