@@ -385,8 +385,10 @@ def _gram_solve(M: np.ndarray) -> np.ndarray | None:
         return None
     diagonal = G.diagonal().tolist()
     pivots = [r * r * _GRAM_LIMIT >= g for r, g in zip(R.diagonal().tolist(), diagonal)]
-    if all(pivots) and sum(diagonal) * float(np.vdot(W, W)) <= _GRAM_LIMIT:
-        return W
+    if all(pivots):
+        w = W.ravel("K")  # a view of the (Fortran-ordered) solution: no copy as in vdot
+        if sum(diagonal) * float(w.dot(w)) <= _GRAM_LIMIT:
+            return W
     return None
 
 
