@@ -102,32 +102,42 @@ def max_viable_displacement(d: np.ndarray | float, c: np.ndarray | float) -> np.
 _INF = math.inf
 
 
-def _step_max_of(d: float, c: float) -> float:
-    """``step_max(d, c)`` of one coordinate (checked: ``d`` not NaN, ``c >= 0``).
+def _step_maxes(ds: list[float], cs: list[float], beyond: float | None = None) -> list[float]:
+    """``step_max(d, c)`` of each pair of Python floats (checked: ``d`` not NaN, ``c >= 0``).
 
     ``n`` is the largest integer with ``c n (n + 1) / 2 <= d``, the root of the quadratic
     rounded down; the answer is ``min(d / (n + 1) + c n / 2, d)``, with the special
-    values of :func:`max_viable_displacement`. Python floats: the viability rows apply
-    it to a few coordinates per step, where this is several times faster than numpy's
-    small-array operations (the numbers are the same IEEE operations).
+    values of :func:`max_viable_displacement`. With ``beyond`` given, a distance that is
+    negative or infinite (a crossed or absent bound: no viability row) gives ``beyond``
+    instead. Python floats in one loop: the viability rows apply it to a few
+    coordinates per step, where this is several times faster than numpy's small-array
+    operations (the numbers are the same IEEE operations).
     """
-    if d < 0.0 or c == _INF:
-        return d
-    if not c > 0.0:
-        return 0.0
-    if d == _INF:
-        return d
-    root = (math.sqrt(1.0 + 8.0 * d / c) - 1.0) / 2.0
-    n = float(math.floor(root)) if root < _INF else 0.0
-    out = d / (n + 1.0) + c * n / 2.0
-    return out if out < d else d
+    sqrt, floor = math.sqrt, math.floor
+    out = []
+    for d, c in zip(ds, cs):
+        if beyond is not None and not 0.0 <= d < _INF:
+            out.append(beyond)
+        elif d < 0.0 or c == _INF:
+            out.append(d)
+        elif not c > 0.0:
+            out.append(0.0)
+        elif d == _INF:
+            out.append(d)
+        else:
+            root = (sqrt(1.0 + 8.0 * d / c) - 1.0) / 2.0
+            n = float(floor(root)) if root < _INF else 0.0
+            step = d / (n + 1.0) + c * n / 2.0
+            out.append(step if step < d else d)
+    return out
 
 
 def _step_max(d: np.ndarray, c: np.ndarray) -> np.ndarray:
     """:func:`max_viable_displacement` of checked float arrays (no NaN, ``c >= 0``)."""
     d, c = np.broadcast_arrays(d, c)
-    flat = [_step_max_of(x, y) for x, y in zip(d.ravel().tolist(), c.ravel().tolist())]
-    return np.array(flat, dtype=float).reshape(d.shape)
+    return np.array(_step_maxes(d.ravel().tolist(), c.ravel().tolist()), dtype=float).reshape(
+        d.shape
+    )
 
 
 def joint_viable_box(
@@ -158,11 +168,15 @@ def joint_viable_box(
     d_up = np.asarray(upper, dtype=float) - q
     d_lo = q - np.asarray(lower, dtype=float)
     lo_steps, up_steps = _viable_steps(d_up, d_lo, acceleration, dt, nan_raises=True)
-    return -np.array(lo_steps), np.array(up_steps)
+    return np.array([-x for x in lo_steps]), np.array(up_steps)
 
 
 def _viable_steps(
-    d_up: np.ndarray, d_lo: np.ndarray, deceleration: np.ndarray, dt: float, nan_raises: bool
+    d_up: np.ndarray,
+    d_lo: np.ndarray,
+    deceleration: np.ndarray | list[float],
+    dt: float,
+    nan_raises: bool,
 ) -> tuple[list[float], list[float]]:
     """``step_max`` of the distances to both bounds of each row, ``c = deceleration dt^2``.
 
@@ -171,16 +185,16 @@ def _viable_steps(
     :func:`max_viable_displacement` for a negative or NaN ``c`` (and a NaN distance
     with ``nan_raises``).
     """
-    cs = [x * dt * dt for x in np.asarray(deceleration, dtype=float).tolist()]
+    if not isinstance(deceleration, list):
+        deceleration = np.asarray(deceleration, dtype=float).tolist()
+    cs = [x * dt * dt for x in deceleration]
     ups, los = d_up.tolist(), d_lo.tolist()
     total = sum(cs)  # NaN if any is
     if not (min(cs, default=0.0) >= 0.0 and total == total) or (
         nan_raises and math.isnan(sum(ups) + sum(los))
     ):
         max_viable_displacement(np.concatenate((d_up, d_lo)), np.array(cs + cs))  # raises
-    up_steps = [_step_max_of(x, y) if 0.0 <= x < _INF else _INF for x, y in zip(ups, cs)]
-    lo_steps = [_step_max_of(x, y) if 0.0 <= x < _INF else _INF for x, y in zip(los, cs)]
-    return lo_steps, up_steps
+    return _step_maxes(los, cs, _INF), _step_maxes(ups, cs, _INF)
 
 
 def region_deceleration(
@@ -224,6 +238,19 @@ def region_deceleration(
         InvalidParameterError: ``share`` outside ``(0, 1]``.
 
     """
+    return np.array(
+        _region_decelerations(jacobian, acceleration, tracked_jacobian, share, hold_others)
+    )
+
+
+def _region_decelerations(
+    jacobian: np.ndarray,
+    acceleration: np.ndarray,
+    tracked_jacobian: np.ndarray | None,
+    share: float,
+    hold_others: bool | np.ndarray | tuple[bool, ...],
+) -> list[float]:
+    """:func:`region_deceleration` as a list of Python floats (what the region rows read)."""
     share = _checked_share(share)
     J = np.asarray(jacobian, dtype=float)
     m = J.shape[0]
@@ -231,20 +258,20 @@ def region_deceleration(
     alpha = _decelerations(J, _tracked(tracked_jacobian), held, np.asarray(acceleration, float))
     h = held.size
     if not h:
-        return np.array([share * x for x in alpha])
+        return [share * x for x in alpha]
     # The m coordinates braking at once share the acceleration box: the mean of
     # their m braking changes dv_k is in the box (it is convex), so each gets 1/m.
     shares = [share / (1.0 + h)] * m
     for k in held.tolist():
         shares[k] = share / h
-    return np.array([s * x for s, x in zip(shares, alpha)])
+    return [s * x for s, x in zip(shares, alpha)]
 
 
 _NONE_HELD = np.zeros(0, dtype=int)
 _NONE_HELD.setflags(write=False)
 
 
-def _held_rows(hold_others: bool | np.ndarray, m: int) -> np.ndarray:
+def _held_rows(hold_others: bool | np.ndarray | tuple[bool, ...], m: int) -> np.ndarray:
     """Indices of the rows held while another brakes (none for a single row)."""
     if m < 2 or hold_others is False:
         return _NONE_HELD
@@ -358,8 +385,10 @@ def _gram_solve(M: np.ndarray) -> np.ndarray | None:
         return None
     diagonal = G.diagonal().tolist()
     pivots = [r * r * _GRAM_LIMIT >= g for r, g in zip(R.diagonal().tolist(), diagonal)]
-    if all(pivots) and sum(diagonal) * float(np.vdot(W, W)) <= _GRAM_LIMIT:
-        return W
+    if all(pivots):
+        w = W.ravel("K")  # a view of the (Fortran-ordered) solution: no copy as in vdot
+        if sum(diagonal) * float(w.dot(w)) <= _GRAM_LIMIT:
+            return W
     return None
 
 
@@ -477,15 +506,23 @@ def region_viable_rows(
         crossed (the region rows' recovery rule applies there).
 
     """
+    down, up = _region_caps(coordinates, np.asarray(deceleration, dtype=float).tolist(), dt)
+    return np.array(down), np.array(up)
+
+
+def _region_caps(
+    coordinates: BoundedCoordinates, deceleration: list[float], dt: float
+) -> tuple[list[float], list[float]]:
+    """:func:`region_viable_rows` as lists of Python floats (what the region rows read)."""
     x = coordinates.value
     lo_steps, up_steps = _viable_steps(
         coordinates.hi - x, x - coordinates.lo, deceleration, dt, nan_raises=False
     )
-    up, down = np.array(up_steps), -np.array(lo_steps)
+    down = [-v for v in lo_steps]
     move = _bound_motion(coordinates.hi, coordinates.hi_next, coordinates.hi_rate, dt)
     if move is not None:
-        up += move
+        up_steps = [v + w for v, w in zip(up_steps, move.tolist())]
     move = _bound_motion(coordinates.lo, coordinates.lo_next, coordinates.lo_rate, dt)
     if move is not None:
-        down += move
-    return down, up
+        down = [v + w for v, w in zip(down, move.tolist())]
+    return down, up_steps
