@@ -626,7 +626,7 @@ class RegionLimit(mink.Limit):
         """
         rate = coordinates.feedforward.tolist()
         if self.previous_velocity is not None:
-            moved = (coordinates.jacobian @ self.previous_velocity).tolist()
+            moved = coordinates.jacobian.dot(self.previous_velocity).tolist()
             rate = [r + m for r, m in zip(rate, moved, strict=True)]
         return tuple(
             (r > 0.0 and math.isfinite(hi)) or (r < 0.0 and math.isfinite(lo))
