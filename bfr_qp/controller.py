@@ -158,7 +158,9 @@ class DeviationController:
         )
         self.configuration = mink.Configuration(robot.model)
         self._qpos = self.configuration.data.qpos  # a view, for _forward_kinematics
-        self._probe: mink.Configuration | None = None  # for delta_at
+        # delta_at's kinematic state: (data, its qpos, the frame's R and p in it).
+        self._probe: tuple[mujoco.MjData, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._frame_args = (robot.model, robot.frame_name, robot.frame_type)
         # Swing-twist chart: the unwrapped twist of the last evaluation (docs/conventions.md,
         # section 9), the reference of the next one and of delta_at.
         self._twist = TwistMemory()
@@ -270,12 +272,15 @@ class DeviationController:
         state is evaluated again (the step is solved again), its
         :class:`~bfr_qp.deviation.Deviation` carries it as ``step_guess``.
         """
-        if self._probe is None:
-            self._probe = mink.Configuration(self.robot.model)
-        self._probe.update(q)
+        probe = self._probe
+        if probe is None:  # the pose needs mj_kinematics alone (no mj_comPos)
+            data = mujoco.MjData(self.robot.model)
+            probe = self._probe = (data, data.qpos, *Frame(*self._frame_args)._pose_views(data))
+        probe[1][:] = q
+        mujoco.mj_kinematics(self.robot.model, probe[0])
         nominal = self.path.sample(min(t, self.path.duration))
         delta = deviation_from_pose(
-            *self.frame.pose(self._probe.data), nominal, self.region.rotation, self._twist.twist
+            probe[2], probe[3], nominal, self.region.rotation, self._twist.twist
         )
         if self._evaluated is not None and self._evaluated[0].shape == np.shape(q):
             self._landing = (self._evaluated[0], self._evaluated[1], q - self._evaluated[0])
