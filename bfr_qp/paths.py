@@ -9,6 +9,7 @@ velocity ``w_d``, the feedforward terms of the deviation rate (docs/conventions.
 from __future__ import annotations
 
 import abc
+import bisect
 import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple, cast
@@ -119,9 +120,9 @@ class Line(PositionCurve):
         self._scalars = (*self.start.tolist(), *self._d.tolist())
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(p_d(s), dp_d/ds)`` (``dp_d/ds`` read-only, shared between calls)."""
+        """Return ``(p_d(s), dp_d/ds)`` (read-only; ``dp_d/ds`` shared between calls)."""
         x, y, z, dx, dy, dz = self._scalars  # start + s d, in scalar arithmetic
-        return np.array([x + s * dx, y + s * dy, z + s * dz]), self._d
+        return _read_only(np.array([x + s * dx, y + s * dy, z + s * dz])), self._d
 
 
 class Circle(PositionCurve):
@@ -157,7 +158,7 @@ class Circle(PositionCurve):
         self._scalars = (*self.center.tolist(), *self.e1.tolist(), *self.e2.tolist())
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(p_d(s), dp_d/ds)``."""
+        """Return ``(p_d(s), dp_d/ds)`` (``p_d`` read-only)."""
         span = 2.0 * math.pi * self.turns
         a = span * s
         c, si = math.cos(a), math.sin(a)
@@ -168,7 +169,7 @@ class Circle(PositionCurve):
         kc, ks = k * c, -k * si
         p = np.array([cx + rc * ax + rs * bx, cy + rc * ay + rs * by, cz + rc * az + rs * bz])
         dp = np.array([ks * ax + kc * bx, ks * ay + kc * by, ks * az + kc * bz])
-        return p, dp
+        return _read_only(p), dp
 
 
 class Waypoints(PositionCurve):
@@ -190,16 +191,18 @@ class Waypoints(PositionCurve):
             raise InvalidPathError("points: consecutive waypoints must differ")
         self.points = pts
         self.knots = np.concatenate([[0.0], np.cumsum(lengths) / lengths.sum()])
+        self._knot_list = self.knots.tolist()
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(p_d(s), dp_d/ds)``."""
-        k = int(np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, len(self.knots) - 2))
-        width = self.knots[k + 1] - self.knots[k]
-        u = (s - self.knots[k]) / width
+        """Return ``(p_d(s), dp_d/ds)`` (``p_d`` read-only)."""
+        knots = self._knot_list  # the segment holding s, the end ones extended
+        k = min(max(bisect.bisect_right(knots, s) - 1, 0), len(knots) - 2)
+        width = knots[k + 1] - knots[k]
+        u = (s - knots[k]) / width
         blend = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
         dblend = 30.0 * u**2 * (1.0 - u) ** 2 / width
         a, b = self.points[k], self.points[k + 1]
-        return a + blend * (b - a), dblend * (b - a)
+        return _read_only(a + blend * (b - a)), dblend * (b - a)
 
 
 class FixedOrientation(OrientationCurve):
@@ -237,12 +240,12 @@ class RotationAboutAxis(OrientationCurve):
         self.frame = frame
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(R_d(s), w_s)``."""
+        """Return ``(R_d(s), w_s)`` (``R_d`` read-only)."""
         turn = so3.exp(self.axis * (self.angle * s))
         if self.frame == "local":
             R = self.rotation @ turn
-            return R, R @ (self.axis * self.angle)
-        return turn @ self.rotation, self.axis * self.angle
+            return _read_only(R), R @ (self.axis * self.angle)
+        return _read_only(turn @ self.rotation), self.axis * self.angle
 
 
 class NominalPath:
@@ -267,6 +270,7 @@ class NominalPath:
         self.position = position
         self.orientation = orientation
         self.timing = timing
+        self._last_sample: NominalPose | None = None  # sample's one-entry memo
 
     @property
     def duration(self) -> float:
@@ -292,12 +296,24 @@ class NominalPath:
         return self.timing.evaluate(0.0 if t < 0.0 else duration if t > duration else t)
 
     def sample(self, t: float) -> NominalPose:
-        """Nominal pose and world velocities at time ``t`` (chain rule through ``s(t)``)."""
+        """Nominal pose and world velocities at time ``t`` (chain rule through ``s(t)``).
+
+        The last sample is kept and returned again for the same ``t`` (a step samples
+        ``t + dt`` for its feedforward and where it lands); its arrays are read-only.
+        """
+        last = self._last_sample
+        if last is not None and last.t == t:
+            return last
         s, sdot = self.parameter(t)
         p, dp = self.position.evaluate(s)
         R, w_s = self.orientation.evaluate(s)
-        w = w_s if w_s is _ZERO3 else w_s * sdot  # a fixed orientation: w_d = 0
-        return NominalPose(float(t), s, R, p, dp * sdot, w)
+        w = w_s if w_s is _ZERO3 else _read_only(w_s * sdot)  # a fixed orientation: w_d = 0
+        # The library's curves return read-only p and R; another curve's are copied.
+        R = _read_only(R.copy()) if R.flags.writeable else R
+        p = _read_only(p.copy()) if p.flags.writeable else p
+        pose = NominalPose(float(t), s, R, p, _read_only(dp * sdot), w)
+        self._last_sample = pose
+        return pose
 
 
 def _unit(v: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
