@@ -56,10 +56,17 @@ class JointLimitPotential:
         z = (q[self.indices] - self.middle) / self.width
         return float(z @ z)
 
+    def values(self, q: np.ndarray) -> np.ndarray:
+        """``H`` of every row of ``q`` (N, nq), shape (N,) (the sum of :meth:`value` per row)."""
+        z = (q[..., self.indices] - self.middle) / self.width
+        return np.einsum("ij,ij->i", z, z)
+
     def gradient(self, q: np.ndarray) -> np.ndarray:
         """``grad H(q)``, shape (nv,); zero on unlimited joints."""
         if self._all_joints:
-            return (q - self.middle) / self._half_width_squared
+            g = q - self.middle
+            g /= self._half_width_squared
+            return g
         g = np.zeros(self.nv)
         g[self.indices] = (q[self.indices] - self.middle) / self._half_width_squared
         return g
@@ -69,11 +76,18 @@ class JointLimitPotential:
         return -gain * self.gradient(q)
 
     def margins(self, q: np.ndarray) -> np.ndarray:
-        """Normalised margins ``mu_j`` of the limited joints (negative beyond a limit)."""
-        qj = q[self.indices]
+        """Normalised margins ``mu_j`` of the limited joints (negative beyond a limit).
+
+        ``q`` of shape (nq,) gives shape (n_limited,); ``q`` of shape (N, nq) gives one
+        row per configuration, (N, n_limited).
+        """
+        qj = q[..., self.indices]
         return np.minimum(qj - self.lower, self.upper - qj) / self.width
 
     def violation(self, q: np.ndarray) -> np.ndarray:
-        """How far each limited joint is beyond its limit (0 inside), in rad or m."""
-        qj = q[self.indices]
+        """How far each limited joint is beyond its limit (0 inside), in rad or m.
+
+        Shapes as :meth:`margins`: one row per configuration for ``q`` of shape (N, nq).
+        """
+        qj = q[..., self.indices]
         return np.maximum(np.maximum(self.lower - qj, qj - self.upper), 0.0)

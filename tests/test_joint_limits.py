@@ -120,3 +120,18 @@ def test_free_joint_model_is_refused() -> None:
     xml = """<mujoco><worldbody><body><freejoint/><geom size="0.1"/></body></worldbody></mujoco>"""
     with pytest.raises(InvalidModelError, match="hinge and slide"):
         JointLimitPotential(mujoco.MjModel.from_xml_string(xml))
+
+
+def test_rows_of_configurations_give_each_row_its_values(tiny: JointLimitPotential) -> None:
+    """margins, violation and values on (N, nq) match the single-configuration calls."""
+    potential = tiny
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-2.5, 2.5, size=(5, tiny.nv))
+    q[0] = 0.0
+    np.testing.assert_array_equal(potential.margins(q), [potential.margins(x) for x in q])
+    np.testing.assert_array_equal(potential.violation(q), [potential.violation(x) for x in q])
+    np.testing.assert_allclose(
+        potential.values(q), [potential.value(x) for x in q], rtol=1e-15, atol=0.0
+    )
+    assert potential.violation(q).shape == (5, potential.indices.size)
+    assert np.any(potential.violation(q) > 0.0)  # some rows beyond a limit
