@@ -169,3 +169,36 @@ def test_sampling_at_the_ends_is_allowed() -> None:
 def test_bad_constructor_inputs_raise(make) -> None:
     with pytest.raises(InvalidPathError):
         make()
+
+
+@pytest.mark.parametrize("orientation", list(ORIENTATIONS))
+@pytest.mark.parametrize("position", list(POSITIONS))
+def test_a_repeated_sample_is_the_same_read_only_pose(position: str, orientation: str) -> None:
+    """sample keeps its last pose: the same t gives it again, another t a new one."""
+    path = NominalPath(POSITIONS[position](), ORIENTATIONS[orientation](), MinimumJerkTiming(3.0))
+    first = path.sample(1.2)
+    again = path.sample(1.2)
+    assert again is first
+    assert not any(a.flags.writeable for a in (first.R, first.p, first.v, first.w))
+    other = path.sample(2.0)
+    assert other.t == 2.0 and other is not first
+    if position != "fixed_point":
+        assert not np.array_equal(other.p, first.p)
+    fresh = NominalPath(POSITIONS[position](), ORIENTATIONS[orientation](), MinimumJerkTiming(3.0))
+    for got, want in zip(path.sample(1.2), fresh.sample(1.2)):
+        np.testing.assert_array_equal(got, want)
+
+
+class _WritableCurve(Line):
+    """A curve that returns its own writable array (as a user's curve might)."""
+
+    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        self.point = np.array([s, 0.0, 0.0])
+        return self.point, self._d
+
+
+def test_a_curves_own_array_is_copied_not_frozen() -> None:
+    curve = _WritableCurve([0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+    pose = NominalPath(curve, FixedOrientation(R0), LinearTiming(2.0)).sample(1.0)
+    assert curve.point.flags.writeable and not pose.p.flags.writeable
+    assert pose.p.tolist() == [0.5, 0.0, 0.0]
