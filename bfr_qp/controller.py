@@ -8,6 +8,7 @@ module: forward kinematics once per step, then the deviation of docs/conventions
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -360,8 +361,10 @@ class DeviationController:
 
         Every controller's step ``info`` carries it (an empty tuple inside the limits).
         """
-        limits = self._limit_lists
-        beyond = [j for j, (x, lo, hi) in enumerate(zip(q.tolist(), *limits)) if x < lo or x > hi]
+        limits, values = self._limit_lists, q.tolist()
+        if all(map(operator.le, limits[0], values)) and all(map(operator.le, values, limits[1])):
+            return {"joints_beyond_limits": ()}
+        beyond = [j for j, (x, lo, hi) in enumerate(zip(values, *limits)) if x < lo or x > hi]
         if not beyond:
             return {"joints_beyond_limits": ()}
         names = self.robot.joint_names
