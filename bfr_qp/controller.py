@@ -8,6 +8,7 @@ module: forward kinematics once per step, then the deviation of docs/conventions
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -158,7 +159,9 @@ class DeviationController:
         )
         self.configuration = mink.Configuration(robot.model)
         self._qpos = self.configuration.data.qpos  # a view, for _forward_kinematics
-        self._probe: mink.Configuration | None = None  # for delta_at
+        # delta_at's kinematic state: (data, its qpos, the frame's R and p in it).
+        self._probe: tuple[mujoco.MjData, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._frame_args = (robot.model, robot.frame_name, robot.frame_type)
         # Swing-twist chart: the unwrapped twist of the last evaluation (docs/conventions.md,
         # section 9), the reference of the next one and of delta_at.
         self._twist = TwistMemory()
@@ -270,12 +273,15 @@ class DeviationController:
         state is evaluated again (the step is solved again), its
         :class:`~bfr_qp.deviation.Deviation` carries it as ``step_guess``.
         """
-        if self._probe is None:
-            self._probe = mink.Configuration(self.robot.model)
-        self._probe.update(q)
+        probe = self._probe
+        if probe is None:  # the pose needs mj_kinematics alone (no mj_comPos)
+            data = mujoco.MjData(self.robot.model)
+            probe = self._probe = (data, data.qpos, *Frame(*self._frame_args)._pose_views(data))
+        probe[1][:] = q
+        mujoco.mj_kinematics(self.robot.model, probe[0])
         nominal = self.path.sample(min(t, self.path.duration))
         delta = deviation_from_pose(
-            *self.frame.pose(self._probe.data), nominal, self.region.rotation, self._twist.twist
+            probe[2], probe[3], nominal, self.region.rotation, self._twist.twist
         )
         if self._evaluated is not None and self._evaluated[0].shape == np.shape(q):
             self._landing = (self._evaluated[0], self._evaluated[1], q - self._evaluated[0])
@@ -355,8 +361,10 @@ class DeviationController:
 
         Every controller's step ``info`` carries it (an empty tuple inside the limits).
         """
-        limits = self._limit_lists
-        beyond = [j for j, (x, lo, hi) in enumerate(zip(q.tolist(), *limits)) if x < lo or x > hi]
+        limits, values = self._limit_lists, q.tolist()
+        if all(map(operator.le, limits[0], values)) and all(map(operator.le, values, limits[1])):
+            return {"joints_beyond_limits": ()}
+        beyond = [j for j, (x, lo, hi) in enumerate(zip(values, *limits)) if x < lo or x > hi]
         if not beyond:
             return {"joints_beyond_limits": ()}
         names = self.robot.joint_names
