@@ -360,9 +360,10 @@ def joint_proximity(
             "near_limit_fraction": 0.0,
             "near_limit_time": None if dt is None else 0.0,
         }
-    margins = np.array([potential.margins(qk) for qk in q])
-    H = np.array([potential.value(qk) for qk in q])
-    violation = np.array([potential.violation(qk) for qk in q])
+    q = np.asarray(q, dtype=float)
+    margins = potential.margins(q)
+    H = potential.values(q)
+    violation = potential.violation(q)
     k, j = np.unravel_index(int(np.argmin(margins)), margins.shape)
     near = int(np.count_nonzero(np.min(margins, axis=1) < NEAR_LIMIT_MARGIN))
     return {
