@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 
 from bfr_qp.clearance_metrics import clearance_metrics  # noqa: E402
 
-from .plots import COLORS, save_png  # noqa: E402
+from .plots import COLORS, finish_time_plot  # noqa: E402
 
 __all__ = ["add_clearance", "clearance_section", "plot_clearance"]
 
@@ -64,12 +64,7 @@ def plot_clearance(name: str, series: dict[str, tuple[np.ndarray, np.ndarray]], 
     ax.set_xlabel("t [s]")
     ax.set_ylabel("min distance [mm]")
     ax.set_title(f"{name}: minimum distance robot - obstacles (below 0: in collision)")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8, ncol=3)
-    fig.tight_layout()
-    file = f"{name}_clearance.png"
-    save_png(fig, out / file, dpi=110)
-    return file
+    return finish_time_plot(fig, ax, out, f"{name}_clearance.png")
 
 
 def clearance_section(name: str, res: dict[str, Any]) -> list[str]:

@@ -68,6 +68,15 @@ def save_png(fig: Any, path: Path, dpi: int) -> None:
     plt.close(fig)
 
 
+def finish_time_plot(fig: Any, ax: Any, out: Path, file: str, grid_which: str = "major") -> str:
+    """Grid, legend and layout of a per-method time series, written to ``out / file``; ``file``."""
+    ax.grid(alpha=0.3, which=grid_which)
+    ax.legend(loc="best", fontsize=8, ncol=3)
+    fig.tight_layout()
+    save_png(fig, out / file, dpi=110)
+    return file
+
+
 def _axis_scale(i: int) -> tuple[float, str]:
     """Display scale and unit of deviation axis ``i`` (mm for position, deg for rotation)."""
     return (1e3, "mm") if i < 3 else (180.0 / np.pi, "deg")
@@ -171,19 +180,14 @@ def _plot_margin(name: str, trajectories: dict[str, Any], robot: Any, out: Path)
     for m, traj in trajectories.items():
         if len(traj.t) == 0 or potential.indices.size == 0:
             continue
-        mu = np.array([potential.margins(qk).min() for qk in traj.q])
+        mu = potential.margins(np.asarray(traj.q, dtype=float)).min(axis=1)
         ax.plot(traj.t, mu, _STYLES.get(m, "-"), color=COLORS.get(m), lw=1.4, label=m)
     ax.axhline(0.05, color="black", lw=0.8, ls=(0, (5, 3)))
     ax.axhline(0.0, color="black", lw=1.0)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("min_j mu_j")
     ax.set_title(f"{name}: minimum normalised joint margin (dashed: 0.05)")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8, ncol=3)
-    fig.tight_layout()
-    file = f"{name}_margin.png"
-    save_png(fig, out / file, dpi=110)
-    return file
+    return finish_time_plot(fig, ax, out, f"{name}_margin.png")
 
 
 def _plot_acceleration(name: str, trajectories: dict[str, Any], robot: Any, out: Path) -> str:
@@ -212,12 +216,7 @@ def _plot_acceleration(name: str, trajectories: dict[str, Any], robot: Any, out:
         ax.axhline(1.0, color="black", lw=1.0, ls=(0, (5, 3)))
         ax.set_ylabel("max_j |qddot_j| / a_max_j")
         ax.set_title(f"{name}: worst-joint command acceleration / limit (dashed: limit)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(loc="best", fontsize=8, ncol=3)
-    fig.tight_layout()
-    file = f"{name}_acceleration.png"
-    save_png(fig, out / file, dpi=110)
-    return file
+    return finish_time_plot(fig, ax, out, f"{name}_acceleration.png", grid_which="both")
 
 
 def plot_scenario(
