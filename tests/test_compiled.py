@@ -1,0 +1,90 @@
+"""The compiled path (bfr_qp.compiled): on when numba is there, same results as numpy.
+
+CI installs the ``fast`` extra, so numba is there and these tests exercise both paths:
+the numpy functions (``BFR_QP_COMPILED=0``, or :func:`bfr_qp.compiled.numpy_path`)
+and their numba compilations. Each kernel's own module test compares the two on its
+inputs; here the whole controllers are compared on closed-loop runs.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bfr_qp import compiled
+from bfr_qp.exceptions import InvalidParameterError
+
+# Closed-loop runs of both paths agree to this (rad): numba may reorder sums, so
+# the two differ by rounding, which a controller's feedback does not amplify.
+TRAJECTORY_TOLERANCE = 1e-9
+
+_RUN = """
+import sys
+import numpy as np
+from bfr_qp import compiled
+from bfr_qp.harness.methods import build_method
+from bfr_qp.harness.runner import simulate_interleaved
+from bfr_qp.harness.scenarios import load_scenario
+sc = load_scenario(sys.argv[1]); robot, path, region = sc.build()
+methods = ("classic", "bfr-analytic", "bfr-qp")
+cs = {m: build_method(m, robot, path, region, sc.gains, "daqp") for m in methods}
+runs = simulate_interleaved(cs, sc.start, sc.dt, float(sys.argv[2]))
+np.savez(sys.argv[3], backend=compiled.backend(), **{m: runs[m][0].q for m in methods})
+"""
+
+
+def _run(scenario: str, seconds: float, out: Path, switch: str) -> dict:
+    env = {**os.environ, "BFR_QP_COMPILED": switch}
+    subprocess.run(
+        [sys.executable, "-c", _RUN, scenario, str(seconds), str(out)],
+        check=True,
+        env=env,
+        timeout=600,
+    )
+    with np.load(out) as data:
+        return {k: data[k] for k in data.files}
+
+
+def test_numba_is_installed_and_used() -> None:
+    """CI installs every extra: without numba this fails rather than skips."""
+    if os.environ.get("BFR_QP_COMPILED", "1") == "0":
+        assert not compiled.enabled() and compiled.backend() == "numpy"
+        return
+    assert compiled.enabled()
+    assert compiled.backend().startswith("numba ")
+
+
+def test_every_kernel_is_compiled_from_its_numpy_function() -> None:
+    for name, (function, used) in compiled.KERNELS.items():
+        assert compiled.numpy_path(used) is function, name
+        assert (used is not function) == compiled.enabled(), name
+
+
+@pytest.mark.parametrize("value", ["2", "maybe"])
+def test_bad_switch_is_refused(value: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("BFR_QP_COMPILED", value)
+    with pytest.raises(InvalidParameterError, match="BFR_QP_COMPILED"):
+        compiled._wanted()
+
+
+@pytest.mark.parametrize("value", ["0", "off", "1", ""])
+def test_switch_values(value: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("BFR_QP_COMPILED", value)
+    assert compiled._wanted() == (value not in ("0", "off"))
+
+
+@pytest.mark.parametrize("scenario", ["panda_spray", "iiwa14_weld_narrowing"])
+def test_compiled_and_numpy_paths_give_the_same_runs(scenario: str, tmp_path: Path) -> None:
+    """Classic, the analytic law and the QP (acceleration limits on) on 0.4 s of a scenario."""
+    fast = _run(scenario, 0.4, tmp_path / "fast.npz", "1")
+    slow = _run(scenario, 0.4, tmp_path / "slow.npz", "0")
+    assert str(fast.pop("backend")).startswith("numba ")
+    assert str(slow.pop("backend")) == "numpy"
+    for method, q in slow.items():
+        assert q.shape == fast[method].shape and q.shape[0] > 10, method
+        assert np.abs(q - fast[method]).max() <= TRAJECTORY_TOLERANCE, method
