@@ -79,7 +79,7 @@ def kernel(function: F) -> F:
     if _NUMBA is not None:
         compiled = _NUMBA.njit(cache=True, nogil=True)(function)
     KERNELS[f"{function.__module__}.{function.__qualname__}"] = (function, compiled)
-    return compiled  # type: ignore[return-value]
+    return compiled
 
 
 def numpy_path(compiled: Callable[..., Any]) -> Callable[..., Any]:
