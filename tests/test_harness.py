@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bfr_qp import compiled
 from bfr_qp.harness.benchmark import ACCEL_OFF
 from bfr_qp.harness.cli import main_compare
 from bfr_qp.harness.methods import available_methods, get_method
@@ -270,6 +271,12 @@ def test_benchmark_profile_names_no_machine_path(tmp_path):
     assert closed["targets"] == {"ratio_to_classic": 1.0, "p99_over_median": 3.0}
     assert "bfr-qp / classic: target <= 1 x classic: " in proc.stdout
     assert "bfr-qp p99 / median: target <= 3 x median: " in proc.stdout
+    # What ran the kernels (bfr_qp.compiled) is on record: numba in CI (the fast extra).
+    assert doc["kernels"] == compiled.backend() == doc["versions"]["kernels"]
+    assert f"kernels: {doc['kernels']}" in proc.stdout
+    assert (
+        f"Kernels (`bfr_qp.compiled`): {doc['kernels']}" in (tmp_path / "benchmark.md").read_text()
+    )
 
 
 @pytest.mark.parametrize("option", ["--states", "--rounds"])

@@ -55,6 +55,7 @@ from typing import Any
 import mink
 import numpy as np
 
+from bfr_qp import compiled
 from bfr_qp.exceptions import InvalidParameterError
 from bfr_qp.simulation import simulate
 
@@ -285,6 +286,7 @@ def run_benchmark(
         "states": len(points),
         "rounds": rounds,
         "acceleration_limits": robot.acceleration_limits is not None,
+        "kernels": compiled.backend(),
         "entries": result,
         "closed_loop": closed,
         "profile_bfr_analytic": profiles.get("bfr-analytic"),

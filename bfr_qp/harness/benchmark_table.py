@@ -59,7 +59,9 @@ def benchmark_lines(result: dict[str, Any]) -> list[str]:
         "bfr-qp step starts from `reset(qdot=v)`, `v` the classic run's velocity there. "
         "Plain mink = FrameTask + PostureTask + prebuilt ConfigurationLimit, daqp, "
         f"`mink.solve_ik`. `bfr-qp[daqp]` is the default controller (acceleration limits "
-        f"{accel}); `bfr-qp[daqp,accel-off]` has `acceleration_limits=False`.",
+        f"{accel}); `bfr-qp[daqp,accel-off]` has `acceleration_limits=False`. "
+        f"Kernels (`bfr_qp.compiled`): {result.get('kernels', 'numpy')}"
+        " (`BFR_QP_COMPILED=0` times the numpy path).",
         "",
         "| method | median [µs] | p95 [µs] | p99 [µs] | ratio to plain mink | target |",
         "|---|---|---|---|---|---|",
@@ -108,7 +110,10 @@ def closed_loop_lines(closed: dict[str, Any] | None) -> list[str]:
 
 def benchmark_summary(result: dict[str, Any]) -> list[str]:
     """Plain-text lines of the result for the terminal: medians, ratios, targets in words."""
-    lines = [f"{'method':24s} {'median us':>10s} {'ratio':>6s}  target"]
+    lines = [
+        f"kernels: {result.get('kernels', 'numpy')}",
+        f"{'method':24s} {'median us':>10s} {'ratio':>6s}  target",
+    ]
     for n, e in result["entries"].items():
         words = target_words(e["ratio_to_plain_mink"], e["target"])
         lines.append(

@@ -17,6 +17,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from bfr_qp import compiled
 from bfr_qp.region import AXIS_NAMES
 
 __all__ = ["explain", "explain_physics", "flatten", "versions", "write_report"]
@@ -50,6 +51,7 @@ def versions(solver: str) -> dict[str, str | None]:
         out[f"solver ({solver})"] = metadata.version(dist)
     except metadata.PackageNotFoundError:
         out[f"solver ({solver})"] = None
+    out["kernels"] = compiled.backend()  # numba-compiled or numpy (bfr_qp.compiled)
     return out
 
 
