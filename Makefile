@@ -23,6 +23,7 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade -c constraints.txt pip
 	$(PY) -m pip install --quiet -c constraints.txt -e ".[test,dev,docs]"
+	$(PY) -m bfr_qp.harness.warm
 	touch $(STAMP)
 
 ## Regenerate constraints.txt from the newest releases allowed by pyproject.toml, then test.
