@@ -38,6 +38,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .compiled import kernel
 from .deviation import Deviation
 from .region import AXIS_NAMES, BoundRates, Region, RegionBounds
 
@@ -353,11 +354,34 @@ def coordinate_values(region: Region, delta: np.ndarray) -> np.ndarray:
     delta = np.asarray(delta)
     if region.tilt_cone is None:
         return _layout(region).select(delta) if delta.ndim == 1 else delta[..., region.bounded]
-    values = delta[..., region.bounded]
-    X = region.bounded
-    values = values[..., X != 4].copy()
-    values[..., int(np.searchsorted(X, 3))] = np.hypot(delta[..., 3], delta[..., 4])
-    return values
+    rows = np.ascontiguousarray(delta, dtype=float).reshape(-1, 6)
+    axes = coordinate_axes(region)
+    values = coordinate_rows(rows, axes, True)
+    return values.reshape(delta.shape[:-1] + (axes.size,))
+
+
+@kernel
+def coordinate_rows(delta: np.ndarray, axes: np.ndarray, tilt: bool) -> np.ndarray:
+    """Values of the bounded coordinates at each row of ``delta``, shape (N, 6).
+
+    Coordinate ``i`` is ``delta[:, axes[i]]``; with ``tilt`` (a tilt cone) the one of
+    axis 3 is the tilt ``hypot(rx, ry)`` (the module docstring; ``axes`` is then
+    :func:`coordinate_axes`, without axis 4).
+
+    Returns:
+        Shape (N, len(axes)).
+
+    """
+    n, m = delta.shape[0], axes.size
+    out = np.empty((n, m))
+    for r in range(n):
+        for i in range(m):
+            a = axes[i]
+            if tilt and a == 3:
+                out[r, i] = np.hypot(delta[r, 3], delta[r, 4])
+            else:
+                out[r, i] = delta[r, a]
+    return out
 
 
 def coordinate_bounds(region: Region, bounds: RegionBounds) -> tuple[np.ndarray, np.ndarray]:
@@ -424,6 +448,26 @@ def _widths(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def _excess(value: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: np.ndarray) -> np.ndarray:
-    """``|value - clip(value, lo, hi)| / width``: the excess of :func:`excess_in_widths`."""
-    over = value - np.minimum(np.maximum(value, lo), hi)
-    return np.abs(over, out=over) / width
+    """The excess of :func:`excess_in_widths` (:func:`excess_of`, on broadcast arrays)."""
+    if value.ndim == 1 and value.shape == lo.shape == hi.shape == width.shape:
+        return excess_of(value, lo, hi, width)
+    parts = np.broadcast_arrays(value, lo, hi, width)
+    flat = [np.ascontiguousarray(a, dtype=float).ravel() for a in parts]
+    return excess_of(*flat).reshape(parts[0].shape)
+
+
+@kernel
+def excess_of(value: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """``|value - clip(value, lo, hi)| / width`` entry by entry (1-D arrays of one size).
+
+    A NaN value gives NaN (it is never inside).
+    """
+    out = np.empty(value.size)
+    for i in range(value.size):
+        clipped = value[i]
+        if clipped < lo[i]:
+            clipped = lo[i]
+        if clipped > hi[i]:
+            clipped = hi[i]
+        out[i] = abs(value[i] - clipped) / width[i]
+    return out

@@ -57,3 +57,26 @@ def test_excess_in_bound_widths():
     np.testing.assert_allclose(coordinate_excess(REGION, outside, bounds), [1.0, 2.0, 0.25])
     series = coordinate_values(REGION, np.tile(outside, (4, 1)))
     assert series.shape == (4, 3)
+
+
+def test_coordinate_kernels_compiled_equal_numpy_and_the_formulas():
+    """coordinate_rows and excess_of: the compiled path is the numpy path (same numbers)."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.coordinates import coordinate_rows, excess_of
+
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        delta = rng.normal(size=(5, 6))
+        for axes, tilt in ((np.array([2, 3, 4]), False), (np.array([0, 3, 5]), True)):
+            py = numpy_path(coordinate_rows)(delta, axes, tilt)
+            np.testing.assert_array_equal(py, coordinate_rows(delta, axes, tilt))
+            ref = delta[:, axes].copy()
+            if tilt:
+                ref[:, 1] = np.hypot(delta[:, 3], delta[:, 4])
+            np.testing.assert_array_equal(py, ref)
+        value = rng.normal(size=4)
+        lo, hi = -rng.uniform(0.1, 1.0, 4), rng.uniform(0.1, 1.0, 4)
+        width = hi - lo
+        py = numpy_path(excess_of)(value, lo, hi, width)
+        np.testing.assert_array_equal(py, excess_of(value, lo, hi, width))
+        np.testing.assert_array_equal(py, np.abs(value - np.clip(value, lo, hi)) / width)

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field, replace
 import mink
 import numpy as np
 
+from ..compiled import kernel
 from ..exceptions import InvalidParameterError
 from ..viability import joint_deceleration
 from .acceleration_limit import AccelerationLimit
@@ -203,7 +204,8 @@ class JointBox:
             self._idx = idx
             self._lower = configuration_limit.lower[idx].copy()
             self._upper = configuration_limit.upper[idx].copy()
-            self._every_joint = bool(np.array_equal(idx, np.arange(self.nv)))
+        # "No bound" on every joint: the velocity part position_part intersects with.
+        self._free = (np.full(self.nv, -UNBOUNDED), np.full(self.nv, UNBOUNDED))
 
     def position_part(
         self, configuration: mink.Configuration, dt: float
@@ -212,15 +214,16 @@ class JointBox:
         limit = self.configuration_limit
         if not self._direct:
             return self._position_rows(limit.compute_qp_inequalities(configuration, dt))
-        qpos = configuration.data.qpos
-        if self._every_joint:  # every joint limited: no unbounded entries to fill
-            return limit.gain * (self._lower - qpos), limit.gain * (self._upper - qpos)
-        q = qpos[self._idx]
-        lb = np.full(self.nv, -UNBOUNDED)
-        ub = np.full(self.nv, UNBOUNDED)
-        lb[self._idx] = limit.gain * (self._lower - q)
-        ub[self._idx] = limit.gain * (self._upper - q)
-        return lb, ub
+        box = joint_box(
+            configuration.data.qpos,
+            self._idx,
+            self._lower,
+            self._upper,
+            limit.gain,
+            self._free[0],
+            self._free[1],
+        )
+        return box[2], box[3]
 
     def velocity_part(
         self, configuration: mink.Configuration, dt: float
@@ -248,10 +251,23 @@ class JointBox:
         ``tracked_jacobian`` (the hard tracked rows) sets the deceleration the joint
         viability counts on.
         """
-        pos_lb, pos_ub = self.position_part(configuration, dt)
         vel_lb, vel_ub = self.velocity_part(configuration, dt)
-        lb = np.minimum(np.maximum(pos_lb, vel_lb), vel_ub)
-        ub = np.maximum(np.minimum(pos_ub, vel_ub), vel_lb)
+        if self._direct:
+            limit = self.configuration_limit
+            box = joint_box(
+                configuration.data.qpos,
+                self._idx,
+                self._lower,
+                self._upper,
+                limit.gain,
+                vel_lb,
+                vel_ub,
+            )
+            lb, ub, pos_lb, pos_ub = box[0], box[1], box[2], box[3]
+        else:
+            pos_lb, pos_ub = self.position_part(configuration, dt)
+            lb = np.minimum(np.maximum(pos_lb, vel_lb), vel_ub)
+            ub = np.maximum(np.minimum(pos_ub, vel_ub), vel_lb)
         parts = {"joint_position": (pos_lb, pos_ub), "joint_velocity": (vel_lb, vel_ub)}
         acc = self.acceleration_limit
         if acc is None:
@@ -261,6 +277,43 @@ class JointBox:
         parts["joint_viability"] = acc.last_viable
         parts["joint_acceleration"] = acc.acceleration_box(dt)
         return Box(lb, ub, parts, acc.last_clipped)
+
+
+@kernel
+def joint_box(
+    qpos: np.ndarray,
+    idx: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    gain: float,
+    vel_lb: np.ndarray,
+    vel_ub: np.ndarray,
+) -> np.ndarray:
+    """The box of the position and velocity limits (hinge and slide joints, ``nq == nv``).
+
+    The position rows are mink's ``ConfigurationLimit``'s,
+    ``gain (lower - q) <= dq <= gain (upper - q)`` on the limited joints ``idx``
+    (``lower``, ``upper``: their limits), ``+-UNBOUNDED`` elsewhere; the box is
+    ``lb = min(max(pos_lb, vel_lb), vel_ub)``, ``ub = max(min(pos_ub, vel_ub), vel_lb)``:
+    the velocity part always wins (see :class:`JointBox`).
+
+    Returns:
+        Shape (4, nv): ``lb``, ``ub``, ``pos_lb``, ``pos_ub``.
+
+    """
+    nv = vel_lb.size
+    out = np.empty((4, nv))
+    for j in range(nv):
+        out[2, j] = -UNBOUNDED
+        out[3, j] = UNBOUNDED
+    for k in range(idx.size):
+        j = idx[k]
+        out[2, j] = gain * (lower[k] - qpos[j])
+        out[3, j] = gain * (upper[k] - qpos[j])
+    for j in range(nv):
+        out[0, j] = min(max(out[2, j], vel_lb[j]), vel_ub[j])
+        out[1, j] = max(min(out[3, j], vel_ub[j]), vel_lb[j])
+    return out
 
 
 class ProblemAssembler:

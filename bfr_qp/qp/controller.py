@@ -48,8 +48,8 @@ import mink
 import numpy as np
 
 from .._validation import as_finite_array, as_nonnegative_float, as_positive_float
+from ..compiled import kernel
 from ..controller import ControlStep, DeviationController, region_info
-from ..coordinates import coordinate_values
 from ..deviation import Deviation
 from ..exceptions import InfeasibleError, InvalidParameterError
 from ..feedforward import check_feedforward
@@ -63,7 +63,7 @@ from .backends import SolverBackend, make_backend
 from .diagnostics import ActiveConstraints
 from .fallback import CHECK_TOLERANCE, STATUSES, ChainResult, FallbackChain
 from .kinematics import DeviationCache
-from .memory import CurvatureEstimate, within_bounds
+from .memory import LANDING_TOLERANCE, CurvatureEstimate, clear_of_bounds, lands_within
 from .region_limit import RegionLimit, check_gain
 from .secondary_task import JointLimitObjective
 from .solver_options import check_solver_options
@@ -207,7 +207,6 @@ class QPController(DeviationController):
         self.memory = CurvatureEstimate(region)
         self.last_qdot: np.ndarray | None = None
         self._dt_set = -1.0  # dt last passed to the objective's and tracking's set_dt
-        self._bounds_lists: tuple[np.ndarray, np.ndarray, list, list] | None = None
 
     def _build_pieces(self, weight: np.ndarray | None, velocity_limits: bool) -> None:
         """The mink pieces (one deviation cache shared by all) and their assembler."""
@@ -354,32 +353,41 @@ class QPController(DeviationController):
 
         The margin is at least the landing tolerance (``1e-9`` of the width), so a step
         whose rows hold it on a bound is always checked, even when the curvature
-        estimate is 0 (after steps that did not move).
+        estimate is 0 (after steps that did not move); :func:`~bfr_qp.qp.memory.clear_of_bounds`.
         """
-        margin = self.memory.margin_values(dq)
-        if margin is None:
+        memory = self.memory
+        if memory.kappa is None or memory.last_error is None or memory.miss is None:
             return False
-        held_delta = predicted
-        if self.memory.applied_correction is not None:
-            held_delta = predicted + self.memory.applied_correction
-        held = coordinate_values(self.region, held_delta).tolist()
-        lo, hi = self._landing_bounds()
-        return within_bounds(held, lo, hi, margin)
+        held = predicted
+        if memory.applied_correction is not None:
+            held = predicted + memory.applied_correction
+        coordinates = self.region_limit.last_coordinates
+        assert coordinates is not None
+        return clear_of_bounds(
+            dq,
+            memory.kappa,
+            memory.miss,
+            held,
+            memory.axes,
+            memory.tilt,
+            coordinates.lo_next,
+            coordinates.hi_next,
+            LANDING_TOLERANCE,
+        )
 
     def _landed_inside(self, landed: np.ndarray) -> bool:
         """Whether the landed deviation is inside the bounds at ``t + dt`` to ``1e-9`` widths."""
-        lo, hi = self._landing_bounds()
-        return within_bounds(coordinate_values(self.region, landed).tolist(), lo, hi)
-
-    def _landing_bounds(self) -> tuple[list[float], list[float]]:
-        """Bounds at ``t + dt`` of the bounded coordinates, as the region rows held them."""
         coordinates = self.region_limit.last_coordinates
         assert coordinates is not None
-        lo, hi = coordinates.lo_next, coordinates.hi_next
-        memo = self._bounds_lists
-        if memo is None or memo[0] is not lo or memo[1] is not hi:
-            memo = self._bounds_lists = (lo, hi, lo.tolist(), hi.tolist())
-        return memo[2], memo[3]
+        memory = self.memory
+        return lands_within(
+            landed,
+            memory.axes,
+            memory.tilt,
+            coordinates.lo_next,
+            coordinates.hi_next,
+            LANDING_TOLERANCE,
+        )
 
     def landing_margin(self, dq: np.ndarray) -> np.ndarray | None:
         """Estimated miss of this step's first-order prediction (see :mod:`bfr_qp.qp.memory`)."""
@@ -508,15 +516,15 @@ class QPController(DeviationController):
             )
         # The box holds exactly (solver tolerances would show as 1e-5 of a_max dt).
         box = problem.box
-        chain.v = np.minimum(np.maximum(chain.v, box.lb / dt), box.ub / dt)
-        x = chain.v * dt
+        chain.v, x, q_next, predicted, x_sq = accepted_step(
+            chain.v, box.lb, box.ub, dt, state.q, dev.delta, dev.jacobian, state.feedforward
+        )
         info = self._info(chain, problem, x)
         info.update(state.region_info)
         info.update(state.limits_info)
         if self.curvature_correction:
-            predicted = dev.delta + dev.jacobian.dot(x) + state.feedforward * dt
-            self.remember_prediction(state.q + x, t + dt, predicted)
-            self.memory.record_step(x)
+            self.remember_prediction(q_next, t + dt, predicted)
+            self.memory.record_step(x, x_sq)
         self.last_qdot = chain.v
         return ControlStep(
             qdot=chain.v, deviation=dev, nominal=state.nominal, bounds=state.bounds, info=info
@@ -605,6 +613,43 @@ class _LazyRowNames(Sequence[str]):
 
     def __len__(self) -> int:
         return len(self._rows)
+
+
+@kernel
+def accepted_step(
+    v: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    dt: float,
+    q: np.ndarray,
+    delta: np.ndarray,
+    jacobian: np.ndarray,
+    feedforward: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """The solver's velocity ``v`` clipped into the box, and the step's prediction.
+
+    Returns:
+        ``(v, dq, q + dq, predicted, |dq|^2)``: ``v`` clipped into
+        ``[lb / dt, ub / dt]`` (the box holds exactly), its displacement ``dq = v dt``,
+        where it lands (a model with ``nq == nv``, as the QP's), and the first-order
+        prediction ``delta + J dq + ff dt`` of the deviation there
+        (docs/conventions.md, section 1).
+
+    """
+    n = v.size
+    out = np.empty(n)
+    dq = np.empty(n)
+    q_next = np.empty(n)
+    sq = 0.0
+    for j in range(n):
+        vj = max(v[j], lb[j] / dt)
+        vj = min(vj, ub[j] / dt)
+        out[j] = vj
+        dq[j] = vj * dt
+        q_next[j] = q[j] + dq[j]
+    sq = np.dot(dq, dq)
+    predicted = delta + np.dot(jacobian, dq) + feedforward * dt
+    return out, dq, q_next, predicted, sq
 
 
 def _checked(items: Sequence[Any], kind: type, name: str, what: str) -> tuple[Any, ...]:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..compiled import kernel
 from .assembly import UNBOUNDED, StepProblem
 from .backends import QPProblem, SolverBackend
 
@@ -68,24 +69,49 @@ def constraint_violation(problem: QPProblem, x: np.ndarray) -> float:
 def satisfies(problem: QPProblem, x: np.ndarray, tolerance: float) -> bool:
     """Whether ``constraint_violation(problem, x) <= tolerance``, tested row by row.
 
-    The same test without forming the ratios, on Python floats (a dozen rows: cheaper
-    than numpy's per-call overhead; the same IEEE arithmetic, so the same verdict).
-    The products are ``ndarray.dot``: the same BLAS call as ``@`` (bitwise the same
-    numbers) at half its per-call cost for a small matrix and vector.
+    The same test without forming the ratios (:func:`rows_satisfied`, one kernel call).
     Infinite right-hand sides pass, a NaN fails.
     """
     p = problem
+    return rows_satisfied(x, p.lb, p.ub, p.G, p.h, p.A, p.b, tolerance)
+
+
+@kernel
+def rows_satisfied(
+    x: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    G: np.ndarray | None,
+    h: np.ndarray | None,
+    A: np.ndarray | None,
+    b: np.ndarray | None,
+    tolerance: float,
+) -> bool:
+    """Whether ``x`` misses no row by more than ``tolerance (1 + |rhs|)`` (:func:`satisfies`).
+
+    Box ``lb <= x <= ub``, inequalities ``G x <= h`` and equalities ``A x = b``
+    (``G, h`` and ``A, b`` may be ``None``); each row is tested as written, so a NaN
+    fails and an infinite right-hand side passes.
+    """
     tol = tolerance
-    for v, lo, hi in zip(x.tolist(), p.lb.tolist(), p.ub.tolist(), strict=True):
-        if not (v - hi <= tol * (1.0 + abs(hi)) and lo - v <= tol * (1.0 + abs(lo))):
+    n = x.size
+    for j in range(n):
+        hi, lo = ub[j], lb[j]
+        if not (x[j] - hi <= tol * (1.0 + abs(hi)) and lo - x[j] <= tol * (1.0 + abs(lo))):
             return False
-    if p.G is not None and p.h is not None:
-        for v, hi in zip(p.G.dot(x).tolist(), p.h.tolist(), strict=True):
-            if not v - hi <= tol * (1.0 + abs(hi)):
+    if G is not None and h is not None:
+        for i in range(h.size):
+            v = 0.0
+            for j in range(n):
+                v += G[i, j] * x[j]
+            if not v - h[i] <= tol * (1.0 + abs(h[i])):
                 return False
-    if p.A is not None and p.b is not None:
-        for v, rhs in zip(p.A.dot(x).tolist(), p.b.tolist(), strict=True):
-            if not abs(v - rhs) <= tol * (1.0 + abs(rhs)):
+    if A is not None and b is not None:
+        for i in range(b.size):
+            v = 0.0
+            for j in range(n):
+                v += A[i, j] * x[j]
+            if not abs(v - b[i]) <= tol * (1.0 + abs(b[i])):
                 return False
     return True
 

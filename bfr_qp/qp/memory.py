@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ..coordinates import coordinate_values
+from ..compiled import kernel
+from ..coordinates import coordinate_axes, coordinate_rows
 from ..exceptions import InvalidParameterError
 from ..region import Region
 
@@ -36,29 +37,120 @@ def lands_inside(value: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
 
     A one-sided coordinate (infinite width) uses an absolute tolerance of the same size.
     """
-    return within_bounds(value.tolist(), lo.tolist(), hi.tolist())
+    return within_bounds(value, lo, hi)
 
 
 def within_bounds(
-    value: list[float], lo: list[float], hi: list[float], margin: list[float] | None = None
+    value: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: np.ndarray | None = None
 ) -> bool:
-    """Whether every ``value`` is at least ``margin`` inside ``[lo, hi]`` (Python floats).
+    """Whether every ``value`` is at least ``margin`` inside ``[lo, hi]``.
 
     The margin of a coordinate is never below :data:`LANDING_TOLERANCE` widths (absolute
     for a one-sided coordinate); without ``margin`` the coordinates may be up to that
-    tolerance *outside* (:func:`lands_inside`). A few coordinates: Python floats are
-    cheaper than numpy's per-call cost, and give the same IEEE results.
+    tolerance *outside* (:func:`lands_inside`). See :func:`coordinates_within`.
     """
-    for k, (v, low, high) in enumerate(zip(value, lo, hi, strict=True)):
-        width = high - low
-        tol = LANDING_TOLERANCE * (width if math.isfinite(width) else 1.0)
+    return coordinates_within(
+        _floats(value),
+        _floats(lo),
+        _floats(hi),
+        None if margin is None else _floats(margin),
+        LANDING_TOLERANCE,
+    )
+
+
+def _floats(values: np.ndarray | list[float]) -> np.ndarray:
+    return np.ascontiguousarray(values, dtype=float)
+
+
+@kernel
+def coordinates_within(
+    value: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    margin: np.ndarray | None,
+    tolerance: float,
+) -> bool:
+    """Whether each ``value`` is ``max(margin, tolerance width)`` inside ``[lo, hi]``.
+
+    The width of a one-sided coordinate counts as 1 (an absolute tolerance); without
+    ``margin`` each value may instead be up to ``tolerance`` widths *outside*.
+    """
+    for k in range(value.size):
+        width = hi[k] - lo[k]
+        tol = tolerance * (width if math.isfinite(width) else 1.0)
         if margin is None:
             tol = -tol
         else:
             tol = max(margin[k], tol)
-        if not (v <= high - tol and v >= low + tol):
+        if not (value[k] <= hi[k] - tol and value[k] >= lo[k] + tol):
             return False
     return True
+
+
+@kernel
+def observed_curvature(
+    error: np.ndarray,
+    axes: np.ndarray,
+    tilt: bool,
+    last_dq_sq: float,
+    kappa: np.ndarray | None,
+    decay: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(miss, kappa)`` of :meth:`CurvatureEstimate.observe`.
+
+    ``miss`` bounds the error of each bounded coordinate: the coordinates of ``|error|``
+    (:func:`~bfr_qp.coordinates.coordinate_rows`; exact for a box axis, and the
+    coordinates are 1-Lipschitz in ``delta``). The new coefficient is
+    ``miss / |dq_prev|^2``, at least ``decay`` times the last one (``kappa``, if any).
+    """
+    miss = coordinate_rows(np.abs(error).reshape(1, error.size), axes, tilt)[0]
+    new = miss / max(last_dq_sq, 1e-300)
+    if kappa is not None:
+        new = np.maximum(new, decay * kappa)
+    return miss, new
+
+
+@kernel
+def landing_margins(dq: np.ndarray, kappa: np.ndarray, miss: np.ndarray) -> np.ndarray:
+    """``2 (kappa |dq|^2 + miss)``: twice the estimated miss of a step ``dq``'s prediction."""
+    return 2.0 * (kappa * np.dot(dq, dq) + miss)
+
+
+@kernel
+def clear_of_bounds(
+    dq: np.ndarray,
+    kappa: np.ndarray,
+    miss: np.ndarray,
+    held: np.ndarray,
+    axes: np.ndarray,
+    tilt: bool,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    tolerance: float,
+) -> bool:
+    """Whether the deviation ``held`` stays :func:`landing_margins` inside every bound.
+
+    ``held`` (shape (6,)) is what a step's rows held; its coordinates
+    (:func:`~bfr_qp.coordinates.coordinate_rows`) are compared with ``[lo, hi]`` by
+    :func:`coordinates_within`.
+    """
+    margin = landing_margins(dq, kappa, miss)
+    values = coordinate_rows(held.reshape(1, held.size), axes, tilt)[0]
+    return coordinates_within(values, lo, hi, margin, tolerance)
+
+
+@kernel
+def lands_within(
+    landed: np.ndarray,
+    axes: np.ndarray,
+    tilt: bool,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    tolerance: float,
+) -> bool:
+    """Whether the coordinates of the deviation ``landed`` are within ``tolerance`` of ``[lo, hi]``."""
+    values = coordinate_rows(landed.reshape(1, landed.size), axes, tilt)[0]
+    return coordinates_within(values, lo, hi, None, tolerance)
 
 
 class CurvatureEstimate:
@@ -81,49 +173,39 @@ class CurvatureEstimate:
 
     def __init__(self, region: Region):
         self.region = region
+        self.axes = coordinate_axes(region)
+        self.tilt = region.tilt_cone is not None
         self.last_error: np.ndarray | None = None
         self.kappa: np.ndarray | None = None
         self.applied_correction: np.ndarray | None = None
         self._last_dq_sq = 0.0
-        self._miss: np.ndarray | None = None  # the last error on the bounded coordinates
+        self.miss: np.ndarray | None = None  # the last error on the bounded coordinates
 
     def observe(self, error: np.ndarray | None) -> None:
         """Record the prediction error of the last step (``None``: no estimate)."""
         self.last_error = error
         if error is None:
-            self.kappa = self._miss = None
+            self.kappa = self.miss = None
             return
-        # A bound on the error of each bounded coordinate (exact for a box axis; the
-        # coordinates are 1-Lipschitz in delta).
-        self._miss = coordinate_values(self.region, np.abs(error))
-        kappa = self._miss / max(self._last_dq_sq, 1e-300)
-        if self.kappa is not None:
-            kappa = np.maximum(kappa, KAPPA_DECAY * self.kappa)
-        self.kappa = kappa
+        self.miss, self.kappa = observed_curvature(
+            error, self.axes, self.tilt, self._last_dq_sq, self.kappa, KAPPA_DECAY
+        )
 
-    def record_step(self, dq: np.ndarray) -> None:
-        """Record the displacement of the step just solved."""
-        self._last_dq_sq = float(dq.dot(dq))
+    def record_step(self, dq: np.ndarray, dq_sq: float | None = None) -> None:
+        """Record the displacement of the step just solved (``dq_sq``: ``|dq|^2`` if known)."""
+        self._last_dq_sq = float(dq.dot(dq)) if dq_sq is None else dq_sq
 
     def margin(self, dq: np.ndarray) -> np.ndarray | None:
         """Estimated miss of a step ``dq``'s prediction on the bounded coordinates.
 
         After the correction by the last error ``e`` the miss is at most
-        ``kappa |dq|^2 + |e|``; the margin is twice that. ``None`` without an estimate
-        (first step of a run, after a jump): the landing is then always checked.
+        ``kappa |dq|^2 + |e|``; the margin is twice that (:func:`landing_margins`).
+        ``None`` without an estimate (first step of a run, after a jump): the landing is
+        then always checked.
         """
-        values = self.margin_values(dq)
-        return None if values is None else np.array(values)
-
-    def margin_values(self, dq: np.ndarray) -> list[float] | None:
-        """:meth:`margin` as Python floats (what the landing check compares)."""
-        if self.kappa is None or self.last_error is None or self._miss is None:
+        if self.kappa is None or self.last_error is None or self.miss is None:
             return None
-        sq = float(dq.dot(dq))
-        return [
-            2.0 * (k * sq + m)
-            for k, m in zip(self.kappa.tolist(), self._miss.tolist(), strict=True)
-        ]
+        return landing_margins(dq, self.kappa, self.miss)
 
 
 @dataclass

@@ -46,6 +46,7 @@ import mujoco
 import numpy as np
 
 from .._validation import as_finite_array, as_nonnegative_float, as_positive_float
+from ..compiled import kernel
 from ..coordinates import (
     BoundedCoordinates,
     bounded_coordinates,
@@ -88,16 +89,6 @@ def _row_list(idx: np.ndarray, sign: np.ndarray) -> list[tuple[int, int]]:
     return [(int(i), int(sg)) for i, sg in zip(idx, sign, strict=True)]
 
 
-def _row_slices(k: np.ndarray, sign: np.ndarray) -> tuple[slice, slice] | None:
-    """The ``hi`` rows' and the ``lo`` rows' coordinates as slices, if they are consecutive."""
-    out = []
-    for part in (k[sign > 0.0], k[sign < 0.0]):
-        if part.size and not np.array_equal(part, np.arange(part[0], part[0] + part.size)):
-            return None
-        out.append(slice(int(part[0]), int(part[0]) + part.size) if part.size else slice(0, 0))
-    return out[0], out[1]
-
-
 class _RowLayout(NamedTuple):
     """Which rows the bounded coordinates give: ``hi`` rows first, then ``lo`` rows."""
 
@@ -105,18 +96,63 @@ class _RowLayout(NamedTuple):
     sign: np.ndarray  # +1 for a hi row, -1 for a lo row
     rate: list[float] | None  # recovery rate of each row (None: recovery off)
     pairs: list[tuple[int, int]]  # (k, side) of each row, as Python ints
-    slices: tuple[slice, slice] | None  # the hi and lo rows' coordinates, if consecutive
 
 
-def _signed_rows(jacobian: np.ndarray, rows: _RowLayout) -> np.ndarray:
-    """``G = sign_r J_{k_r}``: the ``hi`` rows (``+J``) then the ``lo`` rows (``-J``).
+@kernel
+def region_rows(
+    value: np.ndarray,
+    feedforward: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    jacobian: np.ndarray,
+    k: np.ndarray,
+    sign: np.ndarray,
+    gain: float,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The rows ``G dq <= h`` of the bounded coordinates, before recovery and viability.
 
-    With consecutive coordinates on each side, ``[J_hi; -J_lo]`` from two slices (the
-    same numbers: a negation is exact) instead of an indexed copy and a product.
+    Row ``r`` bounds coordinate ``i = k_r`` on side ``s = sign_r`` (``+1``: ``hi``,
+    ``-1``: ``lo``, bounds at ``t + dt``): with the signed distance
+    ``d = s (bound - xi_i)`` and the feedforward shift ``s ff_i dt`` the row is
+    ``s J_i dq <= g d - s ff_i dt`` (the module docstring; eq. 4's bounds).
+
+    Args:
+        value: ``xi``, shape (m,).
+        feedforward: Feedforward rate of ``xi`` over the step, shape (m,).
+        lo: Lower bounds at ``t + dt``, shape (m,).
+        hi: Upper bounds at ``t + dt``, shape (m,).
+        jacobian: ``d xi / dq``, shape (m, nv).
+        k: Coordinate of each row, shape (r,), integers.
+        sign: Side of each row, ``+1.0`` or ``-1.0``, shape (r,).
+        gain: Gain ``g`` in ``(0, 1]``.
+        dt: Step length, s.
+
+    Returns:
+        ``(G, rows, d_min)``: ``G = s J_k``, shape (r, nv); ``rows``, shape (4, r): the
+        distances ``d``, the gained distances ``g d``, the shifts ``s ff dt`` and the
+        right-hand sides ``g d - s ff dt``; and the smallest ``d`` (``inf`` without rows;
+        negative: the frame is beyond a bound, the recovery rule applies).
+
     """
-    if rows.slices is None:
-        return jacobian[rows.k] * rows.sign[:, None]
-    return np.concatenate((jacobian[rows.slices[0]], -jacobian[rows.slices[1]]))
+    r = k.size
+    nv = jacobian.shape[1]
+    G = np.empty((r, nv))
+    rows = np.empty((4, r))
+    d_min = np.inf
+    for row in range(r):
+        i = k[row]
+        s = sign[row]
+        d = s * ((hi[i] if s > 0.0 else lo[i]) - value[i])
+        shift = s * feedforward[i] * dt
+        rows[0, row] = d
+        rows[1, row] = gain * d
+        rows[2, row] = shift
+        rows[3, row] = gain * d - shift
+        d_min = min(d_min, d)
+        for j in range(nv):
+            G[row, j] = s * jacobian[i, j]
+    return G, rows, d_min
 
 
 class RegionLimit(mink.Limit):
@@ -244,7 +280,7 @@ class RegionLimit(mink.Limit):
         k = np.concatenate((up, down)).astype(int)
         sign = np.concatenate((np.ones(up.size), -np.ones(down.size)))
         rate = None if self.recovery_rate is None else self.recovery_rate[axes[k]].tolist()
-        return _RowLayout(k, sign, rate, _row_list(k, sign), _row_slices(k, sign))
+        return _RowLayout(k, sign, rate, _row_list(k, sign))
 
     def _row_bands(self, rows: _RowLayout, lo: list[float], hi: list[float]) -> list[float]:
         """Recovery band of each row: ``recovery_band`` times the bound width.
@@ -531,14 +567,23 @@ class RegionLimit(mink.Limit):
         self.last_rows = row_list = rows.pairs
         if not row_list:
             return mink.Constraint()
-        # The row bounds on Python floats: a few rows, cheaper than numpy's per-call cost,
-        # and the same IEEE operations (d, then g d, then h - side ff dt).
-        value, ff = coordinates.value.tolist(), coordinates.feedforward.tolist()
-        hi, lo = coordinates.hi_next.tolist(), coordinates.lo_next.tolist()
-        d = [side * ((hi[i] if side > 0 else lo[i]) - value[i]) for i, side in row_list]
-        shift = [side * ff[i] * dt for i, side in row_list]
-        rows_h = [self.gain * di for di in d]
-        if rows.rate is not None and min(d) < 0.0:
+        G, parts, d_min = region_rows(
+            coordinates.value,
+            coordinates.feedforward,
+            coordinates.lo_next,
+            coordinates.hi_next,
+            coordinates.jacobian,
+            rows.k,
+            rows.sign,
+            self.gain,
+            dt,
+        )
+        recovery = rows.rate is not None and d_min < 0.0
+        if not recovery and self.acceleration_limits is None:
+            return mink.Constraint(G=G, h=parts[3])
+        d, rows_h = parts[0].tolist(), parts[1].tolist()
+        if recovery:
+            assert rows.rate is not None
             rows_h = self._recovery_rows(coordinates, rows.rate, bands, d, rows_h, dt)
         if self.acceleration_limits is not None:
             if tracked_jacobian is None:
@@ -546,8 +591,7 @@ class RegionLimit(mink.Limit):
             alpha = self._deceleration(coordinates, tracked_jacobian)
             down, up = _region_caps(coordinates, alpha, dt)  # region_viable_rows' lists
             rows_h = self._capped(rows_h, down, up)
-        G = _signed_rows(coordinates.jacobian, rows)
-        return mink.Constraint(G=G, h=np.array([a - b for a, b in zip(rows_h, shift, strict=True)]))
+        return mink.Constraint(G=G, h=np.array(rows_h) - parts[2])
 
     def _capped(self, h: list[float], down: list[float], up: list[float]) -> list[float]:
         """``min(h, cap)`` per row, the viability cap ``up_k`` (hi row) or ``-down_k`` (lo row).

@@ -1,0 +1,196 @@
+"""The QP's kernels (bfr_qp.compiled): the compiled path equals the numpy path.
+
+Each kernel is run as its numpy function (:func:`bfr_qp.compiled.numpy_path`) and as
+what the library calls (numba's compilation when numba is installed) on seeded random
+inputs, and compared with an independent numpy formula of what it computes. Numba may
+reorder sums (dot products): the paths agree to ``RTOL`` relative, the verdicts
+(booleans) exactly on inputs away from a tie.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bfr_qp.compiled import numpy_path
+from bfr_qp.qp.assembly import UNBOUNDED, joint_box
+from bfr_qp.qp.controller import accepted_step
+from bfr_qp.qp.fallback import rows_satisfied
+from bfr_qp.qp.memory import (
+    clear_of_bounds,
+    coordinates_within,
+    landing_margins,
+    lands_within,
+    observed_curvature,
+)
+from bfr_qp.qp.region_limit import region_rows
+
+RTOL = 1e-12
+SEEDS = range(40)
+
+
+def _both(kernel, *args):
+    """``(numpy path's result, library's result)`` of ``kernel`` on ``args``."""
+    return numpy_path(kernel)(*args), kernel(*args)
+
+
+def _close(a, b) -> None:
+    for x, y in zip(
+        np.atleast_1d(a) if not isinstance(a, tuple) else a,
+        np.atleast_1d(b) if not isinstance(b, tuple) else b,
+        strict=True,
+    ):
+        np.testing.assert_allclose(x, y, rtol=RTOL, atol=1e-300)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_region_rows(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    m, nv, dt, gain = 4, 7, 1e-3, rng.uniform(0.1, 1.0)
+    value, ff = rng.normal(size=m), rng.normal(size=m)
+    lo, hi = -rng.uniform(0.1, 1.0, m), rng.uniform(0.1, 1.0, m)
+    J = rng.normal(size=(m, nv))
+    k = np.array([0, 2, 3, 0, 1], dtype=np.int64)
+    sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0])
+    py, nb = _both(region_rows, value, ff, lo, hi, J, k, sign, gain, dt)
+    for a, b in zip(py, nb, strict=True):
+        np.testing.assert_array_equal(a, b)  # elementwise: the same IEEE operations
+    G, rows, d_min = py
+    bound = np.where(sign > 0, hi[k], lo[k])
+    d = sign * (bound - value[k])
+    np.testing.assert_array_equal(G, J[k] * sign[:, None])
+    np.testing.assert_allclose(rows[0], d, rtol=RTOL)
+    np.testing.assert_allclose(rows[3], gain * d - sign * ff[k] * dt, rtol=RTOL, atol=1e-15)
+    assert d_min == d.min()
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_rows_satisfied(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n, m, e = 7, 4, 2
+    x = rng.normal(scale=0.7, size=n)
+    G, A = rng.normal(size=(m, n)), rng.normal(size=(e, n))
+    h, b = rng.normal(size=m), A @ x + rng.normal(scale=1e-3, size=e)
+    lb, ub = -rng.uniform(0.5, 2.0, n), rng.uniform(0.5, 2.0, n)
+    h[rng.uniform(size=m) < 0.2] = np.inf
+    for tol in (1e-6, 1e-2, 1.0):
+        for args in ((G, h, A, b), (None, None, A, b), (G, h, None, None), (None,) * 4):
+            py, nb = _both(rows_satisfied, x, lb, ub, *args, tol)
+            ref = bool(
+                np.all(x - ub <= tol * (1 + abs(ub))) and np.all(lb - x <= tol * (1 + abs(lb)))
+            )
+            if args[0] is not None:
+                ref = ref and bool(np.all(G @ x - h <= tol * (1 + abs(h))))
+            if args[2] is not None:
+                ref = ref and bool(np.all(abs(A @ x - b) <= tol * (1 + abs(b))))
+            assert py == nb == ref
+    x_nan = x.copy()
+    x_nan[3] = np.nan
+    assert not any(_both(rows_satisfied, x_nan, lb, ub, G, h, A, b, 1.0))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_accepted_step(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    nv, dt = 7, 2e-3
+    v = rng.normal(size=nv)
+    lb, ub = -rng.uniform(0.0, 2e-3, nv), rng.uniform(0.0, 2e-3, nv)
+    q, delta, J, ff = (
+        rng.normal(size=nv),
+        rng.normal(size=6),
+        rng.normal(size=(6, nv)),
+        rng.normal(size=6),
+    )
+    py, nb = _both(accepted_step, v, lb, ub, dt, q, delta, J, ff)
+    _close(py, nb)
+    vc = np.minimum(np.maximum(v, lb / dt), ub / dt)
+    dq = vc * dt
+    np.testing.assert_array_equal(py[0], vc)
+    np.testing.assert_array_equal(py[1], dq)
+    np.testing.assert_array_equal(py[2], q + dq)
+    np.testing.assert_allclose(py[3], delta + J @ dq + ff * dt, rtol=RTOL)
+    np.testing.assert_allclose(py[4], dq @ dq, rtol=RTOL)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_joint_box(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    nv = 7
+    qpos = rng.normal(size=nv)
+    idx = np.sort(rng.choice(nv, size=rng.integers(1, nv + 1), replace=False)).astype(np.int64)
+    lower, upper = (
+        qpos[idx] - rng.uniform(-0.1, 1.0, idx.size),
+        qpos[idx] + rng.uniform(-0.1, 1.0, idx.size),
+    )
+    vel = rng.uniform(0.01, 0.2, nv)
+    py, nb = _both(joint_box, qpos, idx, lower, upper, 0.95, -vel, vel)
+    np.testing.assert_array_equal(py, nb)
+    pos_lb, pos_ub = np.full(nv, -UNBOUNDED), np.full(nv, UNBOUNDED)
+    pos_lb[idx], pos_ub[idx] = 0.95 * (lower - qpos[idx]), 0.95 * (upper - qpos[idx])
+    np.testing.assert_array_equal(py[2], pos_lb)
+    np.testing.assert_array_equal(py[3], pos_ub)
+    np.testing.assert_array_equal(py[0], np.minimum(np.maximum(pos_lb, -vel), vel))
+    np.testing.assert_array_equal(py[1], np.maximum(np.minimum(pos_ub, vel), -vel))
+
+
+def _bounds(rng, m):
+    lo, hi = -rng.uniform(0.1, 1.0, m), rng.uniform(0.1, 1.0, m)
+    lo[rng.uniform(size=m) < 0.2] = -np.inf
+    return lo, hi
+
+
+def _within_reference(value, lo, hi, margin, tolerance):
+    width = hi - lo
+    tol = tolerance * np.where(np.isfinite(width), width, 1.0)
+    tol = -tol if margin is None else np.maximum(margin, tol)
+    return bool(np.all((value <= hi - tol) & (value >= lo + tol)))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_landing_kernels(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    m, nv, tol = 3, 7, 1e-9
+    axes = np.array([2, 3, 4], dtype=np.int64)
+    lo, hi = _bounds(rng, m)
+    dq = rng.normal(scale=1e-3, size=nv)
+    kappa, miss = rng.uniform(0, 10, m), rng.uniform(0, 1e-4, m)
+    margin_py, margin_nb = _both(landing_margins, dq, kappa, miss)
+    np.testing.assert_allclose(margin_py, margin_nb, rtol=RTOL)
+    np.testing.assert_allclose(margin_py, 2.0 * (kappa * (dq @ dq) + miss), rtol=RTOL)
+    for scale in (0.3, 0.9, 1.2):
+        delta = rng.normal(size=6)
+        delta[axes] = scale * np.where(rng.uniform(size=m) < 0.5, hi, np.maximum(lo, -1.0))
+        value = delta[axes]
+        for margin in (None, margin_py):
+            ref = _within_reference(value, lo, hi, margin, tol)
+            assert _both(coordinates_within, value, lo, hi, margin, tol) == (ref, ref)
+        ref = _within_reference(value, lo, hi, margin_py, tol)
+        assert _both(clear_of_bounds, dq, kappa, miss, delta, axes, False, lo, hi, tol) == (
+            ref,
+            ref,
+        )
+        ref = _within_reference(value, lo, hi, None, tol)
+        assert _both(lands_within, delta, axes, False, lo, hi, tol) == (ref, ref)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_observed_curvature(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    error = rng.normal(scale=1e-6, size=6)
+    for axes, tilt in (
+        (np.array([2, 3, 4], dtype=np.int64), False),
+        (np.array([2, 3], dtype=np.int64), True),
+    ):
+        for kappa in (None, rng.uniform(0, 10, axes.size)):
+            (miss_py, k_py), (miss_nb, k_nb) = _both(
+                observed_curvature, error, axes, tilt, 1e-7, kappa, 0.9
+            )
+            np.testing.assert_array_equal(miss_py, miss_nb)
+            np.testing.assert_allclose(k_py, k_nb, rtol=RTOL)
+            e = np.abs(error)
+            ref = e[axes].copy()
+            if tilt:
+                ref[1] = np.hypot(e[3], e[4])
+            np.testing.assert_array_equal(miss_py, ref)
+            ref_k = ref / 1e-7 if kappa is None else np.maximum(ref / 1e-7, 0.9 * kappa)
+            np.testing.assert_array_equal(k_py, ref_k)
