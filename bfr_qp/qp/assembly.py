@@ -71,8 +71,7 @@ class StepProblem:
 
     Its arrays are read, never written, by the fallback chain and the solvers (``H`` is
     shared by every step without extra tasks, see
-    :meth:`ProblemAssembler.objective_terms`; the chain keeps ``c``, ``lb``, ``ub`` in
-    velocity units while the same arrays come back).
+    :meth:`ProblemAssembler.objective_terms`).
 
     Attributes:
         H, c: Objective.

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import qpsolvers
 
+from ..compiled import kernel
 from ..exceptions import InvalidParameterError, UnknownNameError
 from .solver_options import solver_call
 
@@ -116,15 +117,7 @@ class DaqpBackend(SolverBackend):
         mineq = 0 if p.G is None else p.G.shape[0]
         meq = 0 if p.A is None else p.A.shape[0]
         Atot, bupper, blower, _, sense_template = self._buffers(ms, mineq, meq, p.c.size)
-        end = ms + mineq
-        bupper[:ms] = p.ub
-        blower[:ms] = p.lb
-        if p.G is not None:
-            Atot[:mineq] = p.G
-            bupper[ms:end] = p.h
-        if p.A is not None:
-            Atot[mineq:] = p.A
-            bupper[end:] = p.b
+        daqp_rows(Atot, bupper, blower, p.lb, p.ub, p.G, p.h, p.A, p.b)
         # blower[ms:] holds -inf from the buffers' creation (DAQP reads, never writes it);
         # DAQP marks its working set in sense: a fresh copy every call (cheaper than copyto).
         sense = sense_template.copy()
@@ -163,6 +156,41 @@ class DaqpBackend(SolverBackend):
             self._cache[key] = cached
         self._last = (key, cached)
         return cached
+
+
+@kernel
+def daqp_rows(
+    rows: np.ndarray,
+    bupper: np.ndarray,
+    blower: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    G: np.ndarray | None,
+    h: np.ndarray | None,
+    A: np.ndarray | None,
+    b: np.ndarray | None,
+) -> None:
+    """Fill DAQP's stacked problem in place: the box, then ``G x <= h``, then ``A x = b``.
+
+    ``rows`` holds ``[G; A]``; ``bupper`` is ``[ub; h; b]`` and ``blower`` starts with
+    ``lb`` (its entries for the general rows are left as they are: ``-inf``).
+    """
+    ms = ub.size
+    for j in range(ms):
+        bupper[j] = ub[j]
+        blower[j] = lb[j]
+    mineq = 0
+    if G is not None and h is not None:
+        mineq = h.size
+        for i in range(mineq):
+            bupper[ms + i] = h[i]
+            for j in range(G.shape[1]):
+                rows[i, j] = G[i, j]
+    if A is not None and b is not None:
+        for i in range(b.size):
+            bupper[ms + mineq + i] = b[i]
+            for j in range(A.shape[1]):
+                rows[mineq + i, j] = A[i, j]
 
 
 SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {

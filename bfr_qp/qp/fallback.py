@@ -148,6 +148,41 @@ def solve_stage(
     return x, "solved"
 
 
+@kernel
+def velocity_units(
+    inv: float,
+    c: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    h: np.ndarray | None,
+    b: np.ndarray | None,
+) -> np.ndarray:
+    """``[c, lb, ub, h, b]`` times ``inv = 1 / dt``, one array (``h``, ``b`` may be ``None``).
+
+    The stages solve in velocity units (the module docstring): the objective's linear
+    term, the box and the right-hand sides are the displacement problem's over ``dt``.
+    """
+    n = c.size
+    m = 0
+    if h is not None:
+        m = h.size
+    e = 0
+    if b is not None:
+        e = b.size
+    out = np.empty(3 * n + m + e)
+    for j in range(n):
+        out[j] = c[j] * inv
+        out[n + j] = lb[j] * inv
+        out[2 * n + j] = ub[j] * inv
+    if h is not None:
+        for i in range(m):
+            out[3 * n + i] = h[i] * inv
+    if b is not None:
+        for i in range(e):
+            out[3 * n + m + i] = b[i] * inv
+    return out
+
+
 class FallbackChain:
     """Runs the stages of the module docstring on a :class:`StepProblem`.
 
@@ -173,24 +208,26 @@ class FallbackChain:
         self.hard_tracking = hard_tracking
         self.tracking_weight = tracking_weight
         self.slack_weight = slack_weight
-        self._memo: tuple | None = None  # (c, lb, ub, inv, c inv, lb inv, ub inv)
 
     def run(self, step: StepProblem) -> ChainResult:
         """Try the stages in order; the first solution found is the result.
 
-        ``step``'s arrays are only read (a later run given the same ``c``, ``lb`` and
-        ``ub`` arrays reuses their velocity-unit copies, :meth:`_scaled`).
+        ``step``'s arrays are only read; the stages' velocity-unit arrays come from one
+        :func:`velocity_units` call.
         """
         inv = 1.0 / step.dt
         G, h = step.stacked_inequalities()
-        h_v = None if h is None else h * inv
-        c_v, lb_v, ub_v = self._scaled(step, inv)
+        n = step.c.size
+        units = velocity_units(inv, step.c, step.box.lb, step.box.ub, h, step.b)
+        c_v, lb_v, ub_v = units[:n], units[n : 2 * n], units[2 * n : 3 * n]
+        m = 3 * n if h is None else 3 * n + h.size
+        h_v = None if h is None else units[3 * n : m]
+        b_v = None if step.b is None else units[m:]
         tried: list[tuple[str, str]] = []
         v = None
         status = ""
         if step.A is not None and self.hard_tracking:
-            assert step.b is not None
-            problem = QPProblem(step.H, c_v, G, h_v, step.A, step.b * inv, lb_v, ub_v)
+            problem = QPProblem(step.H, c_v, G, h_v, step.A, b_v, lb_v, ub_v)
             v, outcome = solve_stage(self.backend, problem, self.check_tolerance)
             tried.append(("optimal", outcome))
             status = "optimal"
@@ -213,21 +250,6 @@ class FallbackChain:
             tried.append((status, outcome))
             slack = None if slack is None else slack * step.dt
         return ChainResult(v, status, tried, slack)
-
-    def _scaled(self, step: StepProblem, inv: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``c``, ``lb`` and ``ub`` in velocity units (times ``inv = 1/dt``).
-
-        A step solved again from the same state (the landing check) keeps its objective
-        and box (:meth:`~bfr_qp.qp.assembly.ProblemAssembler.resolved`): the scaled
-        arrays of the last call are reused while the same arrays come back.
-        """
-        c, lb, ub = step.c, step.box.lb, step.box.ub
-        memo = self._memo
-        if memo is None or memo[0] is not c or memo[1] is not lb or memo[2] is not ub:
-            memo = self._memo = (c, lb, ub, inv, c * inv, lb * inv, ub * inv)
-        elif memo[3] != inv:
-            memo = self._memo = (c, lb, ub, inv, c * inv, lb * inv, ub * inv)
-        return memo[4], memo[5], memo[6]
 
     def relaxed(
         self,
