@@ -14,8 +14,9 @@ import pytest
 
 from bfr_qp.compiled import numpy_path
 from bfr_qp.qp.assembly import UNBOUNDED, joint_box
+from bfr_qp.qp.backends import daqp_rows
 from bfr_qp.qp.controller import accepted_step
-from bfr_qp.qp.fallback import rows_satisfied
+from bfr_qp.qp.fallback import rows_satisfied, velocity_units
 from bfr_qp.qp.memory import (
     clear_of_bounds,
     coordinates_within,
@@ -24,6 +25,7 @@ from bfr_qp.qp.memory import (
     observed_curvature,
 )
 from bfr_qp.qp.region_limit import region_rows
+from bfr_qp.qp.tracking_task import tracked_rows
 
 RTOL = 1e-12
 SEEDS = range(40)
@@ -194,3 +196,55 @@ def test_observed_curvature(seed: int) -> None:
             np.testing.assert_array_equal(miss_py, ref)
             ref_k = ref / 1e-7 if kappa is None else np.maximum(ref / 1e-7, 0.9 * kappa)
             np.testing.assert_array_equal(k_py, ref_k)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_velocity_units_and_daqp_rows(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n, m, e, inv = 7, 4, 2, 1.0 / 4e-3
+    c, lb, ub = rng.normal(size=n), -rng.uniform(0, 1, n), rng.uniform(0, 1, n)
+    G, h, A, b = (
+        rng.normal(size=(m, n)),
+        rng.normal(size=m),
+        rng.normal(size=(e, n)),
+        rng.normal(size=e),
+    )
+    for hh, bb in ((h, b), (None, b), (h, None), (None, None)):
+        py, nb = _both(velocity_units, inv, c, lb, ub, hh, bb)
+        ref = [c, lb, ub] + [a for a in (hh, bb) if a is not None]
+        np.testing.assert_array_equal(py, nb)
+        np.testing.assert_array_equal(py, np.concatenate(ref) * inv)
+    for GG, hh, AA, bb in ((G, h, A, b), (None, None, A, b), (G, h, None, None)):
+        mi, me = (0 if hh is None else m), (0 if bb is None else e)
+        bufs = []
+        for fill in (numpy_path(daqp_rows), daqp_rows):
+            rows, bup, blo = (
+                np.zeros((mi + me, n)),
+                np.zeros(n + mi + me),
+                np.full(n + mi + me, -1e30),
+            )
+            fill(rows, bup, blo, lb, ub, GG, hh, AA, bb)
+            bufs.append((rows, bup, blo))
+        for x, y in zip(*bufs, strict=True):
+            np.testing.assert_array_equal(x, y)
+        rows, bup, blo = bufs[0]
+        parts = [a for a in (GG, AA) if a is not None]
+        np.testing.assert_array_equal(rows, np.vstack(parts))
+        np.testing.assert_array_equal(
+            bup, np.concatenate([ub] + [a for a in (hh, bb) if a is not None])
+        )
+        np.testing.assert_array_equal(blo[:n], lb)
+        assert np.all(blo[n:] == -1e30)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_tracked_rows(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    delta, rate = rng.normal(size=6), rng.normal(size=6)
+    axes = np.array([0, 1, 5], dtype=np.int64)
+    kp = rng.uniform(1, 20, 3)
+    ratio, kp_ref, gain = kp / kp.max(), float(kp.max()), 0.01
+    for scale in (1.0, -gain):
+        py, nb = _both(tracked_rows, delta, rate, axes, ratio, kp_ref, scale)
+        np.testing.assert_array_equal(py, nb)
+        np.testing.assert_array_equal(py, scale * (ratio * delta[axes] + rate[axes] / kp_ref))

@@ -294,17 +294,23 @@ class RegionLimit(mink.Limit):
             bands.append(self.recovery_band * scale)
         return bands
 
-    def _layout(self, coordinates: BoundedCoordinates) -> tuple[_RowLayout, list[float]]:
-        """The rows and their recovery bands for the coordinates' bounds at ``t + dt``."""
+    def _layout(self, coordinates: BoundedCoordinates) -> _RowLayout:
+        """The rows of the coordinates' bounds at ``t + dt`` (their pattern of finite bounds)."""
         if self._rows is not None:
-            return self._rows, self._bands
+            return self._rows
         lo, hi = coordinates.lo_next.tolist(), coordinates.hi_next.tolist()
         key = (tuple(map(math.isfinite, lo)), tuple(map(math.isfinite, hi)), coordinates.names)
         memo = self._layout_memo
         if memo is None or memo[0] != key:
             rows = self._make_rows(coordinates.lo_next, coordinates.hi_next, coordinates.axes)
             memo = self._layout_memo = (key, rows)
-        return memo[1], self._row_bands(memo[1], lo, hi)
+        return memo[1]
+
+    def _bands_of(self, rows: _RowLayout, coordinates: BoundedCoordinates) -> list[float]:
+        """:meth:`_row_bands` at the coordinates' bounds at ``t + dt`` (once for constant ones)."""
+        if self._rows is not None:
+            return self._bands
+        return self._row_bands(rows, coordinates.lo_next.tolist(), coordinates.hi_next.tolist())
 
     def set_last_integration(self, velocity: np.ndarray, dt: float) -> None:
         """Tell the limit which velocity was applied, for ``dt``, after the last solve.
@@ -563,7 +569,7 @@ class RegionLimit(mink.Limit):
 
         """
         self.last_coordinates = coordinates
-        rows, bands = self._layout(coordinates)
+        rows = self._layout(coordinates)
         self.last_rows = row_list = rows.pairs
         if not row_list:
             return mink.Constraint()
@@ -584,6 +590,7 @@ class RegionLimit(mink.Limit):
         d, rows_h = parts[0].tolist(), parts[1].tolist()
         if recovery:
             assert rows.rate is not None
+            bands = self._bands_of(rows, coordinates)
             rows_h = self._recovery_rows(coordinates, rows.rate, bands, d, rows_h, dt)
         if self.acceleration_limits is not None:
             if tracked_jacobian is None:

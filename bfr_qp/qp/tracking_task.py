@@ -30,12 +30,34 @@ import mink
 import numpy as np
 
 from .._validation import as_gain_vector, as_nonnegative_float, as_positive_float
+from ..compiled import kernel
 from ..deviation import Deviation, Frame
 from ..exceptions import InvalidParameterError
 from ..feedforward import check_feedforward
 from ..paths import NominalPath
 from ..region import Region
 from .kinematics import DeviationCache, resolve_cache
+
+
+@kernel
+def tracked_rows(
+    delta: np.ndarray,
+    rate: np.ndarray,
+    axes: np.ndarray,
+    ratio: np.ndarray,
+    kp_ref: float,
+    scale: float,
+) -> np.ndarray:
+    """``scale * e`` with ``e_i = (Kp_i / kp_ref) delta_i + rate_i / kp_ref`` on the tracked axes.
+
+    ``scale = 1`` gives the task error ``e`` (the module docstring), ``scale = -gain``
+    the right-hand side ``b = (-Kp delta_A - d_t(delta_A)) dt`` of eq. 6's rows.
+    """
+    out = np.empty(axes.size)
+    for r in range(axes.size):
+        i = axes[r]
+        out[r] = scale * (ratio[r] * delta[i] + rate[i] / kp_ref)
+    return out
 
 
 class TrackingTask(mink.Task):
@@ -96,7 +118,7 @@ class TrackingTask(mink.Task):
         #: ``axes`` as a slice when they are consecutive (a view of ``J_delta``'s rows,
         #: cheaper than the index array; the same numbers), else the index array.
         self.row_index: slice | np.ndarray = slice(first, last + 1) if consecutive else self.axes
-        self._ratio_list = self._kp_ratio.tolist()
+        self._axes_int = np.asarray(self.axes, dtype=np.int64)
         super().__init__(cost=np.zeros(self.k), gain=1.0, lm_damping=0.0)
         self.set_cost(cost)
         self.t = 0.0
@@ -154,28 +176,23 @@ class TrackingTask(mink.Task):
         if self.dt is None:
             raise InvalidParameterError("TrackingTask needs set_dt(dt) before it is used")
         _, dev = self.cache.get(configuration, self.t, self.region.rotation)
-        A = self.axes
+        A = self._axes_int
         rate = self.cache.feedforward(
             configuration, self.t, self.dt, self.feedforward, self.region.rotation
         )
         if self.prediction_error is not None:
             rate = rate + self.prediction_error / self.dt
-        return self._kp_ratio * dev.delta[A] + rate[A] / self.kp_ref
+        return tracked_rows(dev.delta, rate, A, self._kp_ratio, self.kp_ref, 1.0)
 
     def displacement_at(self, deviation: Deviation, rate: np.ndarray) -> np.ndarray:
         """:meth:`target_displacement` from a computed deviation and feedforward ``rate``.
 
         ``rate`` is the feedforward with the prediction error folded in (``ff + e / dt``,
-        as :meth:`compute_error` forms it); the same operations in the same order as
-        ``-gain * compute_error``, on Python floats (a few tracked rows).
+        as :meth:`compute_error` forms it); the same :func:`tracked_rows` as
+        ``-gain * compute_error``.
         """
-        delta, rate_list = deviation.delta.tolist(), rate.tolist()
-        g, kp_ref = -self.gain, self.kp_ref
-        return np.array(
-            [
-                g * (ratio * delta[i] + rate_list[i] / kp_ref)
-                for i, ratio in zip(self._axes_list, self._ratio_list, strict=True)
-            ]
+        return tracked_rows(
+            deviation.delta, rate, self._axes_int, self._kp_ratio, self.kp_ref, -self.gain
         )
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
