@@ -104,14 +104,14 @@ def test_accepted_step(seed: int) -> None:
         rng.normal(size=6),
     )
     py, nb = _both(accepted_step, v, lb, ub, dt, q, delta, J, ff)
-    _close(py, nb)
+    np.testing.assert_allclose(py, nb, rtol=RTOL)
     vc = np.minimum(np.maximum(v, lb / dt), ub / dt)
     dq = vc * dt
-    np.testing.assert_array_equal(py[0], vc)
-    np.testing.assert_array_equal(py[1], dq)
-    np.testing.assert_array_equal(py[2], q + dq)
-    np.testing.assert_allclose(py[3], delta + J @ dq + ff * dt, rtol=RTOL)
-    np.testing.assert_allclose(py[4], dq @ dq, rtol=RTOL)
+    np.testing.assert_array_equal(py[:nv], vc)
+    np.testing.assert_array_equal(py[nv : 2 * nv], dq)
+    np.testing.assert_array_equal(py[2 * nv : 3 * nv], q + dq)
+    np.testing.assert_allclose(py[3 * nv : -1], delta + J @ dq + ff * dt, rtol=RTOL)
+    np.testing.assert_allclose(py[-1], dq @ dq, rtol=RTOL)
 
 
 @pytest.mark.parametrize("seed", SEEDS)

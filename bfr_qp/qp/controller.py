@@ -516,15 +516,22 @@ class QPController(DeviationController):
             )
         # The box holds exactly (solver tolerances would show as 1e-5 of a_max dt).
         box = problem.box
-        chain.v, x, q_next, predicted, x_sq = accepted_step(
+        n = chain.v.size
+        step = accepted_step(
             chain.v, box.lb, box.ub, dt, state.q, dev.delta, dev.jacobian, state.feedforward
+        )
+        chain.v, x, q_next, predicted = (
+            step[:n],
+            step[n : 2 * n],
+            step[2 * n : 3 * n],
+            step[3 * n : -1],
         )
         info = self._info(chain, problem, x)
         info.update(state.region_info)
         info.update(state.limits_info)
         if self.curvature_correction:
             self.remember_prediction(q_next, t + dt, predicted)
-            self.memory.record_step(x, x_sq)
+            self.memory.record_step(x, float(step[-1]))
         self.last_qdot = chain.v
         return ControlStep(
             qdot=chain.v, deviation=dev, nominal=state.nominal, bounds=state.bounds, info=info
@@ -625,31 +632,30 @@ def accepted_step(
     delta: np.ndarray,
     jacobian: np.ndarray,
     feedforward: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+) -> np.ndarray:
     """The solver's velocity ``v`` clipped into the box, and the step's prediction.
 
     Returns:
-        ``(v, dq, q + dq, predicted, |dq|^2)``: ``v`` clipped into
+        One array (a single result is cheaper to hand back than five):
+        ``[v, dq, q + dq, predicted, |dq|^2]`` with ``v`` clipped into
         ``[lb / dt, ub / dt]`` (the box holds exactly), its displacement ``dq = v dt``,
         where it lands (a model with ``nq == nv``, as the QP's), and the first-order
         prediction ``delta + J dq + ff dt`` of the deviation there
         (docs/conventions.md, section 1).
 
     """
-    n = v.size
-    out = np.empty(n)
-    dq = np.empty(n)
-    q_next = np.empty(n)
-    sq = 0.0
+    n, m = v.size, delta.size
+    out = np.empty(3 * n + m + 1)
     for j in range(n):
         vj = max(v[j], lb[j] / dt)
         vj = min(vj, ub[j] / dt)
         out[j] = vj
-        dq[j] = vj * dt
-        q_next[j] = q[j] + dq[j]
-    sq = np.dot(dq, dq)
-    predicted = delta + np.dot(jacobian, dq) + feedforward * dt
-    return out, dq, q_next, predicted, sq
+        out[n + j] = vj * dt
+        out[2 * n + j] = q[j] + out[n + j]
+    dq = out[n : 2 * n]
+    out[3 * n : 3 * n + m] = delta + np.dot(jacobian, dq) + feedforward * dt
+    out[3 * n + m] = np.dot(dq, dq)
+    return out
 
 
 def _checked(items: Sequence[Any], kind: type, name: str, what: str) -> tuple[Any, ...]:

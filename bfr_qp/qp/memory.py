@@ -95,19 +95,20 @@ def observed_curvature(
     last_dq_sq: float,
     kappa: np.ndarray | None,
     decay: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(miss, kappa)`` of :meth:`CurvatureEstimate.observe`.
+) -> np.ndarray:
+    """``[miss, kappa]`` of :meth:`CurvatureEstimate.observe`, shape (2, m).
 
     ``miss`` bounds the error of each bounded coordinate: the coordinates of ``|error|``
     (:func:`~bfr_qp.coordinates.coordinate_rows`; exact for a box axis, and the
     coordinates are 1-Lipschitz in ``delta``). The new coefficient is
     ``miss / |dq_prev|^2``, at least ``decay`` times the last one (``kappa``, if any).
     """
-    miss = coordinate_rows(np.abs(error).reshape(1, error.size), axes, tilt)[0]
-    new = miss / max(last_dq_sq, 1e-300)
+    out = np.empty((2, axes.size))
+    out[0] = coordinate_rows(np.abs(error).reshape(1, error.size), axes, tilt)[0]
+    out[1] = out[0] / max(last_dq_sq, 1e-300)
     if kappa is not None:
-        new = np.maximum(new, decay * kappa)
-    return miss, new
+        out[1] = np.maximum(out[1], decay * kappa)
+    return out
 
 
 @kernel
@@ -187,9 +188,10 @@ class CurvatureEstimate:
         if error is None:
             self.kappa = self.miss = None
             return
-        self.miss, self.kappa = observed_curvature(
+        observed = observed_curvature(
             error, self.axes, self.tilt, self._last_dq_sq, self.kappa, KAPPA_DECAY
         )
+        self.miss, self.kappa = observed[0], observed[1]
 
     def record_step(self, dq: np.ndarray, dq_sq: float | None = None) -> None:
         """Record the displacement of the step just solved (``dq_sq``: ``|dq|^2`` if known)."""
