@@ -395,9 +395,10 @@ class ProblemAssembler:
                 H.flat[:: H.shape[0] + 1] += self.damping
                 identity = bool(np.array_equal(W, np.eye(W.shape[0])))
                 memo = self._hessian = (W, self.damping, H, identity)
+            if memo[3]:  # W = I: W @ target is target exactly (one product 1 * t_j per entry)
+                return memo[2], self.objective.negative_target(configuration.data.qpos)
             target = self.objective.target_displacement(configuration.data.qpos)
-            # W = I: W @ target is target exactly (one product 1 * t_j per entry).
-            return memo[2], -(target if memo[3] else W.dot(target))
+            return memo[2], -W.dot(target)
         H, c = self.objective.compute_qp_objective(configuration)
         nv = H.shape[0]
         H.flat[:: nv + 1] += self.damping

@@ -586,7 +586,7 @@ class RegionLimit(mink.Limit):
         )
         recovery = rows.rate is not None and d_min < 0.0
         if not recovery and self.acceleration_limits is None:
-            return mink.Constraint(G=G, h=parts[3])
+            return mink.Constraint(G, parts[3])
         d, rows_h = parts[0].tolist(), parts[1].tolist()
         if recovery:
             assert rows.rate is not None
@@ -598,7 +598,7 @@ class RegionLimit(mink.Limit):
             alpha = self._deceleration(coordinates, tracked_jacobian)
             down, up = _region_caps(coordinates, alpha, dt)  # region_viable_rows' lists
             rows_h = self._capped(rows_h, down, up)
-        return mink.Constraint(G=G, h=np.array(rows_h) - parts[2])
+        return mink.Constraint(G, np.array(rows_h) - parts[2])
 
     def _capped(self, h: list[float], down: list[float], up: list[float]) -> list[float]:
         """``min(h, cap)`` per row, the viability cap ``up_k`` (hi row) or ``-down_k`` (lo row).

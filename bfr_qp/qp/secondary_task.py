@@ -94,6 +94,21 @@ class JointLimitObjective(mink.tasks.BaseTask):
         gain = self.kn if self.gains is None else self.gains
         return secondary_velocity(self.potential, q, gain) * self.dt
 
+    def negative_target(self, q: np.ndarray) -> np.ndarray:
+        """``-qdot_n dt`` at ``q``: :meth:`target_displacement` negated, the same numbers.
+
+        ``k_n grad H dt`` (a sign change is exact), without the two negations; the
+        objective's linear term ``c`` when ``W = I``.
+
+        Raises:
+            InvalidParameterError: :meth:`set_dt` was never called.
+
+        """
+        if self.dt is None:
+            raise InvalidParameterError("JointLimitObjective needs set_dt(dt) before it is used")
+        gain = self.kn if self.gains is None else self.gains
+        return secondary_velocity(self.potential, q, gain, gain) * self.dt
+
     def compute_qp_objective(self, configuration: mink.Configuration) -> mink.tasks.Objective:
         """``H = W``, ``c = -W qdot_n dt`` (the constant term is dropped)."""
         target = self.target_displacement(configuration.data.qpos)
