@@ -40,6 +40,7 @@ at most as fast as its velocity limit allows (the box is clipped to stay non-emp
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -287,8 +288,8 @@ class QPController(DeviationController):
         """
         if self.acceleration_limit is not None:
             self.acceleration_limit.reset(qdot)
-        elif qdot is not None:
-            as_finite_array(qdot, "qdot")
+        elif qdot is not None and not _finite_floats(qdot):
+            as_finite_array(qdot, "qdot")  # raises, naming the argument
         self.forget_prediction()
         self.memory = CurvatureEstimate(self.region)
         self.last_qdot = None
@@ -656,6 +657,19 @@ def accepted_step(
     out[3 * n : 3 * n + m] = delta + np.dot(jacobian, dq) + feedforward * dt
     out[3 * n + m] = np.dot(dq, dq)
     return out
+
+
+def _finite_floats(value: object) -> bool:
+    """Whether ``value`` is a float64 array of finite numbers (a quick test, no copy).
+
+    ``False`` also for anything else (a list, an overflowing sum): the caller then
+    checks it the long way, with a clear message.
+    """
+    return (
+        type(value) is np.ndarray
+        and value.dtype == np.float64
+        and math.isfinite(sum(value.tolist()))
+    )
 
 
 def _checked(items: Sequence[Any], kind: type, name: str, what: str) -> tuple[Any, ...]:
