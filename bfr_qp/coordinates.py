@@ -374,13 +374,12 @@ def coordinate_rows(delta: np.ndarray, axes: np.ndarray, tilt: bool) -> np.ndarr
     """
     n, m = delta.shape[0], axes.size
     out = np.empty((n, m))
-    for r in range(n):
-        for i in range(m):
-            a = axes[i]
-            if tilt and a == 3:
-                out[r, i] = np.hypot(delta[r, 3], delta[r, 4])
-            else:
-                out[r, i] = delta[r, a]
+    for i in range(m):
+        a = axes[i]
+        if tilt and a == 3:
+            out[:, i] = np.hypot(delta[:, 3], delta[:, 4])
+        else:
+            out[:, i] = delta[:, a]
     return out
 
 
@@ -462,12 +461,4 @@ def excess_of(value: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: np.ndarr
 
     A NaN value gives NaN (it is never inside).
     """
-    out = np.empty(value.size)
-    for i in range(value.size):
-        clipped = value[i]
-        if clipped < lo[i]:
-            clipped = lo[i]
-        if clipped > hi[i]:
-            clipped = hi[i]
-        out[i] = abs(value[i] - clipped) / width[i]
-    return out
+    return np.abs(value - np.minimum(np.maximum(value, lo), hi)) / width

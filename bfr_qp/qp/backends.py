@@ -176,21 +176,16 @@ def daqp_rows(
     ``lb`` (its entries for the general rows are left as they are: ``-inf``).
     """
     ms = ub.size
-    for j in range(ms):
-        bupper[j] = ub[j]
-        blower[j] = lb[j]
+    bupper[:ms] = ub
+    blower[:ms] = lb
     mineq = 0
     if G is not None and h is not None:
         mineq = h.size
-        for i in range(mineq):
-            bupper[ms + i] = h[i]
-            for j in range(G.shape[1]):
-                rows[i, j] = G[i, j]
+        bupper[ms : ms + mineq] = h
+        rows[:mineq] = G
     if A is not None and b is not None:
-        for i in range(b.size):
-            bupper[ms + mineq + i] = b[i]
-            for j in range(A.shape[1]):
-                rows[mineq + i, j] = A[i, j]
+        bupper[ms + mineq :] = b
+        rows[mineq:] = A
 
 
 SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {

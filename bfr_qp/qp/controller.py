@@ -647,13 +647,10 @@ def accepted_step(
     """
     n, m = v.size, delta.size
     out = np.empty(3 * n + m + 1)
-    for j in range(n):
-        vj = max(v[j], lb[j] / dt)
-        vj = min(vj, ub[j] / dt)
-        out[j] = vj
-        out[n + j] = vj * dt
-        out[2 * n + j] = q[j] + out[n + j]
+    out[:n] = np.minimum(np.maximum(v, lb / dt), ub / dt)
     dq = out[n : 2 * n]
+    dq[:] = out[:n] * dt
+    out[2 * n : 3 * n] = q + dq
     out[3 * n : 3 * n + m] = delta + np.dot(jacobian, dq) + feedforward * dt
     out[3 * n + m] = np.dot(dq, dq)
     return out

@@ -100,18 +100,14 @@ def rows_satisfied(
         if not (x[j] - hi <= tol * (1.0 + abs(hi)) and lo - x[j] <= tol * (1.0 + abs(lo))):
             return False
     if G is not None and h is not None:
+        gx = np.dot(G, x)
         for i in range(h.size):
-            v = 0.0
-            for j in range(n):
-                v += G[i, j] * x[j]
-            if not v - h[i] <= tol * (1.0 + abs(h[i])):
+            if not gx[i] - h[i] <= tol * (1.0 + abs(h[i])):
                 return False
     if A is not None and b is not None:
+        ax = np.dot(A, x)
         for i in range(b.size):
-            v = 0.0
-            for j in range(n):
-                v += A[i, j] * x[j]
-            if not abs(v - b[i]) <= tol * (1.0 + abs(b[i])):
+            if not abs(ax[i] - b[i]) <= tol * (1.0 + abs(b[i])):
                 return False
     return True
 
@@ -170,16 +166,13 @@ def velocity_units(
     if b is not None:
         e = b.size
     out = np.empty(3 * n + m + e)
-    for j in range(n):
-        out[j] = c[j] * inv
-        out[n + j] = lb[j] * inv
-        out[2 * n + j] = ub[j] * inv
+    out[:n] = c * inv
+    out[n : 2 * n] = lb * inv
+    out[2 * n : 3 * n] = ub * inv
     if h is not None:
-        for i in range(m):
-            out[3 * n + i] = h[i] * inv
+        out[3 * n : 3 * n + m] = h * inv
     if b is not None:
-        for i in range(e):
-            out[3 * n + m + i] = b[i] * inv
+        out[3 * n + m :] = b * inv
     return out
 
 

@@ -150,8 +150,7 @@ def region_rows(
         rows[2, row] = shift
         rows[3, row] = gain * d - shift
         d_min = min(d_min, d)
-        for j in range(nv):
-            G[row, j] = s * jacobian[i, j]
+        G[row] = s * jacobian[i]
     return G, rows, d_min
 
 
