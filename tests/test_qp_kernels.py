@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from bfr_qp.compiled import numpy_path
-from bfr_qp.qp.assembly import UNBOUNDED, joint_box
+from bfr_qp.qp.assembly import UNBOUNDED, box_intersection, joint_box
 from bfr_qp.qp.backends import daqp_rows
 from bfr_qp.qp.controller import accepted_step
 from bfr_qp.qp.fallback import rows_satisfied, velocity_units
@@ -133,6 +133,9 @@ def test_joint_box(seed: int) -> None:
     np.testing.assert_array_equal(py[3], pos_ub)
     np.testing.assert_array_equal(py[0], np.minimum(np.maximum(pos_lb, -vel), vel))
     np.testing.assert_array_equal(py[1], np.maximum(np.minimum(pos_ub, vel), -vel))
+    py, nb = _both(box_intersection, pos_lb, pos_ub, -vel, vel)
+    np.testing.assert_array_equal(py, nb)
+    np.testing.assert_array_equal(py, joint_box(qpos, idx, lower, upper, 0.95, -vel, vel)[:2])
 
 
 def _bounds(rng, m):

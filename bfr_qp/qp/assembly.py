@@ -265,8 +265,7 @@ class JointBox:
             lb, ub, pos_lb, pos_ub = box[0], box[1], box[2], box[3]
         else:
             pos_lb, pos_ub = self.position_part(configuration, dt)
-            lb = np.minimum(np.maximum(pos_lb, vel_lb), vel_ub)
-            ub = np.maximum(np.minimum(pos_ub, vel_ub), vel_lb)
+            lb, ub = box_intersection(pos_lb, pos_ub, vel_lb, vel_ub)
         parts = {"joint_position": (pos_lb, pos_ub), "joint_velocity": (vel_lb, vel_ub)}
         acc = self.acceleration_limit
         if acc is None:
@@ -292,9 +291,8 @@ def joint_box(
 
     The position rows are mink's ``ConfigurationLimit``'s,
     ``gain (lower - q) <= dq <= gain (upper - q)`` on the limited joints ``idx``
-    (``lower``, ``upper``: their limits), ``+-UNBOUNDED`` elsewhere; the box is
-    ``lb = min(max(pos_lb, vel_lb), vel_ub)``, ``ub = max(min(pos_ub, vel_ub), vel_lb)``:
-    the velocity part always wins (see :class:`JointBox`).
+    (``lower``, ``upper``: their limits), ``+-UNBOUNDED`` elsewhere; the box is their
+    :func:`box_intersection` with the velocity box.
 
     Returns:
         Shape (4, nv): ``lb``, ``ub``, ``pos_lb``, ``pos_ub``.
@@ -309,9 +307,22 @@ def joint_box(
         j = idx[k]
         out[2, j] = gain * (lower[k] - qpos[j])
         out[3, j] = gain * (upper[k] - qpos[j])
-    for j in range(nv):
-        out[0, j] = min(max(out[2, j], vel_lb[j]), vel_ub[j])
-        out[1, j] = max(min(out[3, j], vel_ub[j]), vel_lb[j])
+    out[0:2] = box_intersection(out[2], out[3], vel_lb, vel_ub)
+    return out
+
+
+@kernel
+def box_intersection(
+    pos_lb: np.ndarray, pos_ub: np.ndarray, vel_lb: np.ndarray, vel_ub: np.ndarray
+) -> np.ndarray:
+    """``[min(max(pos_lb, vel_lb), vel_ub), max(min(pos_ub, vel_ub), vel_lb)]``, shape (2, nv).
+
+    The position box clipped into the velocity box: never empty, the velocity part wins
+    (:class:`JointBox`).
+    """
+    out = np.empty((2, vel_lb.size))
+    out[0] = np.minimum(np.maximum(pos_lb, vel_lb), vel_ub)
+    out[1] = np.maximum(np.minimum(pos_ub, vel_ub), vel_lb)
     return out
 
 
