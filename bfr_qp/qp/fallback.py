@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..compiled import kernel
 from .assembly import UNBOUNDED, StepProblem
 from .backends import QPProblem, SolverBackend
 
@@ -68,24 +69,45 @@ def constraint_violation(problem: QPProblem, x: np.ndarray) -> float:
 def satisfies(problem: QPProblem, x: np.ndarray, tolerance: float) -> bool:
     """Whether ``constraint_violation(problem, x) <= tolerance``, tested row by row.
 
-    The same test without forming the ratios, on Python floats (a dozen rows: cheaper
-    than numpy's per-call overhead; the same IEEE arithmetic, so the same verdict).
-    The products are ``ndarray.dot``: the same BLAS call as ``@`` (bitwise the same
-    numbers) at half its per-call cost for a small matrix and vector.
+    The same test without forming the ratios (:func:`rows_satisfied`, one kernel call).
     Infinite right-hand sides pass, a NaN fails.
     """
     p = problem
+    return rows_satisfied(x, p.lb, p.ub, p.G, p.h, p.A, p.b, tolerance)
+
+
+@kernel
+def rows_satisfied(
+    x: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    G: np.ndarray | None,
+    h: np.ndarray | None,
+    A: np.ndarray | None,
+    b: np.ndarray | None,
+    tolerance: float,
+) -> bool:
+    """Whether ``x`` misses no row by more than ``tolerance (1 + |rhs|)`` (:func:`satisfies`).
+
+    Box ``lb <= x <= ub``, inequalities ``G x <= h`` and equalities ``A x = b``
+    (``G, h`` and ``A, b`` may be ``None``); each row is tested as written, so a NaN
+    fails and an infinite right-hand side passes.
+    """
     tol = tolerance
-    for v, lo, hi in zip(x.tolist(), p.lb.tolist(), p.ub.tolist(), strict=True):
-        if not (v - hi <= tol * (1.0 + abs(hi)) and lo - v <= tol * (1.0 + abs(lo))):
+    n = x.size
+    for j in range(n):
+        hi, lo = ub[j], lb[j]
+        if not (x[j] - hi <= tol * (1.0 + abs(hi)) and lo - x[j] <= tol * (1.0 + abs(lo))):
             return False
-    if p.G is not None and p.h is not None:
-        for v, hi in zip(p.G.dot(x).tolist(), p.h.tolist(), strict=True):
-            if not v - hi <= tol * (1.0 + abs(hi)):
+    if G is not None and h is not None:
+        gx = np.dot(G, x)
+        for i in range(h.size):
+            if not gx[i] - h[i] <= tol * (1.0 + abs(h[i])):
                 return False
-    if p.A is not None and p.b is not None:
-        for v, rhs in zip(p.A.dot(x).tolist(), p.b.tolist(), strict=True):
-            if not abs(v - rhs) <= tol * (1.0 + abs(rhs)):
+    if A is not None and b is not None:
+        ax = np.dot(A, x)
+        for i in range(b.size):
+            if not abs(ax[i] - b[i]) <= tol * (1.0 + abs(b[i])):
                 return False
     return True
 
@@ -122,6 +144,38 @@ def solve_stage(
     return x, "solved"
 
 
+@kernel
+def velocity_units(
+    inv: float,
+    c: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    h: np.ndarray | None,
+    b: np.ndarray | None,
+) -> np.ndarray:
+    """``[c, lb, ub, h, b]`` times ``inv = 1 / dt``, one array (``h``, ``b`` may be ``None``).
+
+    The stages solve in velocity units (the module docstring): the objective's linear
+    term, the box and the right-hand sides are the displacement problem's over ``dt``.
+    """
+    n = c.size
+    m = 0
+    if h is not None:
+        m = h.size
+    e = 0
+    if b is not None:
+        e = b.size
+    out = np.empty(3 * n + m + e)
+    out[:n] = c * inv
+    out[n : 2 * n] = lb * inv
+    out[2 * n : 3 * n] = ub * inv
+    if h is not None:
+        out[3 * n : 3 * n + m] = h * inv
+    if b is not None:
+        out[3 * n + m :] = b * inv
+    return out
+
+
 class FallbackChain:
     """Runs the stages of the module docstring on a :class:`StepProblem`.
 
@@ -147,24 +201,26 @@ class FallbackChain:
         self.hard_tracking = hard_tracking
         self.tracking_weight = tracking_weight
         self.slack_weight = slack_weight
-        self._memo: tuple | None = None  # (c, lb, ub, inv, c inv, lb inv, ub inv)
 
     def run(self, step: StepProblem) -> ChainResult:
         """Try the stages in order; the first solution found is the result.
 
-        ``step``'s arrays are only read (a later run given the same ``c``, ``lb`` and
-        ``ub`` arrays reuses their velocity-unit copies, :meth:`_scaled`).
+        ``step``'s arrays are only read; the stages' velocity-unit arrays come from one
+        :func:`velocity_units` call.
         """
         inv = 1.0 / step.dt
         G, h = step.stacked_inequalities()
-        h_v = None if h is None else h * inv
-        c_v, lb_v, ub_v = self._scaled(step, inv)
+        n = step.c.size
+        units = velocity_units(inv, step.c, step.box.lb, step.box.ub, h, step.b)
+        c_v, lb_v, ub_v = units[:n], units[n : 2 * n], units[2 * n : 3 * n]
+        m = 3 * n if h is None else 3 * n + h.size
+        h_v = None if h is None else units[3 * n : m]
+        b_v = None if step.b is None else units[m:]
         tried: list[tuple[str, str]] = []
         v = None
         status = ""
         if step.A is not None and self.hard_tracking:
-            assert step.b is not None
-            problem = QPProblem(step.H, c_v, G, h_v, step.A, step.b * inv, lb_v, ub_v)
+            problem = QPProblem(step.H, c_v, G, h_v, step.A, b_v, lb_v, ub_v)
             v, outcome = solve_stage(self.backend, problem, self.check_tolerance)
             tried.append(("optimal", outcome))
             status = "optimal"
@@ -187,21 +243,6 @@ class FallbackChain:
             tried.append((status, outcome))
             slack = None if slack is None else slack * step.dt
         return ChainResult(v, status, tried, slack)
-
-    def _scaled(self, step: StepProblem, inv: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``c``, ``lb`` and ``ub`` in velocity units (times ``inv = 1/dt``).
-
-        A step solved again from the same state (the landing check) keeps its objective
-        and box (:meth:`~bfr_qp.qp.assembly.ProblemAssembler.resolved`): the scaled
-        arrays of the last call are reused while the same arrays come back.
-        """
-        c, lb, ub = step.c, step.box.lb, step.box.ub
-        memo = self._memo
-        if memo is None or memo[0] is not c or memo[1] is not lb or memo[2] is not ub:
-            memo = self._memo = (c, lb, ub, inv, c * inv, lb * inv, ub * inv)
-        elif memo[3] != inv:
-            memo = self._memo = (c, lb, ub, inv, c * inv, lb * inv, ub * inv)
-        return memo[4], memo[5], memo[6]
 
     def relaxed(
         self,
