@@ -88,3 +88,12 @@ def test_compiled_and_numpy_paths_give_the_same_runs(scenario: str, tmp_path: Pa
     for method, q in slow.items():
         assert q.shape == fast[method].shape and q.shape[0] > 10, method
         assert np.abs(q - fast[method]).max() <= TRAJECTORY_TOLERANCE, method
+
+
+def test_warm_up_compiles_the_kernels_a_run_reaches() -> None:
+    """``make setup`` runs the warm-up: a law and the QP reach their kernels in it."""
+    from bfr_qp.harness.warm import warm_kernels
+
+    counts = warm_kernels(0.005, ["planar3_polish"])
+    assert set(counts) == set(compiled.KERNELS)
+    assert sum(counts.values()) > 0  # compiled now or loaded from the disk cache
