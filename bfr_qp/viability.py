@@ -19,12 +19,11 @@ viability"; it goes beyond the paper, which works at velocity level):
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
-from scipy.linalg.lapack import dposv as _dposv
 
+from .compiled import kernel
 from .coordinates import BoundedCoordinates
 from .exceptions import InvalidParameterError
 
@@ -96,48 +95,87 @@ def max_viable_displacement(d: np.ndarray | float, c: np.ndarray | float) -> np.
         raise InvalidParameterError(f"d must not be NaN, got {d!r}")
     if np.any(~(c >= 0.0)):
         raise InvalidParameterError(f"c (a dt^2) must be >= 0, got {c!r}")
-    return _step_max(d, c)
+    return _step_max_of(d, c)
 
 
 _INF = math.inf
 
 
-def _step_maxes(ds: list[float], cs: list[float], beyond: float | None = None) -> list[float]:
-    """``step_max(d, c)`` of each pair of Python floats (checked: ``d`` not NaN, ``c >= 0``).
+@kernel
+def _step_max1(d: float, c: float) -> float:
+    """``step_max(d, c)`` of one pair of floats (checked: ``d`` not NaN, ``c >= 0``).
 
     ``n`` is the largest integer with ``c n (n + 1) / 2 <= d``, the root of the quadratic
     rounded down; the answer is ``min(d / (n + 1) + c n / 2, d)``, with the special
-    values of :func:`max_viable_displacement`. With ``beyond`` given, a distance that is
-    negative or infinite (a crossed or absent bound: no viability row) gives ``beyond``
-    instead. Python floats in one loop: the viability rows apply it to a few
-    coordinates per step, where this is several times faster than numpy's small-array
-    operations (the numbers are the same IEEE operations).
+    values of :func:`max_viable_displacement`. A kernel (:mod:`bfr_qp.compiled`).
     """
-    sqrt, floor = math.sqrt, math.floor
-    out = []
-    for d, c in zip(ds, cs):
-        if beyond is not None and not 0.0 <= d < _INF:
-            out.append(beyond)
-        elif d < 0.0 or c == _INF:
-            out.append(d)
-        elif not c > 0.0:
-            out.append(0.0)
-        elif d == _INF:
-            out.append(d)
-        else:
-            root = (sqrt(1.0 + 8.0 * d / c) - 1.0) / 2.0
-            n = float(floor(root)) if root < _INF else 0.0
-            step = d / (n + 1.0) + c * n / 2.0
-            out.append(step if step < d else d)
+    if d < 0.0 or c == _INF:
+        return d
+    if not c > 0.0:
+        return 0.0
+    if d == _INF:
+        return d
+    root = (math.sqrt(1.0 + 8.0 * d / c) - 1.0) / 2.0
+    n = np.floor(root) if root < _INF else 0.0
+    step = d / (n + 1.0) + c * n / 2.0
+    return step if step < d else d
+
+
+@kernel
+def _step_max(d: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """:func:`_step_max1` of each pair of entries of two float arrays of one size (a kernel)."""
+    out = np.empty(d.size)
+    for i in range(d.size):
+        out[i] = _step_max1(d[i], c[i])
     return out
 
 
-def _step_max(d: np.ndarray, c: np.ndarray) -> np.ndarray:
+def _step_max_of(d: np.ndarray, c: np.ndarray) -> np.ndarray:
     """:func:`max_viable_displacement` of checked float arrays (no NaN, ``c >= 0``)."""
     d, c = np.broadcast_arrays(d, c)
-    return np.array(_step_maxes(d.ravel().tolist(), c.ravel().tolist()), dtype=float).reshape(
-        d.shape
-    )
+    flat = _step_max(np.ascontiguousarray(d.ravel()), np.ascontiguousarray(c.ravel()))
+    return flat.reshape(d.shape)
+
+
+@kernel
+def _viable_steps(d_up: np.ndarray, d_lo: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``step_max`` of the distances to both bounds of each row, ``c = deceleration dt^2``.
+
+    Returns ``(steps, ok)``: ``steps[0]`` towards the lower bounds, ``steps[1]`` towards
+    the upper ones, ``inf`` where the distance is infinite, negative or NaN (no
+    viability row on that side); ``ok`` is false when a ``c`` is negative or NaN or a
+    distance is NaN (the caller raises). A kernel.
+    """
+    steps = np.empty((2, c.size))
+    ok = True
+    for i in range(c.size):
+        ci = c[i]
+        if not ci >= 0.0:
+            ok, ci = False, 0.0
+        for side, d in ((0, d_lo[i]), (1, d_up[i])):
+            if d != d:
+                ok = False
+            steps[side, i] = _step_max1(d, ci) if 0.0 <= d < _INF else _INF
+    return steps, ok
+
+
+@kernel
+def _joint_box(
+    q: np.ndarray, lower: np.ndarray, upper: np.ndarray, deceleration: np.ndarray, dt: float
+) -> tuple[np.ndarray, bool]:
+    """:func:`joint_viable_box` of float arrays of one size: ``([lb; ub], ok)`` (a kernel).
+
+    ``ok`` is false when a deceleration is negative or NaN or a distance is NaN.
+    """
+    box, ok = _viable_steps(upper - q, q - lower, deceleration * dt * dt)
+    box[0] = -box[0]
+    return box, ok
+
+
+def _raise_bad_steps(d_up: np.ndarray, d_lo: np.ndarray, c: np.ndarray) -> None:
+    """Raise what :func:`max_viable_displacement` raises for these distances and ``c``."""
+    max_viable_displacement(np.concatenate((d_up, d_lo)), np.concatenate((c, c)))
+    raise InvalidParameterError("a distance to a bound is NaN")
 
 
 def joint_viable_box(
@@ -164,37 +202,18 @@ def joint_viable_box(
     Returns:
         ``(lb, ub)``.
 
+    Raises:
+        InvalidParameterError: A NaN position or limit, or a negative or NaN ``a``.
+
     """
-    d_up = np.asarray(upper, dtype=float) - q
-    d_lo = q - np.asarray(lower, dtype=float)
-    lo_steps, up_steps = _viable_steps(d_up, d_lo, acceleration, dt, nan_raises=True)
-    return np.array([-x for x in lo_steps]), np.array(up_steps)
-
-
-def _viable_steps(
-    d_up: np.ndarray,
-    d_lo: np.ndarray,
-    deceleration: np.ndarray | list[float],
-    dt: float,
-    nan_raises: bool,
-) -> tuple[list[float], list[float]]:
-    """``step_max`` of the distances to both bounds of each row, ``c = deceleration dt^2``.
-
-    Returns ``(lo_steps, up_steps)``, ``inf`` where the distance is infinite, negative
-    (no viability row on that side) or, unless ``nan_raises``, NaN; raises as
-    :func:`max_viable_displacement` for a negative or NaN ``c`` (and a NaN distance
-    with ``nan_raises``).
-    """
-    if not isinstance(deceleration, list):
-        deceleration = np.asarray(deceleration, dtype=float).tolist()
-    cs = [x * dt * dt for x in deceleration]
-    ups, los = d_up.tolist(), d_lo.tolist()
-    total = sum(cs)  # NaN if any is
-    if not (min(cs, default=0.0) >= 0.0 and total == total) or (
-        nan_raises and math.isnan(sum(ups) + sum(los))
-    ):
-        max_viable_displacement(np.concatenate((d_up, d_lo)), np.array(cs + cs))  # raises
-    return _step_maxes(los, cs, _INF), _step_maxes(ups, cs, _INF)
+    q, lower, upper, a = np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (q, lower, upper, acceleration))
+    )
+    q, lower, upper, a = (np.ascontiguousarray(x) for x in (q, lower, upper, a))
+    box, ok = _joint_box(q, lower, upper, a, float(dt))
+    if not ok:
+        _raise_bad_steps(upper - q, q - lower, a * dt * dt)
+    return box[0], box[1]
 
 
 def region_deceleration(
@@ -238,49 +257,108 @@ def region_deceleration(
         InvalidParameterError: ``share`` outside ``(0, 1]``.
 
     """
-    return np.array(
-        _region_decelerations(jacobian, acceleration, tracked_jacobian, share, hold_others)
-    )
+    J = np.ascontiguousarray(jacobian, dtype=float)
+    held = _held_mask(hold_others, J.shape[0])
+    return _region_decelerations(J, acceleration, tracked_jacobian, share, held)
 
 
 def _region_decelerations(
-    jacobian: np.ndarray,
+    J: np.ndarray,
     acceleration: np.ndarray,
     tracked_jacobian: np.ndarray | None,
     share: float,
-    hold_others: bool | np.ndarray | tuple[bool, ...],
-) -> list[float]:
-    """:func:`region_deceleration` as a list of Python floats (what the region rows read)."""
+    held: np.ndarray,
+) -> np.ndarray:
+    """:func:`region_deceleration` of a C-contiguous ``J`` and a boolean mask ``held``.
+
+    One kernel call (:func:`_held_decelerations`); the pseudo-inverse fallback
+    (:func:`_pinv_decelerations`) when ``[JA; J_held]`` is close to rank deficient.
+    """
     share = _checked_share(share)
-    J = np.asarray(jacobian, dtype=float)
-    m = J.shape[0]
-    held = _held_rows(hold_others, m)
-    alpha = _decelerations(J, _tracked(tracked_jacobian), held, np.asarray(acceleration, float))
-    h = held.size
-    if not h:
-        return [share * x for x in alpha]
-    # The m coordinates braking at once share the acceleration box: the mean of
-    # their m braking changes dv_k is in the box (it is convex), so each gets 1/m.
-    shares = [share / (1.0 + h)] * m
-    for k in held.tolist():
-        shares[k] = share / h
-    return [s * x for s, x in zip(shares, alpha)]
+    a = np.ascontiguousarray(acceleration, dtype=float)
+    JA = _tracked(tracked_jacobian, J.shape[1])
+    alpha, ok = _held_decelerations(J, JA, held, a, share)
+    return alpha if ok else _pinv_decelerations(J, JA, held, a, share)
 
 
-_NONE_HELD = np.zeros(0, dtype=int)
-_NONE_HELD.setflags(write=False)
+def _approach_decelerations(
+    coordinates: BoundedCoordinates,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    tracked_jacobian: np.ndarray | None,
+    share: float,
+) -> np.ndarray:
+    """:func:`region_deceleration` holding the coordinates that approach a bound.
+
+    A coordinate approaches a bound when its rate ``feedforward + J velocity`` (the
+    previous joint velocity; zeros when unknown) points towards a finite one
+    (:func:`_approaching`): one kernel call (:func:`_approaching_decelerations`) for
+    :class:`~bfr_qp.qp.RegionLimit`. ``share`` must already be checked, ``velocity`` and
+    ``acceleration`` float arrays of shape (nv,).
+    """
+    J = np.ascontiguousarray(coordinates.jacobian, dtype=float)
+    JA = _tracked(tracked_jacobian, J.shape[1])
+    args = (velocity, coordinates.feedforward, coordinates.lo, coordinates.hi)
+    alpha, ok = _approaching_decelerations(J, JA, acceleration, share, *args)
+    if ok:
+        return alpha
+    return _pinv_decelerations(J, JA, _approaching(J, *args), acceleration, share)
 
 
-def _held_rows(hold_others: bool | np.ndarray | tuple[bool, ...], m: int) -> np.ndarray:
-    """Indices of the rows held while another brakes (none for a single row)."""
-    if m < 2 or hold_others is False:
-        return _NONE_HELD
-    if hold_others is True:
-        return np.arange(m)
+def _pinv_decelerations(
+    J: np.ndarray, JA: np.ndarray, held: np.ndarray, a: np.ndarray, share: float
+) -> np.ndarray:
+    """:func:`region_deceleration` by pseudo-inverses (:func:`_null_space_rows_pinv`)."""
+    rows = _held_rows(held)
+    U = _null_space_rows_pinv(J, JA if JA.shape[0] else None, rows)
+    return _shared(_deceleration_along(U, a), rows, share)
+
+
+@kernel
+def _approaching(
+    J: np.ndarray, velocity: np.ndarray, feedforward: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> np.ndarray:
+    """Mask of the coordinates whose rate ``feedforward + J velocity`` points to a finite bound (a kernel)."""
+    out = np.empty(J.shape[0], dtype=np.bool_)
+    for i in range(J.shape[0]):
+        moved = 0.0
+        for j in range(J.shape[1]):
+            moved += J[i, j] * velocity[j]
+        rate = feedforward[i] + moved
+        out[i] = (rate > 0.0 and math.isfinite(hi[i])) or (rate < 0.0 and math.isfinite(lo[i]))
+    return out
+
+
+@kernel
+def _approaching_decelerations(
+    J: np.ndarray,
+    JA: np.ndarray,
+    a: np.ndarray,
+    share: float,
+    velocity: np.ndarray,
+    feedforward: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> tuple[np.ndarray, bool]:
+    """:func:`_held_decelerations` holding the :func:`_approaching` coordinates (a kernel)."""
+    held = _approaching(J, velocity, feedforward, lo, hi)
+    return _held_decelerations(J, JA, held, a, share)
+
+
+def _held_mask(hold_others: bool | np.ndarray | tuple[bool, ...], m: int) -> np.ndarray:
+    """The rows held while another brakes, as a boolean mask of shape (m,)."""
+    if hold_others is False or hold_others is True:
+        return np.full(m, hold_others)
     hold = np.asarray(hold_others, dtype=bool)
-    if hold.shape != (m,):
-        hold = np.broadcast_to(hold, (m,))
-    return hold.nonzero()[0]
+    return np.ascontiguousarray(np.broadcast_to(hold, (m,)))
+
+
+@kernel
+def _held_rows(held: np.ndarray) -> np.ndarray:
+    """Indices of the rows held while another brakes (none for a single row; a kernel)."""
+    if held.size < 2:
+        return np.zeros(0, dtype=np.int64)
+    return np.nonzero(held)[0]
 
 
 def _checked_share(share: float) -> float:
@@ -291,34 +369,66 @@ def _checked_share(share: float) -> float:
     return value
 
 
-def _tracked(tracked_jacobian: np.ndarray | None) -> np.ndarray | None:
-    """The tracked rows as a float array, ``None`` when there are none."""
-    if tracked_jacobian is None:
-        return None
-    JA = np.asarray(tracked_jacobian, dtype=float)
-    return JA if JA.size else None
+_EMPTY_ROWS: dict[int, np.ndarray] = {}
 
 
-def _deceleration_along(U: np.ndarray, a: np.ndarray) -> list[float]:
-    """``|u|^2 / max_j(|u_j| / a_j)`` for each row ``u`` of ``U``.
+def _tracked(tracked_jacobian: np.ndarray | None, nv: int) -> np.ndarray:
+    """The tracked rows as a C-contiguous float array, shape (0, nv) when there are none."""
+    if tracked_jacobian is not None:
+        JA = np.ascontiguousarray(tracked_jacobian, dtype=float)
+        if JA.size:
+            return JA
+    empty = _EMPTY_ROWS.get(nv)
+    if empty is None:
+        empty = _EMPTY_ROWS[nv] = np.zeros((0, nv))
+    return empty
 
-    ``inf`` where only unlimited joints move along ``u``, 0 where ``u = 0``. The
-    reductions run on Python floats (faster than numpy's for a few rows of ``nv``).
+
+@kernel
+def _deceleration_along(U: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """loops (experiment)."""
+    out = np.empty(U.shape[0])
+    for i in range(U.shape[0]):
+        ratio, norm = 0.0, 0.0
+        for j in range(U.shape[1]):
+            u = U[i, j]
+            norm += u * u
+            r = abs(u) / a[j]
+            if r > ratio:
+                ratio = r
+        out[i] = norm / ratio if ratio > 0.0 else (_INF if norm > 0.0 else 0.0)
+    return out
+
+
+@kernel
+def _deceleration_of_residuals(W: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """loops (experiment)."""
+    out = np.empty(W.shape[0])
+    for i in range(W.shape[0]):
+        ratio = 0.0
+        for j in range(W.shape[1]):
+            r = abs(W[i, j]) / a[j]
+            if r > ratio:
+                ratio = r
+        out[i] = 1.0 / ratio if ratio > 0.0 else _INF
+    return out
+
+
+@kernel
+def _shared(alpha: np.ndarray, held: np.ndarray, share: float) -> np.ndarray:
+    """``alpha`` times each coordinate's share of the acceleration box (a kernel).
+
+    The ``m`` coordinates braking at once (the ``h`` held ones and the one braking)
+    share the box: the mean of their ``m`` braking changes ``dv_k`` is in the box (it
+    is convex), so each gets ``1/m``: ``share / h`` for a held one, ``share / (1 + h)``
+    for one not held; ``share`` when none is held.
     """
-    if not U.shape[1]:
-        return [0.0] * U.shape[0]
-    ratios = map(max, (np.abs(U) / a).tolist())
-    norms = map(sum, (U * U).tolist())
-    return [n / r if r > 0.0 else (_INF if n > 0.0 else 0.0) for n, r in zip(norms, ratios)]
-
-
-def _deceleration_of_residuals(W: np.ndarray, a: np.ndarray, first: int) -> list[float]:
-    """:func:`_deceleration_along` of the rows ``u = W_p / |W_p|^2``, ``p >= first`` (``W_p != 0``).
-
-    The scale cancels: ``|u|^2 / max_j(|u_j| / a_j) = 1 / max_j(|W_pj| / a_j)``.
-    """
-    ratios = map(max, (np.abs(W) / a)[first:].tolist())  # whole W: one contiguous pass
-    return [1.0 / r if r > 0.0 else _INF for r in ratios]
+    h = held.size
+    if not h:
+        return alpha * share
+    scale = np.full(alpha.size, share / (1.0 + h))
+    scale[held] = share / h
+    return alpha * scale
 
 
 _RCOND = 1e-10
@@ -334,66 +444,82 @@ lose about ``1e-12`` relative at most (the shipped scenarios stay below 400); ab
 lengths) :func:`_null_space_rows_pinv` is used."""
 
 
-def _decelerations(
-    J: np.ndarray, JA: np.ndarray | None, held: np.ndarray, a: np.ndarray
-) -> list[float]:
-    """``|u_k|^2 / max_j(|u_kj| / a_j)`` with ``u_k = J_k - (J_k H_k^+) H_k``.
+@kernel
+def _held_decelerations(
+    J: np.ndarray, JA: np.ndarray, held: np.ndarray, a: np.ndarray, share: float
+) -> tuple[np.ndarray, bool]:
+    """:func:`region_deceleration` by one factorisation; ``ok`` false: use the fallback (a kernel).
 
-    ``H_k = [JA; J_held]`` without row ``k``. With ``M = [JA; J_held]`` and its Gram
-    matrix ``G = M M^T``, one Cholesky solve ``W = G^{-1} M`` gives every row at once
-    (docs/theory.md, section 9): a row ``k`` not held is projected on the row space of
-    ``M``, ``u_k = J_k - (J_k M^T) W``; a held one, row ``p`` of ``M``, is its residual
-    against the other rows of ``M``, ``u_k = W_p / (G^{-1})_pp`` (``W_p`` is orthogonal
-    to the other rows, ``W_p J_k^T = 1`` and ``|W_p|^2 = (G^{-1})_pp`` as
-    ``W W^T = G^{-1}``). When ``G`` is not safely positive definite
-    (:func:`_gram_solve`) the pseudo-inverse of each ``H_k`` is used instead
+    ``u_k = J_k - (J_k H_k^+) H_k`` with ``H_k = [JA; J_held]`` without row ``k``. With
+    ``M = [JA; J_held]``, its Gram matrix ``G = M M^T = L L^T`` and the orthonormal rows
+    ``Y = L^{-1} M`` (:func:`_orthonormal_rows`), ``W = G^{-1} M = L^{-T} Y`` gives
+    every row at once (docs/theory.md, section 9): a row ``k`` not held is projected
+    off the row space of ``M``, ``u_k = J_k - (J_k Y^T) Y``; a held one, row ``p`` of
+    ``M``, is its residual against the other rows of ``M``, ``u_k = W_p / (G^{-1})_pp``
+    (``W_p`` is orthogonal to the other rows, ``W_p J_k^T = 1`` and
+    ``|W_p|^2 = (G^{-1})_pp`` as ``W W^T = G^{-1}``). When ``G`` is not safely positive
+    definite ``ok`` is false and the caller takes the pseudo-inverse of each ``H_k``
     (:func:`_null_space_rows_pinv`).
     """
-    m, h = J.shape[0], held.size
-    if JA is None:
-        if not h:
-            return _deceleration_along(J, a)
-        M = J if h == m else J[held]
-    elif h:
-        M = np.concatenate((JA, J if h == m else J[held]))
-    else:
-        M = JA
-    W = _gram_solve(M)
-    if W is None:
-        return _deceleration_along(_null_space_rows_pinv(J, JA, held), a)
-    first = M.shape[0] - h  # the held rows of M
-    if h == m:  # every row held
-        return _deceleration_of_residuals(W, a, first)
-    alpha = _deceleration_along(J - J.dot(M.T).dot(W), a)
-    for k, value in zip(held.tolist(), _deceleration_of_residuals(W, a, first)):
-        alpha[k] = value
-    return alpha
+    rows = _held_rows(held)
+    h = rows.size
+    if not JA.shape[0] and not h:
+        return _shared(_deceleration_along(J, a), rows, share), True
+    M = np.concatenate((JA, J[rows]))
+    Y, Linv, ok = _orthonormal_rows(M)
+    if not ok:
+        return np.empty(0), False
+    W = np.ascontiguousarray(Linv[:, JA.shape[0] :].T).dot(Y)  # the held rows of G^-1 M
+    residual = _deceleration_of_residuals(W, a)
+    if h == J.shape[0]:  # every row held
+        return _shared(residual, rows, share), True
+    alpha = _deceleration_along(J - J.dot(Y.T).dot(Y), a)
+    alpha[rows] = residual
+    return _shared(alpha, rows, share), True
 
 
-def _gram_solve(M: np.ndarray) -> np.ndarray | None:
-    """``W = G^{-1} M`` with ``G = M M^T``, by one Cholesky solve ``G = R^T R``.
+@kernel
+def _orthonormal_rows(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``(Y, L^{-1}, ok)``: ``Y = L^{-1} M`` with ``G = M M^T = L L^T`` (Cholesky; a kernel).
 
-    ``None`` when the rows of ``M`` are close to dependent: the factorisation fails, a
-    pivot ``R_pp^2`` (the squared distance of row ``p`` to the span of the rows before
-    it) is below ``G_pp / _GRAM_LIMIT`` (this catches rank deficiency, where ``W`` is
-    not reliable), or ``trace(G) trace(G^{-1})`` exceeds :data:`_GRAM_LIMIT`
-    (``trace(G^{-1}) = |W|^2`` as ``W W^T = G^{-1}``). NaN also gives ``None``.
+    The rows of ``Y`` are orthonormal and span those of ``M``; ``G^{-1} M = L^{-T} Y``.
+    ``ok`` is false (and the arrays meaningless) when the rows of ``M`` are close to
+    dependent: a pivot ``L_pp^2`` (the squared distance of row ``p`` to the span of
+    the rows before it) is not positive or below ``G_pp / _GRAM_LIMIT`` (this catches
+    rank deficiency), or ``trace(G) trace(G^{-1})`` exceeds :data:`_GRAM_LIMIT`
+    (``trace(G^{-1}) = |L^{-1}|^2``). NaN also gives ``ok`` false. The factorisation
+    and ``L^{-1}`` of the few rows are written out (no LAPACK call).
     """
     G = M.dot(M.T)
-    R, W, info = _dposv(G, M)
-    if info:
-        return None
-    diagonal = G.diagonal().tolist()
-    pivots = [r * r * _GRAM_LIMIT >= g for r, g in zip(R.diagonal().tolist(), diagonal)]
-    if all(pivots):
-        w = W.ravel("K")  # a view of the (Fortran-ordered) solution: no copy as in vdot
-        if sum(diagonal) * float(w.dot(w)) <= _GRAM_LIMIT:
-            return W
-    return None
+    p = G.shape[0]
+    L = np.zeros((p, p))
+    for j in range(p):
+        pivot = G[j, j]
+        for k in range(j):
+            pivot -= L[j, k] * L[j, k]
+        if not (pivot > 0.0 and pivot * _GRAM_LIMIT >= G[j, j]):
+            return M, L, False
+        L[j, j] = math.sqrt(pivot)
+        for i in range(j + 1, p):
+            t = G[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / L[j, j]
+    Linv = np.zeros((p, p))
+    for i in range(p):
+        Linv[i, i] = 1.0 / L[i, i]
+        for j in range(i):
+            t = 0.0
+            for k in range(j, i):
+                t += L[i, k] * Linv[k, j]
+            Linv[i, j] = -t / L[i, i]
+    if np.trace(G) * np.sum(Linv * Linv) <= _GRAM_LIMIT:
+        return Linv.dot(M), Linv, True
+    return M, L, False
 
 
 def _null_space_rows_pinv(J: np.ndarray, JA: np.ndarray | None, held: np.ndarray) -> np.ndarray:
-    """The rows ``u_k`` of :func:`_decelerations` by pseudo-inverses (``rcond`` :data:`_RCOND`), rank deficiency included.
+    """The rows ``u_k`` of :func:`_held_decelerations` by pseudo-inverses (``rcond`` :data:`_RCOND`), rank deficiency included.
 
     The pseudo-inverses of the ``H_k`` of one shape are computed as one stack (``pinv``
     of a stack is, matrix by matrix, the ``pinv`` of each).
@@ -442,40 +568,47 @@ def joint_deceleration(
         Shape (nv,).
 
     """
-    a = np.asarray(acceleration, dtype=float)
-    JA = _tracked(tracked_jacobian)
-    if JA is None:
+    a = np.ascontiguousarray(acceleration, dtype=float)
+    JA = _tracked(tracked_jacobian, a.size)
+    if not JA.shape[0]:
         return a.copy()
     share = _checked_share(share)
-    # The rows N_A e_j of N_A = I - JA^T (JA JA^T)^{-1} JA (symmetric). Their squared
-    # norms are N_jj, but summed from the entries they keep more digits near 0.
-    W = _gram_solve(JA)
-    eye = _identity(a.size)
-    N = _null_space_rows_pinv(eye, JA, _NONE_HELD) if W is None else eye - JA.T.dot(W)
-    alpha = _deceleration_along(N, a)
-    return np.array([min(share * x, y) for x, y in zip(alpha, a.tolist())])
+    alpha, ok = _joint_decelerations(JA, a, share)
+    if ok:
+        return alpha
+    N = _null_space_rows_pinv(np.eye(a.size), JA, np.zeros(0, dtype=np.int64))
+    return _capped_along(N, a, share)
 
 
-@functools.lru_cache(maxsize=8)
-def _identity(n: int) -> np.ndarray:
-    eye = np.eye(n)
-    eye.setflags(write=False)
-    return eye
+@kernel
+def _capped_along(N: np.ndarray, a: np.ndarray, share: float) -> np.ndarray:
+    """``min(share |u_j|^2 / max_i(|u_ji| / a_i), a_j)`` for the rows ``u_j`` of ``N`` (a kernel)."""
+    return np.minimum(share * _deceleration_along(N, a), a)
 
 
-def _bound_motion(
-    now: np.ndarray, nxt: np.ndarray, rate: np.ndarray, dt: float
-) -> np.ndarray | None:
-    """A bound's motion over the step: ``next - now`` if known, else ``rate dt`` (0 if infinite).
+@kernel
+def _joint_decelerations(JA: np.ndarray, a: np.ndarray, share: float) -> tuple[np.ndarray, bool]:
+    """:func:`joint_deceleration` by one Gram solve; ``ok`` false: use the fallback (a kernel).
 
-    ``None`` for a bound that does not move (``next is now``, rate 0).
+    The rows ``N_A e_j`` of ``N_A = I - JA^T (JA JA^T)^{-1} JA = I - Y^T Y`` (symmetric;
+    ``Y`` the orthonormal rows of :func:`_orthonormal_rows`). Their squared norms are
+    ``N_jj``, but summed from the entries they keep more digits near 0.
     """
-    if nxt is now and not any(rate.tolist()):
-        return None  # a constant bound (the usual case)
-    move = rate * dt
-    # next - now only where they differ: never inf - inf.
-    np.subtract(nxt, now, out=move, where=nxt != now)
-    return np.where(np.isfinite(now) & np.isfinite(move), move, 0.0)
+    Y, _, ok = _orthonormal_rows(JA)
+    if not ok:
+        return np.empty(0), False
+    return _capped_along(np.eye(a.size) - Y.T.dot(Y), a, share), True
+
+
+@kernel
+def _bound_motion(now: float, nxt: float, rate: float, dt: float) -> float:
+    """A bound's motion over the step: ``next - now`` if known, else ``rate dt`` (a kernel).
+
+    0 where the bound or its motion is infinite (``next - now`` only where they differ:
+    never ``inf - inf``).
+    """
+    move = nxt - now if nxt != now else rate * dt
+    return move if math.isfinite(now) and math.isfinite(move) else 0.0
 
 
 def region_viable_rows(
@@ -506,23 +639,51 @@ def region_viable_rows(
         crossed (the region rows' recovery rule applies there).
 
     """
-    down, up = _region_caps(coordinates, np.asarray(deceleration, dtype=float).tolist(), dt)
-    return np.array(down), np.array(up)
+    rows = _checked_viable_rows(coordinates, deceleration, dt)
+    return rows[0], rows[1]
 
 
 def _region_caps(
-    coordinates: BoundedCoordinates, deceleration: list[float], dt: float
-) -> tuple[list[float], list[float]]:
-    """:func:`region_viable_rows` as lists of Python floats (what the region rows read)."""
+    coordinates: BoundedCoordinates, deceleration: np.ndarray, dt: float
+) -> list[list[float]]:
+    """:func:`region_viable_rows` as ``[down, up]``, lists of Python floats (what the region rows read)."""
+    return _checked_viable_rows(coordinates, deceleration, dt).tolist()
+
+
+def _checked_viable_rows(
+    coordinates: BoundedCoordinates, deceleration: np.ndarray, dt: float
+) -> np.ndarray:
+    """``[down; up]`` of :func:`region_viable_rows`, shape (2, m): one kernel call (:func:`_viable_rows`).
+
+    Raises:
+        InvalidParameterError: A negative or NaN deceleration.
+
+    """
     x = coordinates.value
-    lo_steps, up_steps = _viable_steps(
-        coordinates.hi - x, x - coordinates.lo, deceleration, dt, nan_raises=False
-    )
-    down = [-v for v in lo_steps]
-    move = _bound_motion(coordinates.hi, coordinates.hi_next, coordinates.hi_rate, dt)
-    if move is not None:
-        up_steps = [v + w for v, w in zip(up_steps, move.tolist())]
-    move = _bound_motion(coordinates.lo, coordinates.lo_next, coordinates.lo_rate, dt)
-    if move is not None:
-        down = [v + w for v, w in zip(down, move.tolist())]
-    return down, up_steps
+    args = (x, coordinates.lo, coordinates.hi, coordinates.lo_next, coordinates.hi_next)
+    rates = (coordinates.lo_rate, coordinates.hi_rate)
+    alpha = np.ascontiguousarray(deceleration, dtype=float)
+    rows, ok = _viable_rows(*args, *rates, alpha, float(dt))
+    if not ok:
+        _raise_bad_steps(coordinates.hi - x, x - coordinates.lo, alpha * dt * dt)
+    return rows
+
+
+@kernel
+def _viable_rows(
+    value: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    lo_next: np.ndarray,
+    hi_next: np.ndarray,
+    lo_rate: np.ndarray,
+    hi_rate: np.ndarray,
+    alpha: np.ndarray,
+    dt: float,
+) -> tuple[np.ndarray, bool]:
+    """``([down; up], ok)`` of :func:`region_viable_rows` (a kernel; ``ok`` as :func:`_viable_steps`)."""
+    rows, ok = _viable_steps(hi - value, value - lo, alpha * dt * dt)
+    for i in range(value.size):
+        rows[0, i] = -rows[0, i] + _bound_motion(lo[i], lo_next[i], lo_rate[i], dt)
+        rows[1, i] = rows[1, i] + _bound_motion(hi[i], hi_next[i], hi_rate[i], dt)
+    return rows, ok

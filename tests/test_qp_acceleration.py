@@ -131,3 +131,28 @@ def test_assumed_limits_on_the_iiwa(panda):
     qp = QPController(iiwa, _circle(iiwa), REGION, kn=20.0)
     step = qp.step(iiwa.home, 0.0, DT)
     assert np.all(np.abs(step.qdot) <= 10.0 * DT * (1 + 1e-9))
+
+
+def test_clip_kernels_equal_their_numpy_functions():
+    """The kernels of :class:`AccelerationLimit` against their numpy functions (1e-12 relative)."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.qp.acceleration_limit import _acceleration_box, _clipped_box
+
+    rng = np.random.default_rng(31)
+    for _ in range(100):
+        n = int(rng.integers(1, 9))
+        q = rng.uniform(-1.2, 1.2, n)
+        lower = np.where(rng.random(n) < 0.2, -np.inf, -np.ones(n))
+        upper = np.where(rng.random(n) < 0.2, np.inf, np.ones(n))
+        decel = rng.uniform(0.0, 20.0, n)
+        a = np.where(rng.random(n) < 0.2, np.inf, rng.uniform(1.0, 20.0, n))
+        low, high = -rng.uniform(0.0, 0.02, n), rng.uniform(0.0, 0.02, n)
+        qdot = rng.uniform(-2.0, 2.0, n)
+        args = (q, lower, upper, decel, 0.004, low, high, qdot, a)
+        ref, got = numpy_path(_clipped_box)(*args), _clipped_box(*args)
+        np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=0.0)
+        assert got[1:] == ref[1:]
+        for x, y in zip(
+            _acceleration_box(qdot, a, 0.004), numpy_path(_acceleration_box)(qdot, a, 0.004)
+        ):
+            np.testing.assert_allclose(x, y, rtol=1e-12, atol=0.0)

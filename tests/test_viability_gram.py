@@ -28,7 +28,7 @@ from bfr_qp.coordinates import BoundedCoordinates
 from bfr_qp.deviation import Frame, compute_deviation
 from bfr_qp.qp import AccelerationLimit
 from bfr_qp.viability import (
-    _gram_solve,
+    _orthonormal_rows,
     joint_deceleration,
     joint_viable_box,
     max_viable_displacement,
@@ -238,7 +238,7 @@ def test_more_rows_than_joints_take_the_pseudo_inverse_path():
                 continue
             M = np.vstack(parts)
             if M.shape[0] > M.shape[1]:
-                assert _gram_solve(M) is None
+                assert not _orthonormal_rows(M)[2]
                 fallbacks += 1
             got = region_deceleration(J, a, JA, 0.5, hold_others=hold)
             ref = _reference_region_deceleration(J, a, JA, 0.5, hold)
@@ -297,7 +297,7 @@ def test_rank_deficient_rows_take_the_pseudo_inverse_path():
             M = Jc[mask] if JAc is None else np.vstack([JAc, Jc[mask]])
             if not M.shape[0] or np.linalg.matrix_rank(M) == M.shape[0]:
                 continue  # this hold pattern leaves M of full rank
-            assert _gram_solve(M) is None
+            assert not _orthonormal_rows(M)[2]
             got = region_deceleration(Jc, a, JAc, 0.5, hold_others=hold)
             ref = _reference_region_deceleration(Jc, a, JAc, 0.5, hold)
             rel, lock = _agreement(got, ref, Jc, a, 0.5)
@@ -326,7 +326,7 @@ def test_singular_arm_configuration_takes_the_pseudo_inverse_path():
         (np.vstack([x, y, rz]), None, True),
     ):
         M = J if JA is None else np.vstack([JA, J] if hold else [JA])
-        assert _gram_solve(M) is None
+        assert not _orthonormal_rows(M)[2]
         got = region_deceleration(J, a, JA, 0.5, hold_others=hold)
         ref = _reference_region_deceleration(J, a, JA, 0.5, hold)
         rel, lock = _agreement(got, ref, J, a, 0.5)
@@ -336,7 +336,7 @@ def test_singular_arm_configuration_takes_the_pseudo_inverse_path():
     np.testing.assert_allclose(got, ref, rtol=RTOL)
     # Bent, the Cholesky solve is used again.
     JA = _deviation_jacobian("planar3", np.array([0.3, 0.6, -0.4]))[[0, 1]]
-    assert _gram_solve(JA) is not None
+    assert _orthonormal_rows(JA)[2]
     got = joint_deceleration(a, JA, 0.5)
     np.testing.assert_allclose(got, _reference_joint_deceleration(a, JA, 0.5), rtol=RTOL)
 
@@ -356,7 +356,7 @@ def test_nearly_dependent_rows_switch_to_the_fallback():
         (1e-12, False),
     ):
         JA = np.vstack([base, base + eps * other])
-        assert (_gram_solve(JA) is not None) == cholesky
+        assert _orthonormal_rows(JA)[2] == cholesky
         got = joint_deceleration(a, JA, 0.5)
         ref = _reference_joint_deceleration(a, JA, 0.5)
         # Both lose precision with cond(JA) ~ 1 / eps (the reference too).
@@ -450,3 +450,120 @@ def test_clip_equals_the_former_implementation_and_follows_the_previous_velocity
     np.testing.assert_array_equal(
         limit.acceleration_box(0.004)[1], limit.acceleration * 0.004 * 0.004
     )
+
+
+# ------------------------------------------------------------- compiled kernels
+KERNEL_RTOL = 1e-12
+"""Agreement of a kernel's numba compilation with its numpy function (numba may reorder
+sums; the inputs here are well conditioned)."""
+
+
+def _assert_same(got, ref, where=""):
+    """Equal structure; floats to :data:`KERNEL_RTOL` (same infinities), the rest exactly."""
+    if isinstance(ref, tuple):
+        assert isinstance(got, tuple) and len(got) == len(ref), where
+        for i, (g, r) in enumerate(zip(got, ref)):
+            _assert_same(g, r, f"{where}[{i}]")
+        return
+    got, ref = np.asarray(got), np.asarray(ref)
+    assert got.shape == ref.shape, where
+    if ref.dtype.kind == "f":
+        np.testing.assert_allclose(got, ref, rtol=KERNEL_RTOL, atol=0.0, err_msg=where)
+    else:
+        np.testing.assert_array_equal(got, ref, err_msg=where)
+
+
+def _both(k, *args):
+    """``k``'s numpy function and ``k`` itself (numba's compilation) on the same inputs."""
+    from bfr_qp.compiled import numpy_path
+
+    copies = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+    return numpy_path(k)(*copies), k(*args)
+
+
+def test_step_kernels_equal_their_numpy_functions():
+    from bfr_qp import viability as v
+
+    rng = np.random.default_rng(21)
+    for _ in range(100):
+        n = int(rng.integers(1, 9))
+        d = np.where(rng.random(n) < 0.2, np.inf, rng.uniform(-0.1, 1.0, n))
+        d[rng.random(n) < 0.1] = np.nan
+        c = np.where(rng.random(n) < 0.1, np.inf, 10 ** rng.uniform(-8, -1, n))
+        c[rng.random(n) < 0.1] = 0.0
+        if rng.random() < 0.1:
+            c[0] = -1.0  # not ok
+        d_lo = rng.uniform(-0.1, 1.0, n)
+        clean = np.where(np.isnan(d), 0.5, d)
+        ref, got = _both(v._step_max, clean, np.where(c >= 0.0, c, 0.0))
+        _assert_same(got, ref, "step_max")
+        for x, y in zip(clean, np.where(c >= 0.0, c, 0.0)):
+            _assert_same(*_both(v._step_max1, float(x), float(y))[::-1], "step_max1")
+        _assert_same(*_both(v._viable_steps, d, d_lo, c)[::-1], "viable_steps")
+        q = rng.uniform(-1.5, 1.5, n)
+        lower, upper = -np.ones(n), np.where(rng.random(n) < 0.2, np.inf, np.ones(n))
+        _assert_same(*_both(v._joint_box, q, lower, upper, 1e3 * c, 0.004)[::-1], "joint_box")
+        value = rng.uniform(-1.0, 1.0, n)
+        lo, hi = lower, upper
+        lo_next = lo + rng.uniform(-0.01, 0.01, n) * (rng.random(n) < 0.5)
+        hi_next = hi + rng.uniform(-0.01, 0.01, n) * (rng.random(n) < 0.5)
+        rates = rng.uniform(-1.0, 1.0, (2, n))
+        args = (value, lo, hi, lo_next, hi_next, rates[0], rates[1], 1e3 * c, 0.004)
+        _assert_same(*_both(v._viable_rows, *args)[::-1], "viable_rows")
+        for now, nxt, rate in zip(hi, hi_next, rates[1]):
+            args = (float(now), float(nxt), float(rate), 0.004)
+            _assert_same(*_both(v._bound_motion, *args)[::-1], "bound_motion")
+
+
+def test_deceleration_kernels_equal_their_numpy_functions():
+    from bfr_qp import viability as v
+
+    rng = np.random.default_rng(22)
+    for _ in range(100):
+        J, JA, a = _random_case(rng, full_rank=rng.random() < 0.8)
+        JA = np.zeros((0, J.shape[1])) if JA is None else JA
+        m = J.shape[0]
+        held = rng.random(m) < 0.5
+        share = float(rng.uniform(0.1, 1.0))
+        velocity = rng.standard_normal(J.shape[1])
+        ff, lo, hi = rng.standard_normal(m), -np.ones(m), np.where(held, np.inf, 1.0)
+        for k, args in (
+            (v._deceleration_along, (J, a)),
+            (v._deceleration_of_residuals, (J, a)),
+            (v._held_rows, (held,)),
+            (v._shared, (rng.uniform(0, 5, m), np.flatnonzero(held), share)),
+            (v._held_decelerations, (J, JA, held, a, share)),
+            (v._approaching, (J, velocity, ff, lo, hi)),
+            (v._approaching_decelerations, (J, JA, a, share, velocity, ff, lo, hi)),
+            (v._capped_along, (np.eye(a.size) - J.T.dot(np.linalg.pinv(J.T)), a, share)),
+        ):
+            ref, got = _both(k, *args)
+            _assert_same(got, ref, k.__name__)
+        if JA.shape[0]:
+            ref, got = _both(v._joint_decelerations, JA, a, share)
+            assert got[1] == ref[1]
+            if ref[1]:
+                _assert_same(got[0], ref[0], "joint_decelerations")
+        M = np.vstack([JA, J])
+        ref, got = _both(v._orthonormal_rows, M)
+        assert got[2] == ref[2]
+        if ref[2]:
+            _assert_same(got[:2], ref[:2], "orthonormal_rows")
+
+
+def test_orthonormal_rows_against_numpy_cholesky():
+    """``Y = L^{-1} M``: orthonormal rows, ``L`` numpy's Cholesky factor of ``M M^T``."""
+    from bfr_qp.viability import _orthonormal_rows
+
+    rng = np.random.default_rng(23)
+    for p in range(1, 7):
+        M = rng.standard_normal((p, 7)) * 10 ** rng.uniform(-0.3, 0.3, (p, 1))
+        Y, Linv, ok = _orthonormal_rows(M)
+        assert ok
+        L = np.linalg.cholesky(M @ M.T)
+        np.testing.assert_allclose(Linv @ L, np.eye(p), atol=1e-12)
+        np.testing.assert_allclose(Y @ Y.T, np.eye(p), atol=1e-12)
+        np.testing.assert_allclose(L @ Y, M, atol=1e-12 * np.abs(M).max())
+    # A zero row and a duplicate row: no factorisation.
+    assert not _orthonormal_rows(np.vstack([M[:2], np.zeros(7)]))[2]
+    assert not _orthonormal_rows(np.vstack([M[:2], M[1]]))[2]

@@ -30,8 +30,9 @@ import mujoco
 import numpy as np
 
 from .._validation import as_finite_array
+from ..compiled import kernel
 from ..exceptions import InvalidParameterError
-from ..viability import joint_viable_box
+from ..viability import _joint_box, _raise_bad_steps
 
 __all__ = ["AccelerationLimit"]
 
@@ -111,11 +112,13 @@ class AccelerationLimit(mink.Limit):
         if pos.size and np.all(np.diff(qpos_of_dof[pos]) == 1):
             self._pos_qpos = slice(int(qpos_of_dof[pos[0]]), int(qpos_of_dof[pos[-1]]) + 1)
         self._all_dofs = pos.size == nv  # then pos is 0..nv-1
-        self._lower = lower[pos]
-        self._upper = upper[pos]
-        self._unbounded = (_read_only(np.full(nv, -np.inf)), _read_only(np.full(nv, np.inf)))
+        # The viability rows' limits on every dof: -inf/inf (no row) off the limited ones.
+        self._lower = np.full(nv, -np.inf)
+        self._upper = np.full(nv, np.inf)
+        if self.viable:
+            self._lower[pos], self._upper[pos] = lower[pos], upper[pos]
+        self._open = (np.full(nv, -np.inf), np.full(nv, np.inf))  # passed, never written
         self._box: tuple[float, np.ndarray, np.ndarray] | None = None
-        self._c: tuple[float, np.ndarray] = (np.nan, self._a)
         self._qdot_prev = np.zeros(nv)
         self.last_clipped = np.zeros(0, dtype=int)
         self.last_viable = (np.full(nv, -np.inf), np.full(nv, np.inf))
@@ -173,16 +176,9 @@ class AccelerationLimit(mink.Limit):
         """
         box = self._box
         if box is None or box[0] != dt:
-            c = self._step_change(dt)
-            dq_prev = self._qdot_prev * dt
-            box = self._box = (dt, _read_only(dq_prev - c), _read_only(dq_prev + c))
+            lo, hi = _acceleration_box(self._qdot_prev, self._a, float(dt))
+            box = self._box = (dt, _read_only(lo), _read_only(hi))
         return box[1], box[2]
-
-    def _step_change(self, dt: float) -> np.ndarray:
-        """``a_max dt^2`` (cached per ``dt``)."""
-        if self._c[0] != dt:
-            self._c = (dt, self._a * dt * dt)
-        return self._c[1]
 
     def clip(
         self,
@@ -193,6 +189,8 @@ class AccelerationLimit(mink.Limit):
         deceleration: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """A displacement box intersected with the viable box, then clipped into the acceleration box.
+
+        One kernel call (:func:`_clipped_box`).
 
         Args:
             q: Configuration (qpos), shape (nq,).
@@ -208,39 +206,36 @@ class AccelerationLimit(mink.Limit):
             ``(lb, ub)``, never empty: where the intersection misses the acceleration
             box, both ends sit on its nearest edge (see the module docstring).
 
+        Raises:
+            InvalidParameterError: A NaN position or a negative or NaN deceleration on
+                a joint with viability rows.
+
         """
-        low = self._unbounded[0] if lb is None else np.asarray(lb, dtype=float)
-        high = self._unbounded[1] if ub is None else np.asarray(ub, dtype=float)
-        if self.viable and self._pos_dofs.size:
-            viable_lb, viable_ub = self._viable_box(q, dt, deceleration)
-            low = np.maximum(low, viable_lb)
-            high = np.minimum(high, viable_ub)
-        else:
-            viable_lb, viable_ub = self._unbounded
+        low = self._open[0] if lb is None else np.ascontiguousarray(lb, dtype=float)
+        high = self._open[1] if ub is None else np.ascontiguousarray(ub, dtype=float)
+        a = self._a
+        if deceleration is not None and self.viable and self._pos_dofs.size:
+            a = np.ascontiguousarray(deceleration, dtype=float)
+        q_dof = self._dof_positions(q)
+        rows, clipped, ok = _clipped_box(
+            q_dof, self._lower, self._upper, a, float(dt), low, high, self._qdot_prev, self._a
+        )
+        if not ok:
+            _raise_bad_steps(self._upper - q_dof, q_dof - self._lower, a * dt * dt)
+        viable_lb, viable_ub, acc_lo, acc_hi, low, high, moved = rows
         self.last_viable = (viable_lb, viable_ub)
-        acc_lo, acc_hi = self.acceleration_box(dt)
-        self.last_clipped = ((high < acc_lo) | (low > acc_hi)).nonzero()[0]
-        low = np.minimum(np.maximum(low, acc_lo), acc_hi)
-        high = np.maximum(np.minimum(high, acc_hi), acc_lo)
+        self.last_clipped = np.flatnonzero(moved) if clipped else _NO_DOFS
+        self._box = (dt, _read_only(acc_lo), _read_only(acc_hi))
         return low, high
 
-    def _viable_box(
-        self, q: np.ndarray, dt: float, deceleration: np.ndarray | None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """:func:`~bfr_qp.viability.joint_viable_box` on every dof (``-inf``/``inf`` where none)."""
-        p = self._pos_dofs
-        if deceleration is None:
-            a = self._a if self._all_dofs else self._a[p]
-        else:
-            a = np.asarray(deceleration, dtype=float)
-            a = a if self._all_dofs else a[p]
-        q_pos = np.asarray(q, dtype=float)[self._pos_qpos]
-        lb, ub = joint_viable_box(q_pos, self._lower, self._upper, a, dt)
+    def _dof_positions(self, q: np.ndarray) -> np.ndarray:
+        """The positions of the dofs with viability rows, shape (nv,) (0 on the others)."""
+        q = np.asarray(q, dtype=float)
         if self._all_dofs:
-            return lb, ub
-        viable_lb, viable_ub = np.full(self.nv, -np.inf), np.full(self.nv, np.inf)
-        viable_lb[p], viable_ub[p] = lb, ub
-        return viable_lb, viable_ub
+            return np.ascontiguousarray(q[self._pos_qpos])
+        out = np.zeros(self.nv)
+        out[self._pos_dofs] = q[self._pos_qpos]
+        return out
 
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
@@ -293,6 +288,58 @@ def _limits_per_dof(
     if np.any(np.isnan(full)) or np.any(full <= 0.0):
         raise InvalidParameterError(f"accelerations must be > 0 (inf: none), got {full!r}")
     return full
+
+
+@kernel
+def _acceleration_box(
+    qdot_prev: np.ndarray, a: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(dq_prev - a dt^2, dq_prev + a dt^2)`` with ``dq_prev = qdot_prev dt`` (a kernel)."""
+    c = a * dt * dt
+    dq_prev = qdot_prev * dt
+    return dq_prev - c, dq_prev + c
+
+
+@kernel
+def _clipped_box(
+    q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    deceleration: np.ndarray,
+    dt: float,
+    low: np.ndarray,
+    high: np.ndarray,
+    qdot_prev: np.ndarray,
+    a: np.ndarray,
+) -> tuple[np.ndarray, int, bool]:
+    """:meth:`AccelerationLimit.clip` on arrays of shape (nv,) (a kernel).
+
+    ``q``, ``lower``, ``upper``: each dof's position and viability limits (``-inf``/``inf``
+    where it has none); ``low``, ``high``: the box to intersect; ``a``: the acceleration
+    limits. Returns ``(rows, clipped, ok)``: ``rows`` stacks the viable box
+    (:func:`bfr_qp.viability.joint_viable_box`), the acceleration box, the clipped box
+    and the mask of the dofs the clip rule moved (1.0) as rows of shape (7, nv);
+    ``clipped`` counts those dofs; ``ok`` is false for a NaN distance or a negative or
+    NaN deceleration.
+    """
+    viable, ok = _joint_box(q, lower, upper, deceleration, dt)
+    acc_lo, acc_hi = _acceleration_box(qdot_prev, a, dt)
+    rows = np.empty((7, q.size))
+    rows[0], rows[1], rows[2], rows[3] = viable[0], viable[1], acc_lo, acc_hi
+    clipped = 0
+    for j in range(q.size):
+        lo = max(low[j], viable[0, j])
+        hi = min(high[j], viable[1, j])
+        moved = hi < acc_lo[j] or lo > acc_hi[j]
+        clipped += moved
+        rows[4, j] = min(max(lo, acc_lo[j]), acc_hi[j])
+        rows[5, j] = max(min(hi, acc_hi[j]), acc_lo[j])
+        rows[6, j] = 1.0 if moved else 0.0
+    return rows, clipped, ok
+
+
+_NO_DOFS = np.zeros(0, dtype=np.int64)
+_NO_DOFS.setflags(write=False)
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:

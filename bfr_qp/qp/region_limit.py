@@ -58,7 +58,7 @@ from ..exceptions import InvalidParameterError
 from ..feedforward import check_feedforward
 from ..paths import NominalPath
 from ..region import Region, RegionBounds
-from ..viability import _region_caps, _region_decelerations
+from ..viability import _approach_decelerations, _region_caps
 from .kinematics import DeviationCache, resolve_cache
 from .memory import PredictionMemory, lands_inside
 
@@ -77,11 +77,6 @@ def check_gain(value: float, name: str) -> float:
     if not (0.0 < g <= 1.0):
         raise InvalidParameterError(f"{name} must be in (0, 1], got {value!r}")
     return g
-
-
-def _array_key(a: np.ndarray | None) -> tuple | None:
-    """``a``'s shape and bytes (``None`` for ``None``): equal keys, the same array bit for bit."""
-    return None if a is None else (a.shape, a.dtype.str, a.tobytes())
 
 
 def _row_list(idx: np.ndarray, sign: np.ndarray) -> list[tuple[int, int]]:
@@ -218,7 +213,6 @@ class RegionLimit(mink.Limit):
         self.last_braking = np.zeros(0, dtype=bool)
         self.previous_velocity: np.ndarray | None = None
         self._tracked_jacobian: np.ndarray | None = None
-        self._deceleration_memo: tuple | None = None  # (inputs' key, deceleration)
         self.t = 0.0
         self.prediction_error: np.ndarray | None = None
         self.memory = PredictionMemory()
@@ -585,55 +579,30 @@ class RegionLimit(mink.Limit):
 
     def _deceleration(
         self, coordinates: BoundedCoordinates, tracked_jacobian: np.ndarray | None
-    ) -> list[float]:
-        """:func:`~bfr_qp.viability.region_deceleration` of the coordinates (memoised).
+    ) -> np.ndarray:
+        """:func:`~bfr_qp.viability.region_deceleration` of the coordinates, one kernel call.
 
-        A step solved again from the same state (the landing check) has the same
-        Jacobians and usually the same coordinates approaching a bound: the last value
-        is reused when all three are the same, bit for bit (the Jacobians compared as
-        bytes: cheaper than ``array_equal``, and a hit means the very same inputs; the
-        mask as a tuple of bools). Python floats: what :meth:`constraint` reads.
+        The coordinates held while another brakes are those moving towards one of their
+        finite bounds at the rate ``feedforward + J qdot_prev`` (``feedforward`` without
+        a previous velocity).
         """
         assert self.acceleration_limits is not None
-        hold = self._approaching(coordinates)
-        key = (hold, _array_key(coordinates.jacobian), _array_key(tracked_jacobian))
-        memo = self._deceleration_memo
-        if memo is not None and memo[0] == key:
-            return memo[1]
-        alpha = _region_decelerations(
-            coordinates.jacobian,
-            self.acceleration_limits,
-            tracked_jacobian,
-            self.braking_share,
-            hold_others=hold,
+        velocity = self.previous_velocity
+        if velocity is None:
+            velocity = np.zeros(coordinates.jacobian.shape[1])
+        return _approach_decelerations(
+            coordinates, velocity, self.acceleration_limits, tracked_jacobian, self.braking_share
         )
-        self._deceleration_memo = (key, alpha)
-        return alpha
 
     def set_previous_velocity(self, qdot: np.ndarray | None) -> None:
         """The joint velocity of the last step (``None``: unknown, treated as rest).
 
         With acceleration limits, the coordinates moving towards a bound at that velocity
         keep their rates while another one brakes (a corner of the region,
-        :func:`bfr_qp.viability.region_deceleration` with ``hold_others``).
+        :func:`bfr_qp.viability.region_deceleration` with ``hold_others``). Kept as a
+        copy (a float array the kernels take as it is).
         """
-        self.previous_velocity = None if qdot is None else np.asarray(qdot, dtype=float)
-
-    def _approaching(self, coordinates: BoundedCoordinates) -> tuple[bool, ...]:
-        """Mask of the coordinates moving towards one of their finite bounds, as a tuple.
-
-        The rate is ``feedforward + J qdot_prev``; on Python floats (a few coordinates).
-        """
-        rate = coordinates.feedforward.tolist()
-        if self.previous_velocity is not None:
-            moved = coordinates.jacobian.dot(self.previous_velocity).tolist()
-            rate = [r + m for r, m in zip(rate, moved, strict=True)]
-        return tuple(
-            (r > 0.0 and math.isfinite(hi)) or (r < 0.0 and math.isfinite(lo))
-            for r, lo, hi in zip(
-                rate, coordinates.lo.tolist(), coordinates.hi.tolist(), strict=True
-            )
-        )
+        self.previous_velocity = None if qdot is None else np.array(qdot, dtype=float)
 
     def row_names(self) -> list[str]:
         """Readable names (``"z<=hi"``, ``"rx>=lo"``) of the rows of the last constraint."""
