@@ -109,7 +109,7 @@ class AccelerationLimit(mink.Limit):
         pos = idx[np.isfinite(lower[idx]) | np.isfinite(upper[idx])]
         self._pos_dofs = pos
         self._pos_qpos: np.ndarray | slice = qpos_of_dof[pos]
-        if pos.size and np.all(np.diff(qpos_of_dof[pos]) == 1):
+        if pos.size and np.all(np.diff(qpos_of_dof[pos]) == 1):  # then a slice
             self._pos_qpos = slice(int(qpos_of_dof[pos[0]]), int(qpos_of_dof[pos[-1]]) + 1)
         self._all_dofs = pos.size == nv  # then pos is 0..nv-1
         # The viability rows' limits on every dof: -inf/inf (no row) off the limited ones.
@@ -118,6 +118,11 @@ class AccelerationLimit(mink.Limit):
         if self.viable:
             self._lower[pos], self._upper[pos] = lower[pos], upper[pos]
         self._open = (np.full(nv, -np.inf), np.full(nv, np.inf))  # passed, never written
+        self._has_rows = self.viable and pos.size > 0
+        # qpos is the dofs' positions, in order (hinge and slide joints only).
+        qpos = self._pos_qpos
+        self._q_is_dofs = isinstance(qpos, slice) and qpos == slice(0, nv) == slice(0, model.nq)
+        self._shape = (nv,)
         self._box: tuple[float, np.ndarray, np.ndarray] | None = None
         self._qdot_prev = np.zeros(nv)
         self.last_clipped = np.zeros(0, dtype=int)
@@ -155,9 +160,9 @@ class AccelerationLimit(mink.Limit):
 
         """
         if (
-            isinstance(qdot, np.ndarray)
-            and qdot.dtype == np.float64
-            and qdot.shape == (self.nv,)
+            type(qdot) is np.ndarray
+            and qdot.dtype is _FLOAT
+            and qdot.shape == self._shape
             and math.isfinite(sum(qdot.tolist()))  # the usual case, checked cheaply
         ):
             self._qdot_prev = qdot.copy()
@@ -214,9 +219,11 @@ class AccelerationLimit(mink.Limit):
         low = self._open[0] if lb is None else np.ascontiguousarray(lb, dtype=float)
         high = self._open[1] if ub is None else np.ascontiguousarray(ub, dtype=float)
         a = self._a
-        if deceleration is not None and self.viable and self._pos_dofs.size:
+        if deceleration is not None and self._has_rows:
             a = np.ascontiguousarray(deceleration, dtype=float)
-        q_dof = self._dof_positions(q)
+        q_dof = np.ascontiguousarray(q, dtype=float)
+        if not self._q_is_dofs:
+            q_dof = self._dof_positions(q_dof)
         rows, clipped, ok = _clipped_box(
             q_dof, self._lower, self._upper, a, float(dt), low, high, self._qdot_prev, self._a
         )
@@ -225,12 +232,13 @@ class AccelerationLimit(mink.Limit):
         viable_lb, viable_ub, acc_lo, acc_hi, low, high, moved = rows
         self.last_viable = (viable_lb, viable_ub)
         self.last_clipped = np.flatnonzero(moved) if clipped else _NO_DOFS
-        self._box = (dt, _read_only(acc_lo), _read_only(acc_hi))
+        acc_lo.setflags(write=False)
+        acc_hi.setflags(write=False)
+        self._box = (dt, acc_lo, acc_hi)
         return low, high
 
     def _dof_positions(self, q: np.ndarray) -> np.ndarray:
         """The positions of the dofs with viability rows, shape (nv,) (0 on the others)."""
-        q = np.asarray(q, dtype=float)
         if self._all_dofs:
             return np.ascontiguousarray(q[self._pos_qpos])
         out = np.zeros(self.nv)
@@ -338,6 +346,7 @@ def _clipped_box(
     return rows, clipped, ok
 
 
+_FLOAT = np.dtype(np.float64)
 _NO_DOFS = np.zeros(0, dtype=np.int64)
 _NO_DOFS.setflags(write=False)
 

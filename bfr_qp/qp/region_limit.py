@@ -549,9 +549,13 @@ class RegionLimit(mink.Limit):
         Sets :attr:`last_braking` (``cap < h``). ``h if h <= cap else cap`` is numpy's
         ``minimum(h, cap)``, a NaN cap included.
         """
-        caps = [up[i] if side > 0 else -down[i] for i, side in self.last_rows]
-        self.last_braking = np.array([c < hr for hr, c in zip(h, caps, strict=True)], dtype=bool)
-        return [hr if hr <= c else c for hr, c in zip(h, caps, strict=True)]
+        braking, out = [], []
+        for (i, side), hr in zip(self.last_rows, h, strict=True):
+            c = up[i] if side > 0 else -down[i]
+            braking.append(c < hr)
+            out.append(hr if hr <= c else c)
+        self.last_braking = np.array(braking, dtype=bool)
+        return out
 
     def _recovery_rows(
         self,
