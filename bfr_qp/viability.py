@@ -149,10 +149,10 @@ def _viable_steps(d_up: np.ndarray, d_lo: np.ndarray, c: np.ndarray) -> tuple[np
     steps = np.empty((2, c.size))
     ok = True
     for i in range(c.size):
-        ci = c[i]
+        ci = float(c[i])
         if not ci >= 0.0:
             ok, ci = False, 0.0
-        for side, d in ((0, d_lo[i]), (1, d_up[i])):
+        for side, d in ((0, float(d_lo[i])), (1, float(d_up[i]))):
             if d != d:
                 ok = False
             steps[side, i] = _step_max1(d, ci) if 0.0 <= d < _INF else _INF
@@ -386,14 +386,18 @@ def _tracked(tracked_jacobian: np.ndarray | None, nv: int) -> np.ndarray:
 
 @kernel
 def _deceleration_along(U: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """loops (experiment)."""
+    """``|u|^2 / max_j(|u_j| / a_j)`` for each row ``u`` of ``U`` (a kernel).
+
+    ``inf`` where only unlimited joints move along ``u``, 0 where ``u = 0``. Loops over
+    the entries as floats (a few rows of ``nv``: no temporary arrays when compiled).
+    """
     out = np.empty(U.shape[0])
     for i in range(U.shape[0]):
         ratio, norm = 0.0, 0.0
         for j in range(U.shape[1]):
-            u = U[i, j]
+            u = float(U[i, j])
             norm += u * u
-            r = abs(u) / a[j]
+            r = abs(u) / float(a[j])
             if r > ratio:
                 ratio = r
         out[i] = norm / ratio if ratio > 0.0 else (_INF if norm > 0.0 else 0.0)
@@ -402,12 +406,15 @@ def _deceleration_along(U: np.ndarray, a: np.ndarray) -> np.ndarray:
 
 @kernel
 def _deceleration_of_residuals(W: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """loops (experiment)."""
+    """:func:`_deceleration_along` of the rows ``u = W_p / |W_p|^2`` (``W_p != 0``; a kernel).
+
+    The scale cancels: ``|u|^2 / max_j(|u_j| / a_j) = 1 / max_j(|W_pj| / a_j)``.
+    """
     out = np.empty(W.shape[0])
     for i in range(W.shape[0]):
         ratio = 0.0
         for j in range(W.shape[1]):
-            r = abs(W[i, j]) / a[j]
+            r = abs(float(W[i, j])) / float(a[j])
             if r > ratio:
                 ratio = r
         out[i] = 1.0 / ratio if ratio > 0.0 else _INF
@@ -493,27 +500,33 @@ def _orthonormal_rows(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
     G = M.dot(M.T)
     p = G.shape[0]
     L = np.zeros((p, p))
+    trace = 0.0
     for j in range(p):
-        pivot = G[j, j]
+        g = float(G[j, j])
+        trace += g
+        pivot = g
         for k in range(j):
             pivot -= L[j, k] * L[j, k]
-        if not (pivot > 0.0 and pivot * _GRAM_LIMIT >= G[j, j]):
+        if not (pivot > 0.0 and pivot * _GRAM_LIMIT >= g):
             return M, L, False
         L[j, j] = math.sqrt(pivot)
         for i in range(j + 1, p):
-            t = G[i, j]
+            t = float(G[i, j])
             for k in range(j):
                 t -= L[i, k] * L[j, k]
             L[i, j] = t / L[j, j]
     Linv = np.zeros((p, p))
+    inverse_trace = 0.0  # trace(G^-1) = |L^-1|^2
     for i in range(p):
         Linv[i, i] = 1.0 / L[i, i]
+        inverse_trace += Linv[i, i] * Linv[i, i]
         for j in range(i):
             t = 0.0
             for k in range(j, i):
                 t += L[i, k] * Linv[k, j]
             Linv[i, j] = -t / L[i, i]
-    if np.trace(G) * np.sum(Linv * Linv) <= _GRAM_LIMIT:
+            inverse_trace += Linv[i, j] * Linv[i, j]
+    if trace * inverse_trace <= _GRAM_LIMIT:
         return Linv.dot(M), Linv, True
     return M, L, False
 
