@@ -83,7 +83,7 @@ class AccelerationLimit(mink.Limit):
         full = _limits_per_dof(model, accelerations)
         self.nv = nv
         self.viable = bool(viable)
-        self._a = full
+        self._a = _read_only(full)
         idx = np.flatnonzero(np.isfinite(full))
         self.indices = idx
         self.indices.setflags(write=False)
@@ -132,22 +132,18 @@ class AccelerationLimit(mink.Limit):
     # ------------------------------------------------------------------ state
     @property
     def acceleration(self) -> np.ndarray:
-        """The limits ``a_max`` on every dof, shape (nv,) (``inf``: none)."""
-        view = self._a.view()
-        view.setflags(write=False)
-        return view
+        """The limits ``a_max`` on every dof, shape (nv,) (``inf``: none; read-only)."""
+        return self._a
 
     @property
     def qdot_prev(self) -> np.ndarray:
-        """The previous joint velocity the next step's acceleration is measured from."""
-        view = self._qdot_prev.view()
-        view.setflags(write=False)
-        return view
+        """The previous joint velocity the next step's acceleration is measured from (read-only)."""
+        return self._qdot_prev
 
     def reset(self, qdot: np.ndarray | None = None) -> None:
         """Start again from the velocity ``qdot`` (default: rest)."""
         if qdot is None:
-            self._qdot_prev = np.zeros(self.nv)
+            self._qdot_prev = _read_only(np.zeros(self.nv))
             self._box = None
         else:
             self.set_previous_velocity(qdot)
@@ -165,12 +161,12 @@ class AccelerationLimit(mink.Limit):
             and qdot.shape == self._shape
             and math.isfinite(sum(qdot.tolist()))  # the usual case, checked cheaply
         ):
-            self._qdot_prev = qdot.copy()
+            self._qdot_prev = _read_only(qdot.copy())
         else:
             arr = as_finite_array(qdot, "qdot")
             if arr.shape != (self.nv,):
                 raise InvalidParameterError(f"qdot must have shape ({self.nv},), got {arr.shape}")
-            self._qdot_prev = arr.astype(float, copy=True)
+            self._qdot_prev = _read_only(arr.astype(float, copy=True))
         self._box = None
 
     # ------------------------------------------------------------------- rows

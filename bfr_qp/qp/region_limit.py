@@ -603,10 +603,9 @@ class RegionLimit(mink.Limit):
 
         With acceleration limits, the coordinates moving towards a bound at that velocity
         keep their rates while another one brakes (a corner of the region,
-        :func:`bfr_qp.viability.region_deceleration` with ``hold_others``). Kept as a
-        copy (a float array the kernels take as it is).
+        :func:`bfr_qp.viability.region_deceleration` with ``hold_others``).
         """
-        self.previous_velocity = None if qdot is None else np.array(qdot, dtype=float)
+        self.previous_velocity = None if qdot is None else np.asarray(qdot, dtype=float)
 
     def row_names(self) -> list[str]:
         """Readable names (``"z<=hi"``, ``"rx>=lo"``) of the rows of the last constraint."""
