@@ -1,7 +1,7 @@
-"""The viability decelerations from one Gram-matrix solve equal the pseudo-inverse definitions.
+"""The viability decelerations from one Gram-matrix factorisation equal the pseudo-inverse definitions.
 
 :func:`bfr_qp.viability.region_deceleration` and :func:`~bfr_qp.viability.joint_deceleration`
-compute every braking direction ``u_k = J_k - (J_k H_k^+) H_k`` from one Cholesky solve
+compute every braking direction ``u_k = J_k - (J_k H_k^+) H_k`` from one Cholesky factorisation
 of ``G = M M^T`` (``M`` the tracked and held rows), and fall back to pseudo-inverses when
 ``M`` is close to rank deficient. Here they are compared with the definitions, written
 with one ``pinv`` (``rcond = 1e-10``) per ``H_k`` (the library's former implementation,
