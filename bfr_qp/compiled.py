@@ -12,13 +12,20 @@ point sums, so results agree to rounding, not bit for bit).
 Set the environment variable ``BFR_QP_COMPILED=0`` before importing bfr_qp to run the
 numpy path with numba installed (``=1``, the default, compiles when numba is there).
 Compiled kernels are cached on disk (numba's ``cache=True``): the first run on a
-machine compiles them (seconds), later processes load them.
+machine compiles them (about a minute for all; ``make setup`` does it once,
+``python -m bfr_qp.harness.warm``), later processes load them. A cached kernel holds
+the kernels it calls compiled into it, possibly from other modules, while numba checks
+only the kernel's own file for changes; so every kernel of bfr_qp is cached with one
+stamp, a hash of all the library's sources (not the harness): a change to any of them
+recompiles all, and a kernel never runs with an older copy of one it calls.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 from bfr_qp.exceptions import InvalidParameterError
@@ -49,7 +56,70 @@ def _numba() -> Any:
     return numba
 
 
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def source_stamp(root: Path = _PACKAGE) -> str:
+    """SHA-256 of every ``.py`` file under ``root`` outside ``harness/``, names and contents.
+
+    The cache stamp of every kernel (module docstring): it changes when any source a
+    kernel could call changes.
+    """
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        relative = path.relative_to(root).as_posix()
+        if relative.startswith("harness/"):
+            continue
+        digest.update(relative.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def _stamped_locators() -> bool:
+    """Put cache locators with the package stamp first in numba's list (module docstring).
+
+    Each one is numba's own locator (user-given ``NUMBA_CACHE_DIR``, the package's
+    ``__pycache__``, the user-wide cache) for bfr_qp's files, with :func:`source_stamp`
+    instead of the one file's hash. Returns ``False`` when numba's caching module does
+    not have the classes this needs (the kernels are then compiled in every process,
+    not cached).
+    """
+    try:
+        from numba.core import caching
+    except ImportError:
+        return False
+
+    def named(name: str) -> Any:  # older numba releases spell these with a leading "_"
+        return getattr(caching, name, None) or getattr(caching, "_" + name, None)
+
+    impl = named("CacheImpl")
+    bases = [named(n) for n in ("UserProvidedCacheLocator", "InTreeCacheLocator")]
+    bases.append(named("UserWideCacheLocator"))
+    classes = getattr(impl, "_locator_classes", None)
+    if not isinstance(classes, list) or None in bases:
+        return False
+    stamp = source_stamp()
+
+    def stamped(base: Any) -> Any:
+        class Stamped(base):
+            def get_source_stamp(self) -> str:
+                return stamp
+
+            @classmethod
+            def from_function(cls, py_func: Any, py_file: str) -> Any:
+                if not Path(py_file).resolve().is_relative_to(_PACKAGE):
+                    return None
+                return super().from_function(py_func, py_file)
+
+        Stamped.__name__ = Stamped.__qualname__ = f"BfrQp{base.__name__}"
+        return Stamped
+
+    if not any(getattr(c, "__name__", "").startswith("BfrQp") for c in classes):
+        classes[:0] = [stamped(base) for base in bases]
+    return True
+
+
 _NUMBA = _numba()
+_CACHED = _NUMBA is not None and _stamped_locators()
 
 #: Every kernel declared so far: name -> (numpy function, what the library calls).
 KERNELS: dict[str, tuple[Callable[..., Any], Callable[..., Any]]] = {}
@@ -77,7 +147,7 @@ def kernel(function: F) -> F:
     """
     compiled = function
     if _NUMBA is not None:
-        compiled = _NUMBA.njit(cache=True, nogil=True)(function)
+        compiled = _NUMBA.njit(cache=_CACHED, nogil=True)(function)
     KERNELS[f"{function.__module__}.{function.__qualname__}"] = (function, compiled)
     return compiled
 

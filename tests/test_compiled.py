@@ -97,3 +97,33 @@ def test_warm_up_compiles_the_kernels_a_run_reaches() -> None:
     counts = warm_kernels(0.005, ["planar3_polish"])
     assert set(counts) == set(compiled.KERNELS)
     assert sum(counts.values()) > 0  # compiled now or loaded from the disk cache
+
+
+def test_every_kernel_is_cached_under_the_package_stamp() -> None:
+    """A kernel's cache entry is stale when ANY library source changes, not just its own file.
+
+    numba inlines the kernels a kernel calls (law_parts calls dead_zone's and
+    pseudo_inverse's); with numba's own per-file stamp an edit of dead_zone.py left
+    law.py's cached law_parts with the old code.
+    """
+    assert compiled.enabled() and compiled.KERNELS
+    stamp = compiled.source_stamp()
+    for name, (_, used) in compiled.KERNELS.items():
+        locator = used._cache._impl.locator
+        assert type(locator).__name__.startswith("BfrQp"), name
+        assert locator.get_source_stamp() == stamp, name
+
+
+def test_source_stamp_follows_every_library_file_but_not_the_harness(tmp_path: Path) -> None:
+    (tmp_path / "qp").mkdir()
+    (tmp_path / "harness").mkdir()
+    for relative in ("law.py", "qp/fallback.py", "harness/report.py"):
+        (tmp_path / relative).write_text("x = 1\n")
+    first = compiled.source_stamp(tmp_path)
+    (tmp_path / "harness/report.py").write_text("x = 2\n")
+    assert compiled.source_stamp(tmp_path) == first
+    (tmp_path / "qp/fallback.py").write_text("x = 2\n")
+    second = compiled.source_stamp(tmp_path)
+    assert second != first
+    (tmp_path / "qp/new.py").write_text("")
+    assert compiled.source_stamp(tmp_path) != second
