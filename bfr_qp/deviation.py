@@ -22,13 +22,13 @@ about its axis z: ``delta_r = (swing_x, swing_y, twist)``, with the twist unwrap
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
 from . import so3, swing_twist
+from .compiled import kernel
 from .exceptions import InvalidModelError, InvalidRegionError
 from .paths import NominalPose
 
@@ -135,7 +135,6 @@ class Frame:
         self._jac = np.zeros((6, model.nv))
         self._jac_p, self._jac_w = self._jac[:3], self._jac[3:]
         self._views: tuple[mujoco.MjData, np.ndarray, np.ndarray] | None = None
-        self._blocks = np.zeros((6, 6))  # blockdiag(R_d^T, M R^T) of compute_deviation
 
     def pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """World ``(R, p)`` of the frame (copies); needs ``mj_kinematics`` on ``data``."""
@@ -165,22 +164,24 @@ class Frame:
         return self._jac
 
 
-#: Flat indices of the two 3x3 diagonal blocks of a 6x6 matrix, row-major.
-_BLOCK_ENTRIES = np.array(
-    [6 * i + j for i in range(3) for j in range(3)]
-    + [6 * i + j + 21 for i in range(3) for j in range(3)]
-)
+def _rotation_part(E: so3.Mat3, chart: str, twist_reference: float | None) -> tuple:
+    """Swing-twist chart: ``delta_r`` of ``E = R_d^T R`` (row-major) and ``M(delta_r)``."""
+    chi = swing_twist.chart(np.array(E).reshape(3, 3), twist_reference)
+    return tuple(chi.tolist()), so3.mat9(swing_twist.rate_matrix(chi))
 
 
-def _rotation_part(
-    E: so3.Mat3, chart: str, twist_reference: float | None, rate: bool = True
-) -> tuple[Sequence[float], so3.Mat3 | None]:
-    """``delta_r`` of ``E = R_d^T R`` (row-major) and, with ``rate``, its ``M(delta_r)``."""
-    if chart == "swing_twist":
-        chi = swing_twist.chart(np.array(E).reshape(3, 3), twist_reference)
-        return chi.tolist(), (so3.mat9(swing_twist.rate_matrix(chi)) if rate else None)
-    phi = so3.log9(E)
-    return phi, (so3.right_jacobian_inverse9(*phi) if rate else None)
+@kernel
+def position_deviation(Rd: np.ndarray, p: np.ndarray, p_d: np.ndarray) -> so3.Vec3:
+    """``delta_p = R_d^T (p - p_d)`` (kernel: arrays in, three floats out)."""
+    return so3.mat_t_vec(so3.entries9(Rd), (p[0] - p_d[0], p[1] - p_d[1], p[2] - p_d[2]))
+
+
+@kernel
+def _pose_deviation(R: np.ndarray, p: np.ndarray, Rd: np.ndarray, p_d: np.ndarray) -> np.ndarray:
+    """``[R_d^T (p - p_d); log(R_d^T R)]``: :func:`deviation_from_pose`'s rotation-vector chart."""
+    x, y, z = position_deviation(Rd, p, p_d)
+    phi = so3.log9(so3.mat_t_mul(so3.entries9(Rd), so3.entries9(R)))
+    return np.array((x, y, z, phi[0], phi[1], phi[2]))
 
 
 def deviation_from_pose(
@@ -196,17 +197,62 @@ def deviation_from_pose(
     coordinates with the twist unwrapped against ``twist_reference``
     (:func:`rotation_deviation`).
     """
-    Rd = so3.mat9(nominal.R)
-    delta_p = position_deviation(Rd, p, nominal.p)
-    delta_r, _ = _rotation_part(so3.mat_t_mul(Rd, so3.mat9(R)), chart, twist_reference, False)
+    if chart != "swing_twist":
+        return _pose_deviation(R, p, nominal.R, nominal.p)
+    delta_p = position_deviation(nominal.R, p, nominal.p)
+    delta_r, _ = _rotation_part(
+        so3.mat_t_mul(so3.mat9(nominal.R), so3.mat9(R)), chart, twist_reference
+    )
     return np.array([*delta_p, *delta_r])
 
 
-def position_deviation(Rd: so3.Mat3, p: np.ndarray, p_d: np.ndarray) -> so3.Vec3:
-    """``delta_p = R_d^T (p - p_d)`` with ``R_d`` row-major (:data:`~bfr_qp.so3.Mat3`)."""
-    px, py, pz = p.tolist()
-    dx, dy, dz = p_d.tolist()
-    return so3.mat_t_vec(Rd, (px - dx, py - dy, pz - dz))
+@kernel
+def _deviation_arrays(
+    R: np.ndarray,
+    p: np.ndarray,
+    Rd: np.ndarray,
+    p_d: np.ndarray,
+    v_d: np.ndarray,
+    w_d: np.ndarray,
+    jac: np.ndarray,
+    delta_r: so3.Vec3,
+    M: so3.Mat3,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(delta, J_delta, d_t(delta))`` of the module docstring, given ``delta_r`` and ``M``.
+
+    ``jac`` is the frame's world-aligned ``[J_p; J_w]``; ``M`` the chart's rate matrix at
+    ``delta_r``, row-major. ``J_delta = blockdiag(R_d^T, M R^T) jac``; ``d_t(delta) =
+    -[R_d^T (v_d + w_d x (p - p_d)); M R^T w_d]``.
+    """
+    r = so3.entries9(Rd)
+    dp = (p[0] - p_d[0], p[1] - p_d[1], p[2] - p_d[2])
+    delta_p = so3.mat_t_vec(r, dp)
+    MRt = so3.mat_mul_t(M, so3.entries9(R))  # M(delta_r) R^T
+    c = so3.cross3(w_d[0], w_d[1], w_d[2], dp[0], dp[1], dp[2])
+    tp = so3.mat_t_vec(r, (v_d[0] + c[0], v_d[1] + c[1], v_d[2] + c[2]))
+    tr = so3.mat_vec(MRt, (w_d[0], w_d[1], w_d[2]))
+    delta = np.array((delta_p[0], delta_p[1], delta_p[2], delta_r[0], delta_r[1], delta_r[2]))
+    rate = np.array((-tp[0], -tp[1], -tp[2], -tr[0], -tr[1], -tr[2]))
+    T = np.zeros((6, 6))  # blockdiag(R_d^T, M R^T): one matrix product (its zeros stay)
+    T[:3, :3] = Rd.T
+    T[3:, 3:] = np.array(MRt).reshape(3, 3)
+    return delta, T.dot(jac), rate
+
+
+@kernel
+def _rotation_vector_deviation(
+    R: np.ndarray,
+    p: np.ndarray,
+    Rd: np.ndarray,
+    p_d: np.ndarray,
+    v_d: np.ndarray,
+    w_d: np.ndarray,
+    jac: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_deviation_arrays` in the rotation-vector chart: ``log(R_d^T R)``, ``Jr^{-1}``."""
+    phi = so3.log9(so3.mat_t_mul(so3.entries9(Rd), so3.entries9(R)))
+    M = so3.right_jacobian_inverse9(phi[0], phi[1], phi[2])
+    return _deviation_arrays(R, p, Rd, p_d, v_d, w_d, jac, phi, M)
 
 
 def compute_deviation(
@@ -234,28 +280,11 @@ def compute_deviation(
     """
     R, p = frame._pose_views(data)
     jac = frame._jacobian_buffer(data)
-    # 3-vectors and 3x3 matrices in scalar arithmetic (bfr_qp.so3), row-major.
-    Rw = so3.mat9(R)
-    Rd = so3.mat9(nominal.R)
-    px, py, pz = p.tolist()
-    npx, npy, npz = nominal.p.tolist()
-    dp = (px - npx, py - npy, pz - npz)
-    delta_p = so3.mat_t_vec(Rd, dp)
-    delta_r, M = _rotation_part(so3.mat_t_mul(Rd, Rw), chart, twist_reference)
-    assert M is not None
-    MRt = so3.mat_mul_t(M, Rw)  # M(delta_r) R^T
-    r0, r1, r2, r3, r4, r5, r6, r7, r8 = Rd
-    # J_delta = blockdiag(R_d^T, M R^T) [J_p; J_w]: one matrix product (T's zeros stay).
-    T = frame._blocks
-    T.flat[_BLOCK_ENTRIES] = (r0, r3, r6, r1, r4, r7, r2, r5, r8, *MRt)
-    # d_t(delta) = -[R_d^T (v_d + w_d x (p - p_d)); M R^T w_d]
-    wx, wy, wz = w = nominal.w.tolist()
-    vx, vy, vz = nominal.v.tolist()
-    cx, cy, cz = so3.cross3(wx, wy, wz, *dp)
-    tp = so3.mat_t_vec(Rd, (vx + cx, vy + cy, vz + cz))
-    tr = so3.mat_vec(MRt, w)
-    delta = np.array([*delta_p, *delta_r])
-    J = T.dot(jac)
-    rate = np.array([-tp[0], -tp[1], -tp[2], -tr[0], -tr[1], -tr[2]])
-    R, p = R.copy(), p.copy()
-    return Deviation(delta, J, rate, R, p, chart, step_guess)
+    Rd, p_d, v_d, w_d = nominal.R, nominal.p, nominal.v, nominal.w
+    if chart == "swing_twist":
+        E = so3.mat_t_mul(so3.mat9(Rd), so3.mat9(R))
+        delta_r, M = _rotation_part(E, chart, twist_reference)
+        delta, J, rate = _deviation_arrays(R, p, Rd, p_d, v_d, w_d, jac, delta_r, M)
+    else:
+        delta, J, rate = _rotation_vector_deviation(R, p, Rd, p_d, v_d, w_d, jac)
+    return Deviation(delta, J, rate, R.copy(), p.copy(), chart, step_guess)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import so3
 from .deviation import Deviation, deviation_from_pose, position_deviation
 from .exceptions import InvalidParameterError
 from .paths import FixedOrientation, NominalPath
@@ -88,6 +87,6 @@ def _fixed_orientation_step(
     """
     s, _ = path.parameter(t_end)
     p_next, _ = path.position.evaluate(s)
-    x, y, z = position_deviation(so3.mat9(R_d), deviation.p, p_next)
+    x, y, z = position_deviation(R_d, deviation.p, p_next)
     d = deviation.delta.tolist()
     return np.array([(x - d[0]) / dt, (y - d[1]) / dt, (z - d[2]) / dt, 0.0, 0.0, 0.0])

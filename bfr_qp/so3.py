@@ -12,6 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ._validation import as_rotation_matrix
+from .compiled import kernel
 
 _SMALL_ANGLE = 1e-4
 
@@ -24,7 +25,9 @@ Mat3 = Sequence[float]
 
 # The per-step kinematics work on 3-vectors and 3x3 matrices, where numpy's per-call cost
 # is many times that of the arithmetic: the functions ending in 3 or 9 do it in scalar
-# arithmetic on tuples; the array functions are thin wrappers around them.
+# arithmetic on tuples; the array functions are thin wrappers around them. The scalar
+# forms are kernels (bfr_qp.compiled): the compiled kinematics (bfr_qp.deviation) call
+# them from compiled code; pass them tuples or arrays, never lists.
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -38,18 +41,26 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array(cross3(a[0], a[1], a[2], b[0], b[1], b[2]))
 
 
+@kernel
 def cross3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> Vec3:
     """``a x b`` in scalar arithmetic."""
     return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
 
 
-def mat9(R: np.ndarray) -> list[float]:
-    """The nine entries of a 3x3 matrix, row-major, as floats."""
+def mat9(R: np.ndarray) -> tuple[float, ...]:
+    """The nine entries of a 3x3 matrix, row-major, as floats (:func:`entries9` for kernels)."""
     if type(R) is np.ndarray and R.dtype == np.float64:
-        return R.ravel().tolist()
-    return np.asarray(R, dtype=float).reshape(9).tolist()
+        return tuple(R.ravel().tolist())
+    return tuple(np.asarray(R, dtype=float).reshape(9).tolist())
 
 
+@kernel
+def entries9(A: np.ndarray) -> tuple[float, ...]:
+    """The nine entries of a 3x3 array, row-major (:func:`mat9` in a kernel)."""
+    return (A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2])
+
+
+@kernel
 def mat_vec(A: Mat3, v: Sequence[float]) -> Vec3:
     """``A v`` for a row-major ``A`` (:data:`Mat3`)."""
     x, y, z = v
@@ -60,6 +71,7 @@ def mat_vec(A: Mat3, v: Sequence[float]) -> Vec3:
     )
 
 
+@kernel
 def mat_t_vec(A: Mat3, v: Sequence[float]) -> Vec3:
     """``A^T v`` for a row-major ``A`` (:data:`Mat3`)."""
     x, y, z = v
@@ -70,6 +82,7 @@ def mat_t_vec(A: Mat3, v: Sequence[float]) -> Vec3:
     )
 
 
+@kernel
 def mat_t_mul(A: Mat3, B: Mat3) -> tuple[float, ...]:
     """``A^T B`` for row-major ``A``, ``B`` (:data:`Mat3`), row-major."""
     a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
@@ -87,6 +100,7 @@ def mat_t_mul(A: Mat3, B: Mat3) -> tuple[float, ...]:
     )
 
 
+@kernel
 def mat_mul_t(A: Mat3, B: Mat3) -> tuple[float, ...]:
     """``A B^T`` for row-major ``A``, ``B`` (:data:`Mat3`), row-major."""
     a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
@@ -118,6 +132,7 @@ def exp(phi: np.ndarray) -> np.ndarray:
     return np.array(_identity_plus(a, b, x, y, z)).reshape(3, 3)
 
 
+@kernel
 def _identity_plus(a: float, b: float, x: float, y: float, z: float) -> tuple[float, ...]:
     """``I + a [v]x + b [v]x^2`` for ``v = (x, y, z)``, row-major (:data:`Mat3`)."""
     xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
@@ -150,6 +165,7 @@ def log_unchecked(R: np.ndarray) -> np.ndarray:
     return np.array(log9(mat9(R)))
 
 
+@kernel
 def log9(m: Mat3) -> Vec3:
     """Rotation vector of the rotation matrix with row-major entries ``m`` (:data:`Mat3`).
 
@@ -190,6 +206,7 @@ def right_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
     return np.array(right_jacobian_inverse9(x, y, z)).reshape(3, 3)
 
 
+@kernel
 def right_jacobian_inverse9(x: float, y: float, z: float) -> tuple[float, ...]:
     r"""Inverse right Jacobian of SO(3), ``Jr^{-1}(phi)`` at ``phi = (x, y, z)``, row-major.
 

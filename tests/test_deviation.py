@@ -183,3 +183,35 @@ def test_frame_errors() -> None:
         Frame(model, "tool", "joint")
     with pytest.raises(InvalidModelError, match="available"):
         Frame(model, "no_such_site")
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_deviation_kernels_compiled_equal_numpy_path(robot_name: str) -> None:
+    """The deviation kernels (bfr_qp.compiled) give their numpy functions' results."""
+    from bfr_qp import deviation
+    from bfr_qp.compiled import numpy_path
+
+    robot = load_robot(robot_name)
+    frame = Frame(robot.model, robot.frame_name, robot.frame_type)
+    rng = np.random.default_rng(11)
+    for k in range(12):
+        data = kinematics(robot.model, random_configuration(robot, rng))
+        R, p = frame.pose(data)
+        jac = frame.jacobian(data)
+        phi = random_unit(rng) * (1e-6, 0.3, 2.0, 3.1)[k % 4]
+        nominal = moving_path(R, p, phi, 1.0).sample(1.0)
+        args = (R, p, nominal.R, nominal.p, nominal.v, nominal.w, jac)
+        for kernel, kargs in (
+            (deviation._rotation_vector_deviation, args),
+            (deviation._deviation_arrays, (*args, tuple(phi.tolist()), so3.mat9(R))),
+            (deviation._pose_deviation, args[:4]),
+            (deviation.position_deviation, (nominal.R, p, nominal.p)),
+        ):
+            fast, slow = kernel(*kargs), numpy_path(kernel)(*kargs)
+            if not isinstance(fast[0], np.ndarray):  # one array, or three floats
+                fast, slow = (fast,), (slow,)
+            for a, b in zip(fast, slow, strict=True):
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+        # Independent reference: delta = [R_d^T (p - p_d); log(R_d^T R)] in numpy.
+        expected = np.concatenate((nominal.R.T @ (p - nominal.p), phi))
+        np.testing.assert_allclose(deviation._pose_deviation(*args[:4]), expected, atol=1e-10)

@@ -194,3 +194,35 @@ def test_scalar_forms_match_numpy() -> None:
     np.testing.assert_allclose(so3.mat_vec(a9, v), A @ v, atol=1e-14)
     np.testing.assert_allclose(so3.mat_t_vec(a9, v), A.T @ v, atol=1e-14)
     np.testing.assert_allclose(so3.cross3(*v, *A[0]), np.cross(v, A[0]), atol=1e-14)
+
+
+# Compiled and numpy paths of a kernel agree to this, relative (numba may reorder sums).
+KERNEL_RTOL = 1e-12
+
+
+def test_scalar_kernels_compiled_equal_numpy_path() -> None:
+    """Every scalar kernel of so3 gives its numpy function's result (bfr_qp.compiled)."""
+    from bfr_qp.compiled import numpy_path
+
+    rng = np.random.default_rng(RNG_SEED + 3)
+    for k in range(40):
+        scale = (1e-5, 1e-2, 1.0, 3.1)[k % 4]
+        phi = random_unit(rng) * scale
+        R, A = so3.exp(phi), rng.normal(size=(3, 3))
+        r9, a9, v = so3.mat9(R), so3.mat9(A), tuple(rng.normal(size=3).tolist())
+        cases = [
+            (so3.log9, (r9,)),
+            (so3.right_jacobian_inverse9, tuple(phi.tolist())),
+            (so3._identity_plus, (0.5, 0.1, *v)),
+            (so3.mat_t_mul, (a9, r9)),
+            (so3.mat_mul_t, (a9, r9)),
+            (so3.mat_vec, (a9, v)),
+            (so3.mat_t_vec, (a9, v)),
+            (so3.cross3, (*v, *r9[:3])),
+            (so3.entries9, (A,)),
+        ]
+        for kernel, args in cases:
+            np.testing.assert_allclose(
+                kernel(*args), numpy_path(kernel)(*args), rtol=KERNEL_RTOL, atol=1e-15
+            )
+        np.testing.assert_array_equal(so3.entries9(A), A.ravel())
