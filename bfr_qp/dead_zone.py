@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from .compiled import kernel
 from .exceptions import DeadZoneError, InvalidParameterError
 from .region import AXIS_NAMES
 
@@ -206,19 +207,31 @@ def moving_bounds(
 def dead_zone(x: np.ndarray, e_lo: np.ndarray, e_hi: np.ndarray) -> np.ndarray:
     """Eq. 8: ``x - e_hi`` above ``e_hi``, ``x - e_lo`` below ``e_lo``, 0 in between.
 
-    Computed as ``x - clip(x, e_lo, e_hi)`` (``e_lo <= e_hi``), which is exactly that.
+    :func:`dead_zone_values` after :func:`check_not_nan`.
 
     Raises:
         InvalidParameterError: ``x`` holds NaN (it is neither inside nor outside).
     """
     x = np.asarray(x, dtype=float)
+    check_not_nan(x)
+    return dead_zone_values(x, np.asarray(e_lo, dtype=float), np.asarray(e_hi, dtype=float))
+
+
+def check_not_nan(x: np.ndarray) -> None:
+    """Raise :class:`InvalidParameterError` if ``x`` holds NaN (the dead zone's input)."""
     values = x.tolist()
     total = sum(values)  # NaN if an entry is (or if +inf meets -inf: then look closer)
     if total != total and any(v != v for v in values):
         raise InvalidParameterError(f"dead_zone: x must not be NaN, got {x!r}")
+
+
+@kernel
+def dead_zone_values(x: np.ndarray, e_lo: np.ndarray, e_hi: np.ndarray) -> np.ndarray:
+    """Eq. 8 as ``x - clip(x, e_lo, e_hi)`` (``e_lo <= e_hi``), which is exactly it (no checks)."""
     return x - np.minimum(np.maximum(x, e_lo), e_hi)
 
 
+@kernel
 def saturate(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray) -> np.ndarray:
     """Eq. 11: ``a`` clipped to ``[a_min, a_max]``."""
     return np.minimum(np.maximum(a, a_min), a_max)
@@ -242,6 +255,7 @@ def check_secondary_clip(mode: object) -> str:
     return str(mode)
 
 
+@kernel
 def direction_scale(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray) -> float:
     """Largest ``c`` in ``[0, 1]`` with ``a_min <= c a <= a_max`` (``a_min < 0 < a_max``).
 
@@ -249,11 +263,13 @@ def direction_scale(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray) -> floa
     saturation"; beyond the paper): ``c a`` stays parallel to ``a`` and inside the limits
     of eq. 12, entry by entry, because ``0`` is inside them.
     """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(a > a_max, a_max / a, np.where(a < a_min, a_min / a, 1.0))
-    return float(np.clip(np.min(ratio, initial=1.0), 0.0, 1.0))
+    safe = np.where(a == 0.0, 1.0, a)  # a = 0 is inside the limits: ratio 1
+    ratio = np.where(a > a_max, a_max / safe, np.where(a < a_min, a_min / safe, 1.0))
+    c = min(np.min(ratio), 1.0) if ratio.size else 1.0
+    return min(max(c, 0.0), 1.0)
 
 
+@kernel
 def clip_secondary(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray, mode: str) -> np.ndarray:
     """``xdot_A`` of the bounded rows within ``[a_min, a_max]``: eq. 11 or one common scale.
 

@@ -171,9 +171,17 @@ def _rotation_part(E: so3.Mat3, chart: str, twist_reference: float | None) -> tu
 
 
 @kernel
+def position_offset(p: np.ndarray, p_d: np.ndarray) -> so3.Vec3:
+    """``p - p_d`` as three floats (kernel)."""
+    x, y, z = so3.entries3(p)
+    a, b, c = so3.entries3(p_d)
+    return (x - a, y - b, z - c)
+
+
+@kernel
 def position_deviation(Rd: np.ndarray, p: np.ndarray, p_d: np.ndarray) -> so3.Vec3:
     """``delta_p = R_d^T (p - p_d)`` (kernel: arrays in, three floats out)."""
-    return so3.mat_t_vec(so3.entries9(Rd), (p[0] - p_d[0], p[1] - p_d[1], p[2] - p_d[2]))
+    return so3.mat_t_vec(so3.entries9(Rd), position_offset(p, p_d))
 
 
 @kernel
@@ -225,12 +233,14 @@ def _deviation_arrays(
     -[R_d^T (v_d + w_d x (p - p_d)); M R^T w_d]``.
     """
     r = so3.entries9(Rd)
-    dp = (p[0] - p_d[0], p[1] - p_d[1], p[2] - p_d[2])
+    dp = position_offset(p, p_d)
     delta_p = so3.mat_t_vec(r, dp)
     MRt = so3.mat_mul_t(M, so3.entries9(R))  # M(delta_r) R^T
-    c = so3.cross3(w_d[0], w_d[1], w_d[2], dp[0], dp[1], dp[2])
-    tp = so3.mat_t_vec(r, (v_d[0] + c[0], v_d[1] + c[1], v_d[2] + c[2]))
-    tr = so3.mat_vec(MRt, (w_d[0], w_d[1], w_d[2]))
+    w = so3.entries3(w_d)
+    vx, vy, vz = so3.entries3(v_d)
+    c = so3.cross3(w[0], w[1], w[2], dp[0], dp[1], dp[2])
+    tp = so3.mat_t_vec(r, (vx + c[0], vy + c[1], vz + c[2]))
+    tr = so3.mat_vec(MRt, w)
     delta = np.array((delta_p[0], delta_p[1], delta_p[2], delta_r[0], delta_r[1], delta_r[2]))
     rate = np.array((-tp[0], -tp[1], -tp[2], -tr[0], -tr[1], -tr[2]))
     T = np.zeros((6, 6))  # blockdiag(R_d^T, M R^T): one matrix product (its zeros stay)

@@ -21,6 +21,7 @@ from typing import cast
 import numpy as np
 
 from ._validation import as_finite_array, as_nonnegative_float
+from .compiled import kernel
 from .controller import ControlStep, DeviationController, region_info
 from .coordinates import (
     TILT_REST_FRACTION,
@@ -31,13 +32,13 @@ from .coordinates import (
     excess_in_widths,
 )
 from .dead_zone import (
+    check_not_nan,
     check_secondary_clip,
     clip_secondary,
-    dead_zone,
     dead_zone_limits,
+    dead_zone_values,
     inward_speeds,
     moving_bounds,
-    saturate,
     saturation_limits,
 )
 from .deviation import Deviation
@@ -45,7 +46,7 @@ from .exceptions import DeadZoneError, InvalidParameterError, NumericalError
 from .feedforward import check_feedforward, step_feedforward
 from .objectives.base import SecondaryObjective
 from .paths import NominalPath
-from .pseudo_inverse import DampedLeastSquares
+from .pseudo_inverse import leading_pinv, pinv_matrix
 from .region import Region, RegionBounds
 from .robots import Robot
 from .scaling import secondary_interval, secondary_scale
@@ -176,41 +177,42 @@ class AnalyticController(DeviationController):
         self._neg_kp_rows = -self.kp[rows]
         self._row_counts = (A.size, rows.size - A.size)  # tracked rows, bounded coordinates
         self._zero_tracked = np.zeros(A.size)
+        self._direction_clip = self.secondary_clip == "direction"
+        self._no_vmax = np.zeros(0)
         self._task_rows: slice | np.ndarray | None = None  # the rows in delta, if they are
         if region.tilt_cone is None:
             consecutive = rows.size > 0 and np.array_equal(rows, np.arange(rows[0], rows[-1] + 1))
             self._task_rows = slice(int(rows[0]), int(rows[-1]) + 1) if consecutive else rows
-        self._constant_row_limits: tuple[np.ndarray, ...] | None = None
-        self._row_buffers: tuple[np.ndarray, ...] | None = None  # limits of moving bounds
+        self._constant_row_limits: np.ndarray | None = None
+        self._row_buffer: np.ndarray | None = None  # limits of moving bounds
         if self._constant_limits is not None:
             self._constant_row_limits = self._stack_tracked(self._constant_limits)
         elif not X.size:
-            self._constant_row_limits = (self._zero_tracked,) * 4
+            self._constant_row_limits = np.zeros((4, A.size))
 
-    def _stack_tracked(self, limits: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
-        """Limits of the bounded rows with the tracked rows' zeros in front."""
-        return tuple(np.concatenate((self._zero_tracked, x)) for x in limits)
-
-    def _stack_into_rows(self, limits: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
-        """:meth:`_stack_tracked` into arrays kept per controller (read within a step only)."""
-        rows = self._row_buffers
-        if rows is None:
-            rows = self._row_buffers = self._stack_tracked(limits)
-            return rows
+    def _stack_tracked(self, limits: tuple[np.ndarray, ...]) -> np.ndarray:
+        """Limits of the bounded rows with the tracked rows' zeros in front, shape (4, rows)."""
         n_A = self._zero_tracked.size
-        for row, x in zip(rows, limits):
-            row[n_A:] = x
-        return rows
+        out = np.zeros((4, n_A + limits[0].size))
+        out[:, n_A:] = limits
+        return out
 
-    def _row_limits(
-        self, coords: BoundedCoordinates, t: float, dt: float
-    ) -> tuple[np.ndarray, ...]:
-        """``(v_lo, v_hi, e_lo, e_hi)`` of every task row (0 on the tracked rows)."""
+    def _row_limits(self, coords: BoundedCoordinates, t: float, dt: float) -> np.ndarray:
+        """``[v_lo; v_hi; e_lo; e_hi]`` of every task row (0 on the tracked rows).
+
+        For moving bounds, an array kept per controller (read within a step only).
+        """
         if self._constant_row_limits is not None:
             return self._constant_row_limits
         if not coords.size:
-            return (self._zero_tracked,) * 4
-        return self._stack_into_rows(self._coordinate_limits(coords, t, dt))
+            return np.zeros((4, self._zero_tracked.size))
+        limits = self._coordinate_limits(coords, t, dt)
+        rows = self._row_buffer
+        if rows is None or rows.shape[1] != self._zero_tracked.size + coords.size:
+            rows = self._row_buffer = self._stack_tracked(limits)
+        else:
+            rows[:, self._zero_tracked.size :] = limits
+        return rows
 
     def _acting_rows(self, x: np.ndarray, e_hi: np.ndarray) -> np.ndarray | None:
         """The task rows that act, or ``None`` for all of them.
@@ -258,29 +260,25 @@ class AnalyticController(DeviationController):
 
     def _command(
         self,
-        J_pinv: DampedLeastSquares,
-        qn: np.ndarray,
-        u_task: np.ndarray,
-        u_secondary: np.ndarray,
+        parts: tuple[np.ndarray, np.ndarray, np.ndarray, float],
         dt: float,
         info: dict,
     ) -> tuple[np.ndarray, float, float]:
-        """Eq. 5, ``qdot = J^# u_task + (qn + J^# u_secondary)``, within the limits.
+        """Eq. 5's ``qdot = task + secondary`` (:func:`law_parts`), within the limits.
 
-        ``u_secondary`` is the saturated term of eq. 10 less ``J qn``. One solve gives
-        ``qdot`` when it needs no scaling (the common case); else the task and
-        secondary parts are formed apart and :meth:`_meet_limits` scales them.
+        ``parts`` is ``(task, secondary, qdot, peak)``: when ``qdot`` needs no scaling
+        (the common case) it is the command; else :meth:`_meet_limits` scales the parts.
 
         Returns:
             ``(qdot, c, task_speed_scale)`` as :meth:`_meet_limits`.
         """
+        task, secondary, qdot, peak = parts
         if not self.limit_acceleration:
-            qdot = qn + J_pinv.apply(u_task + u_secondary)
-            if not (self.limit_speed and self._inv_vmax is not None and self._peak(qdot) > 1.0):
+            if not (self.limit_speed and self._inv_vmax is not None and peak > 1.0):
                 info["speed_scale"] = info["task_speed_scale"] = 1.0
                 self._qdot_prev = qdot
                 return qdot, 1.0, 1.0
-        return self._meet_limits(J_pinv.apply(u_task), qn + J_pinv.apply(u_secondary), dt, info)
+        return self._meet_limits(task, secondary, dt, info)
 
     def _meet_limits(
         self, task: np.ndarray, secondary: np.ndarray, dt: float, info: dict
@@ -411,21 +409,6 @@ class AnalyticController(DeviationController):
         )
         return self._limits(coords.lo, coords.hi, coords.axes, r_lo, r_hi, t)
 
-    def _secondary_rates(
-        self, xdot_A: np.ndarray, v_lo: np.ndarray, v_hi: np.ndarray
-    ) -> np.ndarray:
-        """The saturated term of eq. 10 on every task row: eq. 11, or one common scale.
-
-        Eq. 11 clips each row alone, so it runs over the tracked rows too, whose limits
-        of width 0 give 0; the common scale is taken over the bounded rows only.
-        """
-        if self.secondary_clip == "axis":
-            return saturate(xdot_A, v_lo, v_hi)
-        n_A = self.region.tracked.size
-        out = np.zeros(xdot_A.size)
-        out[n_A:] = clip_secondary(xdot_A[n_A:], v_lo[n_A:], v_hi[n_A:], self.secondary_clip)
-        return out
-
     def _coordinates(
         self, dev: Deviation, applied: np.ndarray, bounds: RegionBounds, t: float, dt: float
     ) -> BoundedCoordinates:
@@ -437,8 +420,8 @@ class AnalyticController(DeviationController):
 
     def _rows(
         self, dev: Deviation, applied: np.ndarray, bounds: RegionBounds, t: float, dt: float
-    ) -> tuple[BoundedCoordinates | None, np.ndarray, np.ndarray, np.ndarray, tuple]:
-        """``(coordinates, J, x, rate, (v_lo, v_hi, e_lo, e_hi))`` of the task rows.
+    ) -> tuple[BoundedCoordinates | None, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(coordinates, J, x, rate, [v_lo; v_hi; e_lo; e_hi])`` of the task rows.
 
         ``J``, ``x`` and ``rate`` are the rows of ``J_delta``, ``delta`` and the applied
         feedforward of the tracked axes, then the bounded coordinates'. For a constant
@@ -491,35 +474,30 @@ class AnalyticController(DeviationController):
         n_A, m = self._row_counts
         qn = self.secondary_velocity(q, dt)
         ff, applied = self._feedforward(q, t, dt, dev)
-        # Task part: tracked rows (eq. 6) and the dead-zone feedback of the bounded rows
-        # (eqs. 8, 12), each with the feedforward. Secondary part: the null-space motion
-        # and the saturated term of eq. 10 (eqs. 9, 11). qdot = task + secondary (eq. 5).
-        coords, J, x, rate, (v_lo, v_hi, e_lo, e_hi) = self._rows(dev, applied, bounds, t, dt)
-        acting = self._acting_rows(x, e_hi)
-        J_pinv = DampedLeastSquares(
-            J if acting is None else J[acting], self.damping, self.damping_threshold
-        )
-        info: dict = {"damping_squared": J_pinv.lambda_squared}
-        dz = dead_zone(x, e_lo, e_hi) if m else x  # eqs. 8, 12 (tracked rows: x)
-        u_task = self._neg_kp_rows * dz - rate  # eqs. 6, 10
-        J_qn = J.dot(qn)
-        u_secondary = self._zero_tracked
+        coords, J, x, rate, limits = self._rows(dev, applied, bounds, t, dt)
+        acting = self._acting_rows(x, limits[3])
         if m:
-            # Cauchy interlacing: s_min(J_A) >= s_min(J), so J_A needs no damping
-            # whenever J needs none (and then shares J's factorisation).
-            qn_A = qn - J_pinv.apply_leading(n_A, J_qn[:n_A])  # (I - J_A^# J_A) qdot_n
-            xdot_A = J.dot(qn_A)  # eq. 9
-            u_secondary = self._secondary_rates(xdot_A, v_lo, v_hi)  # eq. 11 (0 when tracked)
+            check_not_nan(x)  # the dead zone's input (eq. 8)
+        vmax = self._no_vmax if self._inv_vmax is None else self._inv_vmax
+        resting = -1 if acting is None else int(np.flatnonzero(~acting)[0])
+        parts, rows, peak, lam2 = law_parts(
+            J, x, rate, limits, self._neg_kp_rows, qn, resting, n_A, self.damping,
+            self.damping_threshold, self._direction_clip, vmax,
+        )  # fmt: skip
+        task, secondary, qdot = parts
+        dz, xdot_A, u_task, u_secondary = rows
+        info: dict = {"damping_squared": lam2}
+        if m:
             info["xdot_A"] = xdot_A
             info["dead_zone_active"] = dz[n_A:] != 0.0
             info["saturated"] = (u_secondary != xdot_A)[n_A:]
         if acting is not None:  # a resting tilt row (see _acting_rows) does not act
-            u_task, u_secondary, J_qn = u_task[acting], u_secondary[acting], J_qn[acting]
-        qdot, scale, task_scale = self._command(J_pinv, qn, u_task, u_secondary - J_qn, dt, info)
+            u_task, u_secondary = u_task[acting], u_secondary[acting]
+        qdot, scale, task_scale = self._command((task, secondary, qdot, peak), dt, info)
         info.update(region_info(self.region, dev.delta, bounds, x[n_A:] if m else None))
         info.update(self.limits_info(q))
         info["damping_cost"] = 0.0
-        if m and J_pinv.lambda_squared > 0.0:
+        if m and lam2 > 0.0:
             asked = task_scale * (u_task[n_A:] + scale * u_secondary[n_A:])
             coords = coords or self._coordinates(dev, applied, bounds, t, dt)
             info["damping_cost"] = _damping_cost(coords, qdot, asked, dt)
@@ -583,3 +561,70 @@ def _damping_cost(
         coords.value + (asked + coords.feedforward) * dt, lo_n, hi_n
     )
     return float(max(np.max(cost), 0.0))
+
+
+@kernel
+def law_parts(
+    J: np.ndarray,
+    x: np.ndarray,
+    rate: np.ndarray,
+    limits: np.ndarray,
+    neg_kp: np.ndarray,
+    qn: np.ndarray,
+    resting: int,
+    n_A: int,
+    damping: float,
+    threshold: float,
+    direction: bool,
+    inv_vmax: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The numeric core of :meth:`AnalyticController.step`: eqs. 5, 6, 8-11 on the task rows.
+
+    Args:
+        J: ``J_delta`` on the task rows (``n_A`` tracked rows, then the bounded ones).
+        x: ``delta`` on the task rows.
+        rate: Applied feedforward on the task rows.
+        limits: ``[v_lo; v_hi; e_lo; e_hi]`` on the task rows (0 on the tracked ones).
+        neg_kp: ``-Kp`` of each task row.
+        qn: Secondary velocity ``qdot_n``.
+        resting: A task row that does not act (a resting tilt row), or -1.
+        n_A: Number of tracked rows.
+        damping: Damping of the pseudo-inverses.
+        threshold: Their damping threshold.
+        direction: Saturate ``xdot_A`` by one common scale, not per row (eq. 11)
+            (:func:`~bfr_qp.dead_zone.clip_secondary`).
+        inv_vmax: ``1 / v_max`` per joint (empty: no velocity limits).
+
+    Returns:
+        ``(parts, rows, peak, lambda^2)``: ``parts = [task; secondary; qdot]`` with
+        ``task = J^# u_task`` and ``secondary = qdot_n + J^# (u_secondary - J qdot_n)``
+        (eq. 5, on the acting rows) and ``qdot = task + secondary``; ``rows = [dz;
+        xdot_A; u_task; u_secondary]`` on every task row: eqs. 8 and 12 (``x`` on the
+        tracked rows), eq. 9, ``u_task = -Kp dz - rate`` (eqs. 6, 10) and the saturated
+        term of eq. 10 (eq. 11; 0 on the tracked rows); ``peak = max |qdot| / v_max``.
+    """
+    k, m = x.size, x.size - n_A
+    acting = np.arange(k) != resting
+    J_act = J if resting < 0 else np.ascontiguousarray(J[acting])
+    P, lam2, L_inv = pinv_matrix(J_act, damping, threshold, -1.0)
+    rows = np.zeros((4, k))
+    dz, xdot_A, u_task, u_secondary = rows[0], rows[1], rows[2], rows[3]
+    dz[:] = dead_zone_values(x, limits[2], limits[3]) if m else x
+    u_task[:] = neg_kp * dz - rate
+    J_qn = J.dot(qn)
+    if m:
+        # Cauchy interlacing: s_min(J_A) >= s_min(J), so J_A needs no damping
+        # whenever J needs none (and then shares J's factorisation).
+        qn_A = qn.copy()  # (I - J_A^# J_A) qdot_n
+        if n_A:
+            qn_A -= leading_pinv(J_act, n_A, lam2, L_inv, damping, threshold).dot(J_qn[:n_A])
+        xdot_A[:] = J.dot(qn_A)  # eq. 9
+        mode = "direction" if direction else "axis"
+        u_secondary[n_A:] = clip_secondary(xdot_A[n_A:], limits[0][n_A:], limits[1][n_A:], mode)
+    parts = np.empty((3, qn.size))
+    r = u_secondary - J_qn
+    parts[0] = P.dot(u_task if resting < 0 else u_task[acting])
+    parts[1] = qn + P.dot(r if resting < 0 else r[acting])
+    parts[2] = parts[0] + parts[1]
+    peak = np.max(np.abs(parts[2]) * inv_vmax) if inv_vmax.size else 0.0
+    return parts, rows, peak, lam2

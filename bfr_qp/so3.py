@@ -57,7 +57,24 @@ def mat9(R: np.ndarray) -> tuple[float, ...]:
 @kernel
 def entries9(A: np.ndarray) -> tuple[float, ...]:
     """The nine entries of a 3x3 array, row-major (:func:`mat9` in a kernel)."""
-    return (A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2])
+    a = A.ravel()  # float(): Python floats on the numpy path (no-op compiled)
+    return (
+        float(a[0]),
+        float(a[1]),
+        float(a[2]),
+        float(a[3]),
+        float(a[4]),
+        float(a[5]),
+        float(a[6]),
+        float(a[7]),
+        float(a[8]),
+    )
+
+
+@kernel
+def entries3(v: np.ndarray) -> Vec3:
+    """The three entries of a 3-vector as floats (in a kernel)."""
+    return (float(v[0]), float(v[1]), float(v[2]))
 
 
 @kernel

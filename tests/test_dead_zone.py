@@ -136,3 +136,28 @@ def test_bad_saturation_signs_raise(v_lo: float, v_hi: float) -> None:
             np.array([1.0]),
             axes=np.array([3]),
         )
+
+
+def test_kernels_compiled_equal_numpy_path() -> None:
+    """dead_zone_values, saturate, direction_scale, clip_secondary: compiled == numpy."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.dead_zone import clip_secondary, dead_zone_values, direction_scale
+
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        n = int(rng.integers(1, 6))
+        x = rng.normal(size=n)
+        lo, hi = -rng.uniform(0.0, 1.0, size=n), rng.uniform(0.0, 1.0, size=n)
+        lo[rng.uniform(size=n) < 0.2] = -INF
+        x[rng.uniform(size=n) < 0.2] = 0.0
+        for kernel, args in (
+            (dead_zone_values, (x, lo, hi)),
+            (saturate, (x, lo, hi)),
+            (direction_scale, (x, lo, hi)),
+            (clip_secondary, (x, lo, hi, "axis")),
+            (clip_secondary, (x, lo, hi, "direction")),
+        ):
+            np.testing.assert_allclose(kernel(*args), numpy_path(kernel)(*args), rtol=1e-12)
+        # Independent reference of eq. 8.
+        expected = np.where(x > hi, x - hi, np.where(x < lo, x - lo, 0.0))
+        np.testing.assert_array_equal(dead_zone_values(x, lo, hi), expected)

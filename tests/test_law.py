@@ -430,3 +430,46 @@ def test_derivative_feedforward_biases_a_held_bound_on_an_accelerating_path() ->
     default = worst_ratio()
     assert literal > 1.05  # 7.6 % of the half-width outside, measured
     assert default < 1.0 + 1e-3  # 9.5e-5 measured
+
+
+@pytest.mark.parametrize("clip", ["axis", "direction"])
+def test_law_parts_compiled_equal_numpy_path(clip: str) -> None:
+    """The law's kernel (bfr_qp.compiled) against its numpy function and eqs. 5-11 in numpy."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.dead_zone import clip_secondary
+    from bfr_qp.law import law_parts
+
+    rng = np.random.default_rng(17)
+    for trial in range(40):
+        n_A, m, nv = trial % 3, 1 + trial % 4, 7
+        k = n_A + m
+        J = rng.normal(size=(k, nv))
+        x = rng.normal(scale=0.05, size=k)
+        rate = rng.normal(scale=0.01, size=k)
+        limits = np.zeros((4, k))
+        width = rng.uniform(0.01, 0.1, size=m)
+        limits[:, n_A:] = (-0.5 * width, 0.5 * width, -0.3 * width, 0.3 * width)
+        neg_kp = np.full(k, -10.0)
+        qn = rng.normal(scale=0.3, size=nv)
+        resting = k - 1 if trial % 7 == 6 else -1
+        acting = np.arange(k) != resting
+        vmax = np.full(nv, 1.0 / 2.0) if trial % 2 else np.zeros(0)
+        args = (J, x, rate, limits, neg_kp, qn, resting, n_A, 0.05, 0.05, clip == "direction", vmax)
+        fast, slow = law_parts(*args), numpy_path(law_parts)(*args)
+        for a, b in zip(fast, slow, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-13)
+        # Independent reference (undamped: random J is far from singular): eqs. 5-11.
+        (task, secondary, qdot), (dz, xdot_A, u_task, u_sec), peak, lam2 = fast
+        assert lam2 == 0.0
+        pinv, pinv_A = np.linalg.pinv(J[acting]), np.linalg.pinv(J[:n_A])
+        e_lo, e_hi = limits[2], limits[3]
+        np.testing.assert_allclose(dz, x - np.clip(x, e_lo, e_hi), atol=1e-15)
+        np.testing.assert_allclose(u_task, -10.0 * dz - rate, atol=1e-15)
+        expected_xdot = J @ (qn - pinv_A @ (J[:n_A] @ qn))
+        np.testing.assert_allclose(xdot_A, expected_xdot, atol=1e-10)
+        sat = clip_secondary(xdot_A[n_A:], limits[0][n_A:], limits[1][n_A:], clip)
+        np.testing.assert_allclose(u_sec[n_A:], sat, atol=1e-12)
+        np.testing.assert_allclose(task, pinv @ u_task[acting], atol=1e-10)
+        np.testing.assert_allclose(secondary, qn + pinv @ (u_sec - J @ qn)[acting], atol=1e-10)
+        assert peak == pytest.approx(float(np.max(np.abs(qdot) * vmax)) if vmax.size else 0.0)
+        np.testing.assert_allclose(qdot, task + secondary, atol=0.0)

@@ -134,3 +134,39 @@ def test_leading_rows_share_the_factorisation(damping: float) -> None:
             np.testing.assert_allclose(dls.apply_leading(k, y), own.apply(y), atol=1e-10)
             if damping == 0.0 and k:
                 np.testing.assert_allclose(own.apply(y), np.linalg.pinv(J[:k]) @ y, atol=1e-8)
+
+
+def test_kernels_compiled_equal_numpy_path() -> None:
+    """pinv_matrix, leading_pinv, cholesky and pseudo_inverse: compiled == numpy (1e-12)."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.pseudo_inverse import cholesky, exceeds_threshold, leading_pinv, pinv_matrix
+
+    rng = np.random.default_rng(13)
+    for trial in range(60):
+        m = 1 + trial % 6
+        J = rng.normal(size=(m, 7)) * rng.uniform(0.01, 1.0, size=(m, 1))
+        if trial % 5 == 0 and m > 1:  # rank deficient
+            J[-1] = J[0]
+        damping, threshold = (0.0, 0.05)[trial % 2], (0.0, 0.05, 0.3)[trial % 3]
+        fast = pinv_matrix(J, damping, threshold, -1.0)
+        slow = numpy_path(pinv_matrix)(J, damping, threshold, -1.0)
+        for a, b in zip(fast, slow, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+        P, lam2, L_inv = fast
+        # Independent reference: the SVD formula of the module docstring.
+        np.testing.assert_allclose(P, pseudo_inverse(J, np.sqrt(lam2)), atol=1e-8)
+        for k in range(m + 1):
+            args = (J, k, lam2, L_inv, damping, threshold)
+            np.testing.assert_allclose(
+                leading_pinv(*args), numpy_path(leading_pinv)(*args), rtol=1e-12, atol=1e-12
+            )
+        M = J @ J.T
+        for kernel, kargs in (
+            (cholesky, (M, 1e-12)),
+            (exceeds_threshold, (M, threshold**2)),
+            (pseudo_inverse, (J, damping, threshold)),
+            (damping_squared, (float(np.linalg.eigvalsh(M)[0]), damping, threshold)),
+        ):
+            fast, slow = kernel(*kargs), numpy_path(kernel)(*kargs)
+            for a, b in zip(*((r,) if not isinstance(r, tuple) else r for r in (fast, slow))):
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
