@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import so3
+from .compiled import kernel
 from .deviation import Deviation, deviation_from_pose, position_deviation
 from .exceptions import InvalidParameterError
 from .paths import FixedOrientation, NominalPath
@@ -87,6 +89,14 @@ def _fixed_orientation_step(
     """
     s, _ = path.parameter(t_end)
     p_next, _ = path.position.evaluate(s)
-    x, y, z = position_deviation(R_d, deviation.p, p_next)
-    d = deviation.delta.tolist()
-    return np.array([(x - d[0]) / dt, (y - d[1]) / dt, (z - d[2]) / dt, 0.0, 0.0, 0.0])
+    return position_step_rate(R_d, deviation.p, p_next, deviation.delta, dt)
+
+
+@kernel
+def position_step_rate(
+    R_d: np.ndarray, p: np.ndarray, p_next: np.ndarray, delta: np.ndarray, dt: float
+) -> np.ndarray:
+    """``[(R_d^T (p - p_next) - delta_p) / dt; 0, 0, 0]``: the fixed orientation's step form."""
+    x, y, z = position_deviation(R_d, p, p_next)
+    a, b, c = so3.entries3(delta)  # delta_p, the first three entries
+    return np.array(((x - a) / dt, (y - b) / dt, (z - c) / dt, 0.0, 0.0, 0.0))

@@ -259,26 +259,24 @@ class AnalyticController(DeviationController):
         self.forget_prediction()
 
     def _command(
-        self,
-        parts: tuple[np.ndarray, np.ndarray, np.ndarray, float],
-        dt: float,
-        info: dict,
+        self, parts: np.ndarray, peak: float, dt: float, info: dict
     ) -> tuple[np.ndarray, float, float]:
         """Eq. 5's ``qdot = task + secondary`` (:func:`law_parts`), within the limits.
 
-        ``parts`` is ``(task, secondary, qdot, peak)``: when ``qdot`` needs no scaling
-        (the common case) it is the command; else :meth:`_meet_limits` scales the parts.
+        ``parts`` is ``[task; secondary; qdot]`` and ``peak`` the largest ratio of
+        ``qdot`` to the velocity limits: when ``qdot`` needs no scaling (the common case)
+        it is the command; else :meth:`_meet_limits` scales the parts.
 
         Returns:
             ``(qdot, c, task_speed_scale)`` as :meth:`_meet_limits`.
         """
-        task, secondary, qdot, peak = parts
+        qdot = parts[2]
         if not self.limit_acceleration:
             if not (self.limit_speed and self._inv_vmax is not None and peak > 1.0):
                 info["speed_scale"] = info["task_speed_scale"] = 1.0
                 self._qdot_prev = qdot
                 return qdot, 1.0, 1.0
-        return self._meet_limits(task, secondary, dt, info)
+        return self._meet_limits(parts[0], parts[1], dt, info)
 
     def _meet_limits(
         self, task: np.ndarray, secondary: np.ndarray, dt: float, info: dict
@@ -484,20 +482,20 @@ class AnalyticController(DeviationController):
             J, x, rate, limits, self._neg_kp_rows, qn, resting, n_A, self.damping,
             self.damping_threshold, self._direction_clip, vmax,
         )  # fmt: skip
-        task, secondary, qdot = parts
-        dz, xdot_A, u_task, u_secondary = rows
         info: dict = {"damping_squared": lam2}
         if m:
+            xdot_A, bounded = rows[1], rows[:, n_A:]
             info["xdot_A"] = xdot_A
-            info["dead_zone_active"] = dz[n_A:] != 0.0
-            info["saturated"] = (u_secondary != xdot_A)[n_A:]
-        if acting is not None:  # a resting tilt row (see _acting_rows) does not act
-            u_task, u_secondary = u_task[acting], u_secondary[acting]
-        qdot, scale, task_scale = self._command((task, secondary, qdot, peak), dt, info)
+            info["dead_zone_active"] = bounded[0] != 0.0
+            info["saturated"] = bounded[3] != bounded[1]
+        qdot, scale, task_scale = self._command(parts, peak, dt, info)
         info.update(region_info(self.region, dev.delta, bounds, x[n_A:] if m else None))
         info.update(self.limits_info(q))
         info["damping_cost"] = 0.0
         if m and lam2 > 0.0:
+            u_task, u_secondary = rows[2], rows[3]
+            if acting is not None:  # a resting tilt row (see _acting_rows) does not act
+                u_task, u_secondary = u_task[acting], u_secondary[acting]
             asked = task_scale * (u_task[n_A:] + scale * u_secondary[n_A:])
             coords = coords or self._coordinates(dev, applied, bounds, t, dt)
             info["damping_cost"] = _damping_cost(coords, qdot, asked, dt)
