@@ -72,7 +72,8 @@ def _damped_gram(
     """``(J J^T + lambda^2 I, lambda^2)`` with the damping rule of the module docstring.
 
     ``s_min_squared < 0``: unknown; one Cholesky factorisation decides whether the
-    adaptive damping acts (docs/theory.md, "Speed"), an eigenvalue only when it does.
+    adaptive damping acts, an eigenvalue only when it does (docs/theory.md, section 5,
+    "How the law computes this fast").
     """
     M = J.dot(J.T)
     m = M.shape[0]
