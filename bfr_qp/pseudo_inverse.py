@@ -89,6 +89,15 @@ def _damped_gram(
 
 
 @kernel
+def _largest_diagonal(M: np.ndarray) -> float:
+    """The largest diagonal entry of the square ``M`` (0 for 0 x 0)."""
+    largest = 0.0
+    for i in range(M.shape[0]):
+        largest = max(largest, M[i, i])
+    return largest
+
+
+@kernel
 def pinv_matrix(
     J: np.ndarray, damping: float, threshold: float, s_min_squared: float
 ) -> tuple[np.ndarray, float, np.ndarray]:
@@ -98,15 +107,24 @@ def pinv_matrix(
     (:func:`_damped_gram`; ``s_min_squared < 0`` when unknown). Undamped and rank
     deficient (a pivot below ``1e-12`` of the largest diagonal entry), ``J^#`` is the
     SVD-based :func:`pseudo_inverse` and ``L^{-1}`` is empty (0 x 0).
+
+    With adaptive damping and ``s_min`` unknown the undamped factor is tried first:
+    ``|L^{-1}|_F^2 = trace((J J^T)^{-1}) >= 1 / s_min^2``, so a value below
+    ``1 / threshold^2`` proves ``s_min > threshold`` (no damping) without the
+    factorisation of :func:`exceeds_threshold` (docs/theory.md, section 5).
     """
     m, n = J.shape
     if m == 0:
         return np.zeros((n, 0)), 0.0, np.zeros((0, 0))
+    if damping > 0.0 and threshold > 0.0 and s_min_squared < 0.0:
+        M = J.dot(J.T)
+        L, full = cholesky(M, 1e-12 * _largest_diagonal(M))
+        if full:
+            L_inv = np.linalg.inv(L)  # lower triangular, as L
+            if np.sum(L_inv * L_inv) * threshold**2 < 1.0:
+                return L_inv.dot(J).T.dot(L_inv), 0.0, L_inv
     M, lam2 = _damped_gram(J, damping, threshold, s_min_squared)
-    largest = 0.0
-    for i in range(m):
-        largest = max(largest, M[i, i])
-    L, full = cholesky(M, 1e-12 * largest)
+    L, full = cholesky(M, 1e-12 * _largest_diagonal(M))
     if not full:  # rank deficient and undamped: the SVD-based inverse
         return pseudo_inverse(J, np.sqrt(lam2), 0.0), lam2, np.zeros((0, 0))
     L_inv = np.linalg.inv(L)  # lower triangular, as L

@@ -170,3 +170,24 @@ def test_kernels_compiled_equal_numpy_path() -> None:
             fast, slow = kernel(*kargs), numpy_path(kernel)(*kargs)
             for a, b in zip(*((r,) if not isinstance(r, tuple) else r for r in (fast, slow))):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+def test_trace_bound_proves_no_damping() -> None:
+    """trace((J J^T)^{-1}) < 1 / threshold^2 implies s_min > threshold: lambda = 0 then."""
+    from bfr_qp.pseudo_inverse import exceeds_threshold, pinv_matrix
+
+    rng = np.random.default_rng(14)
+    proved = 0
+    for _ in range(300):
+        J = rng.normal(size=(5, 7)) * rng.uniform(0.05, 1.0, size=(5, 1))
+        M = J @ J.T
+        threshold = float(rng.uniform(0.01, 0.4))
+        if np.trace(np.linalg.inv(M)) * threshold**2 < 1.0:
+            proved += 1
+            assert exceeds_threshold(M, threshold**2)
+            assert np.linalg.eigvalsh(M)[0] > threshold**2
+        _, lam2, _ = pinv_matrix(J, 0.05, threshold, -1.0)
+        assert lam2 == pytest.approx(
+            damping_squared(float(np.linalg.eigvalsh(M)[0]), 0.05, threshold), abs=1e-15
+        )
+    assert 20 < proved < 280  # both cases exercised
