@@ -36,6 +36,14 @@ def saturation_limits(
     """
     if not (0.0 < fraction <= 1.0):
         raise DeadZoneError(f"saturation fraction must be in (0, 1], got {fraction!r}")
+    return saturation_values(lo, hi, kp, fraction)
+
+
+@kernel
+def saturation_values(
+    lo: np.ndarray, hi: np.ndarray, kp: np.ndarray, fraction: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(fraction Kp lo, fraction Kp hi)``: :func:`saturation_limits` without the check."""
     return fraction * kp * lo, fraction * kp * hi
 
 
@@ -63,29 +71,46 @@ def dead_zone_limits(
         DeadZoneError: ``v_lo >= 0``, ``v_hi <= 0`` or ``hi - lo < (v_hi - v_lo) / Kp``.
 
     """
-    lo_l, hi_l, vlo_l, vhi_l, kp_l = (
-        np.asarray(a, dtype=float).tolist() for a in (lo, hi, v_lo, v_hi, kp)
-    )
-    for k, (a, b) in enumerate(zip(vlo_l, vhi_l)):
-        if not a < 0.0 < b:  # also NaN
-            raise DeadZoneError(
-                f"{_names(lo, axes, t)[k]}: saturation limits need v_lo < 0 < v_hi, "
-                f"got v_lo={v_lo[k]}, v_hi={v_hi[k]}"
-            )
-    # An infinite bound keeps its dead-zone limit infinite (eq. 12 at infinity).
-    e_lo = [a if a in _INFINITIES else a - v / g for a, v, g in zip(lo_l, vlo_l, kp_l)]
-    e_hi = [b if b in _INFINITIES else b - v / g for b, v, g in zip(hi_l, vhi_l, kp_l)]
-    for k, (a, b) in enumerate(zip(e_lo, e_hi)):
-        if a > b + 1e-15:
-            raise DeadZoneError(
-                f"{_names(lo, axes, t)[k]}: bounds [{lo[k]}, {hi[k]}] are narrower than "
-                f"(v_hi - v_lo)/Kp = ({v_hi[k]} - {v_lo[k]})/{kp[k]}; eq. 12 cannot hold "
-                "the bound: widen the bounds, lower the saturation limits or raise Kp"
-            )
-    return np.array(e_lo), np.array(e_hi)
+    lo, hi, v_lo, v_hi, kp = (np.asarray(a, dtype=float) for a in (lo, hi, v_lo, v_hi, kp))
+    e_lo, e_hi, k, narrow = dead_zone_limit_values(lo, hi, v_lo, v_hi, kp)
+    if k >= 0 and not narrow:
+        raise DeadZoneError(
+            f"{_names(lo, axes, t)[k]}: saturation limits need v_lo < 0 < v_hi, "
+            f"got v_lo={v_lo[k]}, v_hi={v_hi[k]}"
+        )
+    if k >= 0:
+        raise DeadZoneError(
+            f"{_names(lo, axes, t)[k]}: bounds [{lo[k]}, {hi[k]}] are narrower than "
+            f"(v_hi - v_lo)/Kp = ({v_hi[k]} - {v_lo[k]})/{kp[k]}; eq. 12 cannot hold "
+            "the bound: widen the bounds, lower the saturation limits or raise Kp"
+        )
+    return e_lo, e_hi
 
 
-_INFINITIES = (math.inf, -math.inf)
+@kernel
+def dead_zone_limit_values(
+    lo: np.ndarray, hi: np.ndarray, v_lo: np.ndarray, v_hi: np.ndarray, kp: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, int, bool]:
+    """``(e_lo, e_hi, k, narrow)``: eq. 12, and the first entry ``k`` it fails on (or -1).
+
+    ``narrow`` tells how entry ``k`` fails: ``False`` when ``v_lo < 0 < v_hi`` does not
+    hold (checked on every entry first, NaN fails it), ``True`` when ``e_lo > e_hi``
+    (beyond ``1e-15``). An infinite bound keeps its dead-zone limit infinite (eq. 12 at
+    infinity).
+    """
+    n = lo.size
+    for k in range(n):
+        if not v_lo[k] < 0.0 < v_hi[k]:
+            return np.zeros(n), np.zeros(n), k, False
+    e_lo, e_hi = np.empty(n), np.empty(n)
+    for k in range(n):
+        a, b = lo[k], hi[k]
+        e_lo[k] = a if math.isinf(a) else a - v_lo[k] / kp[k]
+        e_hi[k] = b if math.isinf(b) else b - v_hi[k] / kp[k]
+    for k in range(n):
+        if e_lo[k] > e_hi[k] + 1e-15:
+            return e_lo, e_hi, k, True
+    return e_lo, e_hi, -1, False
 
 
 def _names(lo: np.ndarray, axes: np.ndarray | None, t: float | None) -> list[str]:
@@ -95,6 +120,7 @@ def _names(lo: np.ndarray, axes: np.ndarray | None, t: float | None) -> list[str
     return [f"axis '{name}'{when}" for name in names]
 
 
+@kernel
 def inward_speeds(
     lo: np.ndarray,
     hi: np.ndarray,
@@ -113,21 +139,15 @@ def inward_speeds(
     step from inside land inside the bound of ``t + dt`` (docs/theory.md, "Bounds that
     move").
     """
-    r_lo = [
-        _speed(rate, a, b, dt)
-        for rate, a, b in zip(_floats(lo_rate), _floats(lo), _floats(lo_next))
-    ]
-    r_hi = [
-        _speed(-rate, b, a, dt)
-        for rate, a, b in zip(_floats(hi_rate), _floats(hi), _floats(hi_next))
-    ]
-    return np.array(r_lo), np.array(r_hi)
+    n = lo.size
+    r_lo, r_hi = np.empty(n), np.empty(n)
+    for k in range(n):
+        r_lo[k] = _speed(lo_rate[k], lo[k], lo_next[k], dt)
+        r_hi[k] = _speed(-hi_rate[k], hi_next[k], hi[k], dt)  # inward: hi - hi_next
+    return r_lo, r_hi
 
 
-def _floats(values: np.ndarray) -> list[float]:
-    return np.asarray(values, dtype=float).tolist()
-
-
+@kernel
 def _speed(rate: float, start: float, end: float, dt: float) -> float:
     """``max(rate, (end - start) / dt, 0)`` for finite ``start``, ``end``; else 0."""
     if not (-math.inf < start < math.inf and -math.inf < end < math.inf):
@@ -135,6 +155,7 @@ def _speed(rate: float, start: float, end: float, dt: float) -> float:
     return _maximum(_maximum(rate, (end - start) / dt), 0.0) + 0.0  # + 0.0: no -0.0
 
 
+@kernel
 def _maximum(a: float, b: float) -> float:
     """``np.maximum`` of two floats (NaN wins, ``a`` on a tie)."""
     return a if a >= b or a != a else b
@@ -157,7 +178,7 @@ def moving_bounds(
     bounds) each bound must close in slower than ``Kp`` times its distance from the
     nominal, ``r_hi < Kp hi`` and ``r_lo < Kp |lo|``; with given limits
     ``(v_lo, v_hi)`` the room must cover them, ``r_lo + r_hi <= Kp (hi - lo) - (v_hi -
-    v_lo)``.
+    v_lo)`` (:func:`shifted_bounds`).
 
     Args:
         lo: Lower bounds at ``t``.
@@ -174,34 +195,98 @@ def moving_bounds(
             names the axis, the time and both speeds.
 
     """
+    lo, hi, r_lo, r_hi, kp = (np.asarray(a, dtype=float) for a in (lo, hi, r_lo, r_hi, kp))
+    given = saturation is not None
+    v_lo, v_hi = (np.zeros(lo.size), np.zeros(lo.size)) if saturation is None else saturation
+    v_lo, v_hi = np.asarray(v_lo, dtype=float), np.asarray(v_hi, dtype=float)
+    lo_s, hi_s, k, side = shifted_bounds(lo, hi, r_lo, r_hi, kp, v_lo, v_hi, given)
+    names = _names(lo, axes, t) if k >= 0 else []
+    if side == 1 or side == 2:
+        name, bound, speed = ("upper", hi[k], r_hi[k]) if side == 1 else ("lower", lo[k], r_lo[k])
+        raise DeadZoneError(
+            f"{names[k]}: the {name} bound {bound:.6g} closes in at "
+            f"{speed:.6g}/s, not slower than Kp |bound| = {kp[k] * abs(bound):.6g}/s; "
+            "the law cannot hold it (docs/theory.md, 'Bounds that move'): raise "
+            "Kp or slow the bound"
+        )
+    if side == 3:
+        room = kp[k] * (hi[k] - lo[k]) - float(v_hi[k] - v_lo[k])
+        raise DeadZoneError(
+            f"{names[k]}: the bounds [{lo[k]:.6g}, {hi[k]:.6g}] close in at "
+            f"{r_lo[k] + r_hi[k]:.6g}/s together, faster than Kp (hi - lo) - "
+            f"(v_hi - v_lo) = {room:.6g}/s; the law cannot hold them (docs/theory.md, "
+            "'Bounds that move'): raise Kp, lower the saturation limits or slow the bounds"
+        )
+    return lo_s, hi_s
+
+
+@kernel
+def shifted_bounds(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    r_lo: np.ndarray,
+    r_hi: np.ndarray,
+    kp: np.ndarray,
+    v_lo: np.ndarray,
+    v_hi: np.ndarray,
+    given: bool,
+) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """``(lo + r_lo / Kp, hi - r_hi / Kp, k, side)``: :func:`moving_bounds` without messages.
+
+    ``k`` is the first entry that breaks the feasibility condition (-1: none) and
+    ``side`` how: 1 the upper bound, 2 the lower one (saturation fraction; the upper
+    bound is checked first), 3 the pair against the given limits ``v_lo``, ``v_hi``
+    (``given``); 0 when none breaks it.
+    """
     lo_s = lo + r_lo / kp
     hi_s = hi - r_hi / kp
-    lo_l, hi_l, lo_sl, hi_sl, rlo_l, rhi_l, kp_l = (
-        _floats(a) for a in (lo, hi, lo_s, hi_s, r_lo, r_hi, kp)
-    )
-    for k in range(len(lo_l)):
-        if saturation is None:
-            for side, bound, shifted, speed in (
-                ("upper", hi_l[k], hi_sl[k], rhi_l[k]),
-                ("lower", lo_l[k], lo_sl[k], rlo_l[k]),
-            ):
-                if speed > 0.0 and not (shifted * bound > 0.0):
-                    raise DeadZoneError(
-                        f"{_names(lo, axes, t)[k]}: the {side} bound {bound:.6g} closes in at "
-                        f"{speed:.6g}/s, not slower than Kp |bound| = {kp[k] * abs(bound):.6g}/s; "
-                        "the law cannot hold it (docs/theory.md, 'Bounds that move'): raise "
-                        "Kp or slow the bound"
-                    )
+    for k in range(lo.size):
+        if not given:
+            if r_hi[k] > 0.0 and not (hi_s[k] * hi[k] > 0.0):
+                return lo_s, hi_s, k, 1
+            if r_lo[k] > 0.0 and not (lo_s[k] * lo[k] > 0.0):
+                return lo_s, hi_s, k, 2
         else:
-            room = kp_l[k] * (hi_l[k] - lo_l[k]) - float(saturation[1][k] - saturation[0][k])
-            if rlo_l[k] + rhi_l[k] > 0.0 and not rlo_l[k] + rhi_l[k] <= room:
-                raise DeadZoneError(
-                    f"{_names(lo, axes, t)[k]}: the bounds [{lo[k]:.6g}, {hi[k]:.6g}] close in at "
-                    f"{r_lo[k] + r_hi[k]:.6g}/s together, faster than Kp (hi - lo) - "
-                    f"(v_hi - v_lo) = {room:.6g}/s; the law cannot hold them (docs/theory.md, "
-                    "'Bounds that move'): raise Kp, lower the saturation limits or slow the bounds"
-                )
-    return lo_s, hi_s
+            room = kp[k] * (hi[k] - lo[k]) - (v_hi[k] - v_lo[k])
+            if r_lo[k] + r_hi[k] > 0.0 and not r_lo[k] + r_hi[k] <= room:
+                return lo_s, hi_s, k, 3
+    return lo_s, hi_s, -1, 0
+
+
+@kernel
+def moving_limits(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    lo_rate: np.ndarray,
+    hi_rate: np.ndarray,
+    lo_next: np.ndarray,
+    hi_next: np.ndarray,
+    kp: np.ndarray,
+    fraction: float,
+    v_lo: np.ndarray,
+    v_hi: np.ndarray,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """``(v_lo, v_hi, e_lo, e_hi, ok)`` of eqs. 10 and 12 for bounds that move.
+
+    :func:`inward_speeds`, then (when a bound closes in) eq. 12 on the bounds of
+    :func:`shifted_bounds`, with saturation limits ``fraction Kp`` times them
+    (:func:`saturation_limits`; ``fraction <= 0``: the given ``v_lo``, ``v_hi``).
+    ``ok`` is ``False`` when a condition of :func:`moving_bounds` or
+    :func:`dead_zone_limits` fails: those then say which, with the message.
+    """
+    r_lo, r_hi = inward_speeds(lo, hi, lo_rate, hi_rate, lo_next, hi_next, dt)
+    given = fraction <= 0.0
+    lo_s, hi_s = lo.copy(), hi.copy()
+    if np.any(r_lo != 0.0) or np.any(r_hi != 0.0):
+        lo_s, hi_s, k, _ = shifted_bounds(lo, hi, r_lo, r_hi, kp, v_lo, v_hi, given)
+        if k >= 0:
+            return lo_s, hi_s, lo_s, hi_s, False
+    s_lo, s_hi = v_lo.copy(), v_hi.copy()
+    if not given:
+        s_lo, s_hi = saturation_values(lo_s, hi_s, kp, fraction)
+    e_lo, e_hi, k, _ = dead_zone_limit_values(lo_s, hi_s, s_lo, s_hi, kp)
+    return s_lo, s_hi, e_lo, e_hi, k < 0
 
 
 def dead_zone(x: np.ndarray, e_lo: np.ndarray, e_hi: np.ndarray) -> np.ndarray:

@@ -39,6 +39,7 @@ from .dead_zone import (
     dead_zone_values,
     inward_speeds,
     moving_bounds,
+    moving_limits,
     saturation_limits,
 )
 from .deviation import Deviation
@@ -402,10 +403,28 @@ class AnalyticController(DeviationController):
         """``(v_lo, v_hi, e_lo, e_hi)`` of eqs. 10-12 (moving bounds: shifted, docs/theory.md)."""
         if self._constant_limits is not None:
             return self._constant_limits
-        r_lo, r_hi = inward_speeds(
-            coords.lo, coords.hi, coords.lo_rate, coords.hi_rate, coords.lo_next, coords.hi_next, dt
+        axes = coords.axes
+        kp = self.kp[axes]
+        if self.saturation_pair is None:
+            assert self.saturation_fraction is not None
+            fraction, v_lo, v_hi = self.saturation_fraction, kp, kp  # (v_lo, v_hi unused)
+        else:
+            fraction = 0.0
+            v_lo, v_hi = self.saturation_pair[0][axes], self.saturation_pair[1][axes]
+        bounds = (
+            coords.lo,
+            coords.hi,
+            coords.lo_rate,
+            coords.hi_rate,
+            coords.lo_next,
+            coords.hi_next,
         )
-        return self._limits(coords.lo, coords.hi, coords.axes, r_lo, r_hi, t)
+        *limits, ok = moving_limits(*bounds, kp, fraction, v_lo, v_hi, dt)
+        if not ok:  # the checks of moving_bounds and dead_zone_limits say why
+            r_lo, r_hi = inward_speeds(*bounds, dt)
+            self._limits(coords.lo, coords.hi, axes, r_lo, r_hi, t)
+            raise AssertionError("moving_limits and the checks of _limits disagree")
+        return tuple(limits)  # type: ignore[return-value]
 
     def _coordinates(
         self, dev: Deviation, applied: np.ndarray, bounds: RegionBounds, t: float, dt: float

@@ -161,3 +161,62 @@ def test_kernels_compiled_equal_numpy_path() -> None:
         # Independent reference of eq. 8.
         expected = np.where(x > hi, x - hi, np.where(x < lo, x - lo, 0.0))
         np.testing.assert_array_equal(dead_zone_values(x, lo, hi), expected)
+
+
+def test_moving_bound_kernels_compiled_equal_numpy_path() -> None:
+    """inward_speeds, shifted_bounds, dead_zone_limit_values, moving_limits: both paths."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.dead_zone import (
+        dead_zone_limit_values,
+        inward_speeds,
+        moving_limits,
+        saturation_values,
+        shifted_bounds,
+    )
+
+    rng = np.random.default_rng(8)
+    dt, checked = 0.004, 0
+    for trial in range(80):
+        n = int(rng.integers(1, 4))
+        lo, hi = -rng.uniform(0.01, 0.1, size=n), rng.uniform(0.01, 0.1, size=n)
+        if trial % 5 == 0:
+            lo[0] = -INF
+        lo_rate, hi_rate = rng.normal(scale=0.05, size=n), rng.normal(scale=0.05, size=n)
+        lo_next, hi_next = lo + lo_rate * dt, hi + hi_rate * dt
+        kp = np.full(n, 10.0)
+        fraction = (0.5, 1.0, 0.0)[trial % 3]
+        v_lo, v_hi = -0.2 * np.ones(n), 0.2 * np.ones(n)
+        bounds = (lo, hi, lo_rate, hi_rate, lo_next, hi_next)
+        r_lo, r_hi = inward_speeds(*bounds, dt)
+        cases = [
+            (inward_speeds, (*bounds, dt)),
+            (shifted_bounds, (lo, hi, r_lo, r_hi, kp, v_lo, v_hi, fraction == 0.0)),
+            (dead_zone_limit_values, (lo, hi, v_lo, v_hi, kp)),
+            (saturation_values, (lo, hi, kp, 0.5)),
+            (moving_limits, (*bounds, kp, fraction, v_lo, v_hi, dt)),
+        ]
+        for kernel, args in cases:
+            for a, b in zip(kernel(*args), numpy_path(kernel)(*args), strict=True):
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=0.0)
+        # Independent reference: docs/theory.md, "Bounds that move", in numpy.
+        with np.errstate(invalid="ignore"):  # -inf - (-inf) on an infinite bound
+            mean_rate = (lo_next - lo) / dt
+        expected_r_lo = np.where(
+            np.isfinite(lo), np.maximum.reduce([lo_rate, mean_rate, np.zeros(n)]), 0
+        )
+        np.testing.assert_allclose(r_lo, expected_r_lo, rtol=1e-12)
+        inward_hi = np.maximum.reduce([-hi_rate, (hi - hi_next) / dt, np.zeros(n)])
+        np.testing.assert_allclose(r_hi, inward_hi, rtol=1e-12)
+        s_lo, s_hi, e_lo, e_hi, ok = moving_limits(*bounds, kp, fraction, v_lo, v_hi, dt)
+        if ok:
+            checked += 1
+            lo_s, hi_s = lo + r_lo / kp, hi - r_hi / kp
+            if fraction:
+                np.testing.assert_allclose(
+                    (s_lo, s_hi), (fraction * kp * lo_s, fraction * kp * hi_s)
+                )
+            with np.errstate(invalid="ignore"):
+                ref_lo = np.where(np.isinf(lo_s), lo_s, lo_s - s_lo / kp)
+            np.testing.assert_allclose(e_lo, ref_lo, rtol=1e-12)
+            np.testing.assert_allclose(e_hi, hi_s - s_hi / kp, rtol=1e-12)
+    assert checked > 20

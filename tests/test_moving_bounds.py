@@ -154,9 +154,13 @@ def test_bound_closing_in_just_beyond_the_condition_raises(panda) -> None:
 
 def test_without_the_rates_the_law_lags_a_closing_bound(panda, monkeypatch) -> None:
     """Eq. 12 as the paper writes it (no bound rates): the coordinate lags the bound."""
-    monkeypatch.setattr(
-        bfr_qp.law, "inward_speeds", lambda lo, hi, *rest: (np.zeros_like(lo), np.zeros_like(hi))
-    )
+    limits = bfr_qp.law.moving_limits  # with no rate and no change over the step: r = 0
+
+    def without_rates(lo, hi, lo_rate, hi_rate, lo_next, hi_next, *rest):
+        zero = np.zeros_like(lo_rate)
+        return limits(lo, hi, zero, zero.copy(), lo.copy(), hi.copy(), *rest)
+
+    monkeypatch.setattr(bfr_qp.law, "moving_limits", without_rates)
     traj, worst = _shrinking_run(panda, 0.99, 0.0)
     assert worst > 0.1, worst
     assert not all(info["inside"] for info in traj.info)
