@@ -155,10 +155,12 @@ def validate_bounds(
         arrays.append(arr)
     lo_a, hi_a = arrays
     lo_l, hi_l = lo_a.tolist(), hi_a.tolist()
-    # lo <= 0 <= hi everywhere (false for NaN) is all the checks below ask: with it, a
-    # bounded axis has lo < hi. Only when it fails is the entry found and named.
-    if all(a <= 0.0 <= b for a, b in zip(lo_l, hi_l)):
-        if kinds is not None and [_kind(a, b) for a, b in zip(lo_l, hi_l)] != list(kinds):
+    # lo <= 0 <= hi everywhere with no NaN is all the checks below ask: with it, a
+    # bounded axis has lo < hi. Only when it fails is the entry found and named. With
+    # lo <= 0 no sum of lo meets +inf and -inf (nor of hi): a NaN sum is a NaN entry.
+    sum_lo, sum_hi = sum(lo_l), sum(hi_l)
+    if max(lo_l) <= 0.0 <= min(hi_l) and sum_lo == sum_lo and sum_hi == sum_hi:
+        if kinds is not None and list(map(_kind, lo_l, hi_l)) != list(kinds):
             _check_kinds(lo_a, hi_a, kinds)
         return RegionBounds(lo=lo_a, hi=hi_a)
     for i, axis in enumerate(AXIS_NAMES):
