@@ -144,22 +144,7 @@ class AnalyticController(DeviationController):
         self.damping = as_nonnegative_float(damping, "damping")
         self.damping_threshold = as_nonnegative_float(damping_threshold, "damping_threshold")
         self.limit_speed = bool(limit_speed)
-        if isinstance(saturation, (int, float, np.floating)) and not isinstance(saturation, bool):
-            self.saturation_fraction: float | None = float(saturation)
-            self.saturation_pair: tuple[np.ndarray, np.ndarray] | None = None
-            saturation_limits(np.zeros(1), np.zeros(1), np.ones(1), self.saturation_fraction)
-        else:
-            try:
-                v_lo, v_hi = cast(tuple[Sequence[float], Sequence[float]], saturation)
-            except (TypeError, ValueError) as exc:
-                raise DeadZoneError(
-                    f"saturation must be a fraction or a (v_lo, v_hi) pair, got {saturation!r}"
-                ) from exc
-            v_lo_a, v_hi_a = np.asarray(v_lo, dtype=float), np.asarray(v_hi, dtype=float)
-            if v_lo_a.shape != (6,) or v_hi_a.shape != (6,):
-                raise DeadZoneError("saturation (v_lo, v_hi) must be two vectors of 6 entries")
-            self.saturation_fraction = None
-            self.saturation_pair = (v_lo_a, v_hi_a)
+        self.saturation_fraction, self.saturation_pair = _saturation_setting(saturation)
         # Validate eq. 12 now for constant regions (time-varying ones are checked per step).
         self._constant_limits = None
         X = region.bounded
@@ -169,6 +154,7 @@ class AnalyticController(DeviationController):
         vmax = robot.velocity_limits
         self._inv_vmax = None if vmax is None else 1.0 / np.asarray(vmax, dtype=float)
         self._inv_vmax_list = [] if self._inv_vmax is None else self._inv_vmax.tolist()
+        self._kernel_vmax = np.zeros(0) if self._inv_vmax is None else self._inv_vmax
         self._time_varying = region.is_time_varying
         # Per-step constants of the task rows [tracked axes; bounded coordinates]. A
         # tracked row is a bounded row with a dead zone and saturation limits of width 0
@@ -178,8 +164,6 @@ class AnalyticController(DeviationController):
         self._neg_kp_rows = -self.kp[rows]
         self._row_counts = (A.size, rows.size - A.size)  # tracked rows, bounded coordinates
         self._zero_tracked = np.zeros(A.size)
-        self._direction_clip = self.secondary_clip == "direction"
-        self._no_vmax = np.zeros(0)
         self._task_rows: slice | np.ndarray | None = None  # the rows in delta, if they are
         if region.tilt_cone is None:
             consecutive = rows.size > 0 and np.array_equal(rows, np.arange(rows[0], rows[-1] + 1))
@@ -495,11 +479,10 @@ class AnalyticController(DeviationController):
         acting = self._acting_rows(x, limits[3])
         if m:
             check_not_nan(x)  # the dead zone's input (eq. 8)
-        vmax = self._no_vmax if self._inv_vmax is None else self._inv_vmax
         resting = -1 if acting is None else int(np.flatnonzero(~acting)[0])
         parts, rows, peak, lam2 = law_parts(
             J, x, rate, limits, self._neg_kp_rows, qn, resting, n_A, self.damping,
-            self.damping_threshold, self._direction_clip, vmax,
+            self.damping_threshold, self.secondary_clip == "direction", self._kernel_vmax,
         )  # fmt: skip
         info: dict = {"damping_squared": lam2}
         if m:
@@ -526,6 +509,30 @@ class AnalyticController(DeviationController):
             assert self._evaluated is not None  # (q copied, t) of this step's evaluate
             self.remember_step(self._evaluated[0], t, dev, qdot, ff, dt)
         return ControlStep(qdot, dev, nominal, bounds, info)
+
+
+def _saturation_setting(
+    saturation: float | tuple[Sequence[float], Sequence[float]],
+) -> tuple[float | None, tuple[np.ndarray, np.ndarray] | None]:
+    """``(fraction, None)`` or ``(None, (v_lo, v_hi))`` from the law's ``saturation``.
+
+    Raises:
+        DeadZoneError: A fraction outside ``(0, 1]``, or not a pair of 6-vectors.
+    """
+    if isinstance(saturation, (int, float, np.floating)) and not isinstance(saturation, bool):
+        fraction = float(saturation)
+        saturation_limits(np.zeros(1), np.zeros(1), np.ones(1), fraction)  # checks it
+        return fraction, None
+    try:
+        v_lo, v_hi = cast(tuple[Sequence[float], Sequence[float]], saturation)
+    except (TypeError, ValueError) as exc:
+        raise DeadZoneError(
+            f"saturation must be a fraction or a (v_lo, v_hi) pair, got {saturation!r}"
+        ) from exc
+    v_lo_a, v_hi_a = np.asarray(v_lo, dtype=float), np.asarray(v_hi, dtype=float)
+    if v_lo_a.shape != (6,) or v_hi_a.shape != (6,):
+        raise DeadZoneError("saturation (v_lo, v_hi) must be two vectors of 6 entries")
+    return None, (v_lo_a, v_hi_a)
 
 
 def classic_controller(
