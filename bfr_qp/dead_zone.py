@@ -316,9 +316,20 @@ def dead_zone_values(x: np.ndarray, e_lo: np.ndarray, e_hi: np.ndarray) -> np.nd
     return x - np.minimum(np.maximum(x, e_lo), e_hi)
 
 
-@kernel
 def saturate(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray) -> np.ndarray:
-    """Eq. 11: ``a`` clipped to ``[a_min, a_max]``."""
+    """Eq. 11: ``a`` clipped to ``[a_min, a_max]`` (array-likes of broadcastable shapes).
+
+    :func:`saturate_values` on float arrays.
+    """
+    arrays = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (a, a_min, a_max)))
+    shape = arrays[0].shape
+    flat = [np.ascontiguousarray(x).reshape(-1) for x in arrays]
+    return saturate_values(*flat).reshape(shape)
+
+
+@kernel
+def saturate_values(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray) -> np.ndarray:
+    """Eq. 11 on float vectors of one shape: ``a`` clipped to ``[a_min, a_max]``."""
     return np.minimum(np.maximum(a, a_min), a_max)
 
 
@@ -362,10 +373,10 @@ def clip_secondary(a: np.ndarray, a_min: np.ndarray, a_max: np.ndarray, mode: st
         a: Unclipped ``xdot_A`` on the bounded coordinates (eq. 9).
         a_min: Lower saturation limits ``v_lo`` (< 0).
         a_max: Upper saturation limits ``v_hi`` (> 0).
-        mode: ``"axis"`` (eq. 11, :func:`saturate`) or ``"direction"``
+        mode: ``"axis"`` (eq. 11, :func:`saturate_values`) or ``"direction"``
             (``direction_scale(a) * a``).
 
     """
     if mode == "direction":
         return direction_scale(a, a_min, a_max) * a
-    return saturate(a, a_min, a_max)
+    return saturate_values(a, a_min, a_max)

@@ -141,7 +141,7 @@ def test_bad_saturation_signs_raise(v_lo: float, v_hi: float) -> None:
 def test_kernels_compiled_equal_numpy_path() -> None:
     """dead_zone_values, saturate, direction_scale, clip_secondary: compiled == numpy."""
     from bfr_qp.compiled import numpy_path
-    from bfr_qp.dead_zone import clip_secondary, dead_zone_values, direction_scale
+    from bfr_qp.dead_zone import clip_secondary, dead_zone_values, direction_scale, saturate_values
 
     rng = np.random.default_rng(5)
     for _ in range(50):
@@ -152,7 +152,7 @@ def test_kernels_compiled_equal_numpy_path() -> None:
         x[rng.uniform(size=n) < 0.2] = 0.0
         for kernel, args in (
             (dead_zone_values, (x, lo, hi)),
-            (saturate, (x, lo, hi)),
+            (saturate_values, (x, lo, hi)),
             (direction_scale, (x, lo, hi)),
             (clip_secondary, (x, lo, hi, "axis")),
             (clip_secondary, (x, lo, hi, "direction")),
@@ -220,3 +220,10 @@ def test_moving_bound_kernels_compiled_equal_numpy_path() -> None:
             np.testing.assert_allclose(e_lo, ref_lo, rtol=1e-12)
             np.testing.assert_allclose(e_hi, hi_s - s_hi / kp, rtol=1e-12)
     assert checked > 20
+
+
+def test_saturate_takes_array_likes() -> None:
+    """The public eq. 11 broadcasts lists and scalars, as numpy's clip does."""
+    assert saturate([-2.0, 0.5, 3.0], -1.0, [1.0, 1.0, 2.0]).tolist() == [-1.0, 0.5, 2.0]
+    assert saturate(5.0, -1.0, 1.0).shape == ()
+    np.testing.assert_array_equal(saturate(np.ones((2, 3)), 0.0, 0.5), np.full((2, 3), 0.5))
