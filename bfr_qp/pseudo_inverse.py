@@ -106,7 +106,7 @@ def pinv_matrix(
     ``J^# = (L^{-1} J)^T L^{-1}`` from the Cholesky factor ``L`` of ``J J^T + lambda^2 I``
     (:func:`_damped_gram`; ``s_min_squared < 0`` when unknown). Undamped and rank
     deficient (a pivot below ``1e-12`` of the largest diagonal entry), ``J^#`` is the
-    SVD-based :func:`pseudo_inverse` and ``L^{-1}`` is empty (0 x 0).
+    SVD-based :func:`svd_pseudo_inverse` and ``L^{-1}`` is empty (0 x 0).
 
     With adaptive damping and ``s_min`` unknown the undamped factor is tried first:
     ``|L^{-1}|_F^2 = trace((J J^T)^{-1}) >= 1 / s_min^2``, so a value below
@@ -126,7 +126,7 @@ def pinv_matrix(
     M, lam2 = _damped_gram(J, damping, threshold, s_min_squared)
     L, full = cholesky(M, 1e-12 * _largest_diagonal(M))
     if not full:  # rank deficient and undamped: the SVD-based inverse
-        return pseudo_inverse(J, np.sqrt(lam2), 0.0), lam2, np.zeros((0, 0))
+        return svd_pseudo_inverse(J, np.sqrt(lam2), 0.0), lam2, np.zeros((0, 0))
     L_inv = np.linalg.inv(L)  # lower triangular, as L
     return L_inv.dot(J).T.dot(L_inv), lam2, L_inv
 
@@ -202,8 +202,17 @@ class DampedLeastSquares:
         return self._pinv.dot(y)
 
 
-@kernel
 def pseudo_inverse(J: np.ndarray, damping: float = 0.0, threshold: float = 0.0) -> np.ndarray:
+    """Return the matrix ``J^# = V diag(s / (s^2 + lambda^2)) U^T`` from the SVD of ``J``.
+
+    :func:`svd_pseudo_inverse` of ``J`` as a float array (any array-like of shape (m, n)).
+    """
+    J = np.ascontiguousarray(J, dtype=float)
+    return svd_pseudo_inverse(J, float(damping), float(threshold))
+
+
+@kernel
+def svd_pseudo_inverse(J: np.ndarray, damping: float, threshold: float) -> np.ndarray:
     """Return the matrix ``J^# = V diag(s / (s^2 + lambda^2)) U^T`` from the SVD of ``J``.
 
     Same damping rule as :class:`DampedLeastSquares` (module docstring); singular values

@@ -139,7 +139,13 @@ def test_leading_rows_share_the_factorisation(damping: float) -> None:
 def test_kernels_compiled_equal_numpy_path() -> None:
     """pinv_matrix, leading_pinv, cholesky and pseudo_inverse: compiled == numpy (1e-12)."""
     from bfr_qp.compiled import numpy_path
-    from bfr_qp.pseudo_inverse import cholesky, exceeds_threshold, leading_pinv, pinv_matrix
+    from bfr_qp.pseudo_inverse import (
+        cholesky,
+        exceeds_threshold,
+        leading_pinv,
+        pinv_matrix,
+        svd_pseudo_inverse,
+    )
 
     rng = np.random.default_rng(13)
     for trial in range(60):
@@ -164,7 +170,7 @@ def test_kernels_compiled_equal_numpy_path() -> None:
         for kernel, kargs in (
             (cholesky, (M, 1e-12)),
             (exceeds_threshold, (M, threshold**2)),
-            (pseudo_inverse, (J, damping, threshold)),
+            (svd_pseudo_inverse, (J, damping, threshold)),
             (damping_squared, (float(np.linalg.eigvalsh(M)[0]), damping, threshold)),
         ):
             fast, slow = kernel(*kargs), numpy_path(kernel)(*kargs)
