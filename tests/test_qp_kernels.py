@@ -16,7 +16,7 @@ from bfr_qp.compiled import numpy_path
 from bfr_qp.qp.assembly import UNBOUNDED, box_intersection, joint_box
 from bfr_qp.qp.backends import daqp_rows
 from bfr_qp.qp.controller import accepted_step
-from bfr_qp.qp.fallback import rows_satisfied, velocity_units
+from bfr_qp.qp.fallback import rows_satisfied, stacked_satisfied, velocity_rows, velocity_units
 from bfr_qp.qp.memory import (
     clear_of_bounds,
     coordinates_within,
@@ -251,3 +251,50 @@ def test_tracked_rows(seed: int) -> None:
         py, nb = _both(tracked_rows, delta, rate, axes, ratio, kp_ref, scale)
         np.testing.assert_array_equal(py, nb)
         np.testing.assert_array_equal(py, scale * (ratio * delta[axes] + rate[axes] / kp_ref))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_velocity_rows_and_stacked_satisfied(seed: int) -> None:
+    """DAQP's rows filled in velocity units and checked there: the QPProblem path's numbers."""
+    rng = np.random.default_rng(seed)
+    n, m, e, inv = 7, 4, 2, 1.0 / 4e-3
+    c, lb, ub = rng.normal(size=n), -rng.uniform(0, 1, n), rng.uniform(0, 1, n)
+    G, h = rng.normal(size=(m, n)), rng.normal(size=m)
+    A, b = rng.normal(size=(e, n)), rng.normal(size=e)
+    for GG, hh, AA, bb in ((G, h, A, b), (None, None, A, b), (G, h, None, None), (None,) * 4):
+        mi, me = (0 if hh is None else m), (0 if bb is None else e)
+        filled = []
+        for fill in (numpy_path(velocity_rows), velocity_rows):
+            rows, bup, blo = (
+                np.zeros((mi + me, n)),
+                np.zeros(n + mi + me),
+                np.full(n + mi + me, -1e30),
+            )
+            c_v = fill(rows, bup, blo, inv, c, lb, ub, GG, hh, AA, bb)
+            filled.append((c_v, rows, bup, blo))
+        for x, y in zip(*filled, strict=True):
+            np.testing.assert_array_equal(x, y)
+        c_v, rows, bup, blo = filled[0]
+        units = velocity_units(inv, c, lb, ub, hh, bb)
+        np.testing.assert_array_equal(c_v, c * inv)
+        np.testing.assert_array_equal(bup, units[2 * n :])  # [ub; h; b] / dt
+        np.testing.assert_array_equal(blo[:n], lb * inv)
+        np.testing.assert_array_equal(
+            rows, np.vstack([np.zeros((0, n))] + [a for a in (GG, AA) if a is not None])
+        )
+        h_v = None if hh is None else units[3 * n : 3 * n + mi]
+        b_v = None if bb is None else units[3 * n + mi :]
+        for scale in (0.0, 0.5, 3.0, 50.0):
+            x = rng.normal(size=n) * scale
+            expected = rows_satisfied(x, lb * inv, ub * inv, GG, h_v, AA, b_v, 1e-6)
+            py, nb = _both(stacked_satisfied, x, rows, bup, blo, mi, 1e-6)
+            assert py == nb == expected
+            # independent formula: every row's miss within tol (1 + |rhs|)
+            tol = 1e-6
+            ok = np.all(x - ub * inv <= tol * (1 + np.abs(ub * inv)))
+            ok &= np.all(lb * inv - x <= tol * (1 + np.abs(lb * inv)))
+            if hh is not None:
+                ok &= np.all(GG @ x - h_v <= tol * (1 + np.abs(h_v)))
+            if bb is not None:
+                ok &= np.all(np.abs(AA @ x - b_v) <= tol * (1 + np.abs(b_v)))
+            assert bool(ok) == expected

@@ -116,17 +116,32 @@ class DaqpBackend(SolverBackend):
         ms = p.ub.size
         mineq = 0 if p.G is None else p.G.shape[0]
         meq = 0 if p.A is None else p.A.shape[0]
-        Atot, bupper, blower, _, sense_template = self._buffers(ms, mineq, meq, p.c.size)
+        Atot, bupper, blower, _, sense_template = self.buffers(ms, mineq, meq, p.c.size)
         daqp_rows(Atot, bupper, blower, p.lb, p.ub, p.G, p.h, p.A, p.b)
+        return self.solve_rows(p.H, p.c, Atot, bupper, blower, sense_template)
+
+    def solve_rows(
+        self,
+        H: np.ndarray,
+        c: np.ndarray,
+        rows: np.ndarray,
+        bupper: np.ndarray,
+        blower: np.ndarray,
+        sense_template: np.ndarray,
+    ) -> np.ndarray | None:
+        """``daqp.solve`` on stacked rows already filled (:meth:`buffers`, :func:`daqp_rows`).
+
+        ``None`` unless DAQP's exit flag is positive.
+        """
         # blower[ms:] holds -inf from the buffers' creation (DAQP reads, never writes it);
         # DAQP marks its working set in sense: a fresh copy every call (cheaper than copyto).
         sense = sense_template.copy()
         x, _, exitflag, _ = _daqp.solve(
-            p.H, p.c, Atot, bupper, blower, sense, primal_start=None, **self.options
+            H, c, rows, bupper, blower, sense, primal_start=None, **self.options
         )
         return x if exitflag > 0 else None
 
-    def _buffers(self, ms: int, mineq: int, meq: int, n: int) -> tuple[np.ndarray, ...]:
+    def buffers(self, ms: int, mineq: int, meq: int, n: int) -> tuple[np.ndarray, ...]:
         """``(A, bupper, blower, sense, sense_template)`` for this problem shape (kept).
 
         ``blower`` is ``-inf`` on the general rows (``G``: one-sided, ``A``: equalities,

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..compiled import kernel
 from .assembly import UNBOUNDED, StepProblem
-from .backends import QPProblem, SolverBackend
+from .backends import DaqpBackend, QPProblem, SolverBackend, daqp_rows
 
 CHECK_TOLERANCE = 1e-6
 """Default relative tolerance of the solution check (see the module docstring)."""
@@ -176,6 +176,102 @@ def velocity_units(
     return out
 
 
+@kernel
+def velocity_rows(
+    rows: np.ndarray,
+    bupper: np.ndarray,
+    blower: np.ndarray,
+    inv: float,
+    c: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    G: np.ndarray | None,
+    h: np.ndarray | None,
+    A: np.ndarray | None,
+    b: np.ndarray | None,
+) -> np.ndarray:
+    """DAQP's stacked rows of a stage in velocity units, filled in place; returns ``c / dt``.
+
+    :func:`velocity_units` of the displacement problem, written into DAQP's arrays by
+    :func:`~bfr_qp.qp.backends.daqp_rows` (``inv = 1 / dt``; ``G, h`` and ``A, b`` may
+    be ``None``).
+    """
+    units = velocity_units(inv, c, lb, ub, h, b)
+    n = c.size
+    e = 0
+    if b is not None:
+        e = b.size
+    m = units.size - 3 * n - e
+    daqp_rows(
+        rows,
+        bupper,
+        blower,
+        units[n : 2 * n],
+        units[2 * n : 3 * n],
+        G,
+        units[3 * n : 3 * n + m],
+        A,
+        units[3 * n + m :],
+    )
+    return units[:n]
+
+
+@kernel
+def stacked_satisfied(
+    x: np.ndarray,
+    rows: np.ndarray,
+    bupper: np.ndarray,
+    blower: np.ndarray,
+    mineq: int,
+    tolerance: float,
+) -> bool:
+    """:func:`rows_satisfied` on DAQP's stacked rows (box, ``mineq`` inequalities, equalities)."""
+    ms = x.size
+    return rows_satisfied(
+        x,
+        blower[:ms],
+        bupper[:ms],
+        rows[:mineq],
+        bupper[ms : ms + mineq],
+        rows[mineq:],
+        bupper[ms + mineq :],
+        tolerance,
+    )
+
+
+def direct_stage(
+    backend: DaqpBackend,
+    H: np.ndarray,
+    inv: float,
+    step_arrays: tuple[np.ndarray, ...],
+    G: np.ndarray | None,
+    h: np.ndarray | None,
+    A: np.ndarray | None,
+    b: np.ndarray | None,
+    tolerance: float,
+) -> np.ndarray | None:
+    """A stage's checked solution by DAQP on its own arrays, or ``None`` (any failure).
+
+    The same numbers as :func:`solve_stage` on the stage's velocity-unit
+    :class:`~bfr_qp.qp.backends.QPProblem` (:func:`velocity_rows` fills DAQP's rows
+    with them, :func:`stacked_satisfied` is the same check), without the problem's
+    objects; ``step_arrays`` is ``(c, lb, ub)`` in displacement units. A failure is
+    left to :func:`solve_stage`, which solves again and says why.
+    """
+    c, lb, ub = step_arrays
+    mineq = 0 if h is None else h.size
+    meq = 0 if b is None else b.size
+    rows, bupper, blower, _, sense = backend.buffers(ub.size, mineq, meq, c.size)
+    c_v = velocity_rows(rows, bupper, blower, inv, c, lb, ub, G, h, A, b)
+    try:
+        x = backend.solve_rows(H, c_v, rows, bupper, blower, sense)
+    except Exception:  # noqa: BLE001 - solve_stage records it
+        return None
+    if x is None or not stacked_satisfied(x, rows, bupper, blower, mineq, tolerance):
+        return None
+    return x
+
+
 class FallbackChain:
     """Runs the stages of the module docstring on a :class:`StepProblem`.
 
@@ -210,6 +306,21 @@ class FallbackChain:
         """
         inv = 1.0 / step.dt
         G, h = step.stacked_inequalities()
+        hard = step.A is not None and self.hard_tracking
+        if isinstance(self.backend, DaqpBackend) and (hard or step.A is None):
+            v = direct_stage(
+                self.backend,
+                step.H,
+                inv,
+                (step.c, step.box.lb, step.box.ub),
+                G,
+                h,
+                step.A,
+                step.b,
+                self.check_tolerance,
+            )
+            if v is not None:  # the common case: stage 1 solved and checked
+                return ChainResult(v, "optimal", [("optimal", "solved")])
         n = step.c.size
         units = velocity_units(inv, step.c, step.box.lb, step.box.ub, h, step.b)
         c_v, lb_v, ub_v = units[:n], units[n : 2 * n], units[2 * n : 3 * n]
@@ -219,7 +330,7 @@ class FallbackChain:
         tried: list[tuple[str, str]] = []
         v = None
         status = ""
-        if step.A is not None and self.hard_tracking:
+        if hard:
             problem = QPProblem(step.H, c_v, G, h_v, step.A, b_v, lb_v, ub_v)
             v, outcome = solve_stage(self.backend, problem, self.check_tolerance)
             tried.append(("optimal", outcome))
