@@ -521,22 +521,13 @@ class QPController(DeviationController):
         step = accepted_step(
             chain.v, box.lb, box.ub, dt, state.q, dev.delta, dev.jacobian, state.feedforward
         )
-        chain.v, x, q_next, predicted = (
-            step[:n],
-            step[n : 2 * n],
-            step[2 * n : 3 * n],
-            step[3 * n : -1],
-        )
-        info = self._info(chain, problem, x)
-        info.update(state.region_info)
-        info.update(state.limits_info)
+        chain.v, x = step[:n], step[n : 2 * n]
+        info = self._info(chain, problem, x, state)
         if self.curvature_correction:
-            self.remember_prediction(q_next, t + dt, predicted)
+            self.remember_prediction(step[2 * n : 3 * n], t + dt, step[3 * n : -1])
             self.memory.record_step(x, float(step[-1]))
         self.last_qdot = chain.v
-        return ControlStep(
-            qdot=chain.v, deviation=dev, nominal=state.nominal, bounds=state.bounds, info=info
-        )
+        return ControlStep(chain.v, dev, state.nominal, state.bounds, info)
 
     def _set_pieces(self, t: float, dt: float, correction: np.ndarray | None) -> None:
         """Set the pieces' time, step length and prediction correction."""
@@ -555,8 +546,10 @@ class QPController(DeviationController):
             self.tracking_task.set_time(t)
             self.tracking_task.set_prediction_error(correction)
 
-    def _info(self, chain: ChainResult, problem: StepProblem, x: np.ndarray) -> dict[str, Any]:
-        """The step's ``info`` (active constraints computed when read)."""
+    def _info(
+        self, chain: ChainResult, problem: StepProblem, x: np.ndarray, state: _StepState
+    ) -> dict[str, Any]:
+        """The step's ``info`` (active constraints computed when read), with ``state``'s."""
         region = problem.blocks[0] if problem.n_region else None
         info: dict[str, Any] = {
             "status": chain.status,
@@ -573,6 +566,8 @@ class QPController(DeviationController):
                 self.joint_names,
                 self.active_tolerance,
             ),
+            **state.region_info,
+            **state.limits_info,
         }
         if chain.slack is not None:
             info["slack"] = chain.slack
