@@ -3,8 +3,8 @@
 A *kernel* is a plain function of arrays and floats, written in the subset of numpy
 that numba compiles (no objects, no MuJoCo calls, no Python lists). Its module
 declares it with :func:`kernel`; what the module then calls is numba's compilation of
-that very function when numba is installed (the ``fast`` extra) and not switched off,
-and the function itself otherwise. So the math has one source, the numpy function:
+that very function when numba is installed (a dependency of bfr_qp) and not switched
+off, and the function itself otherwise (an install without numba runs the numpy path). So the math has one source, the numpy function:
 the compiled path is the same code, and the tests run both on the same inputs
 (``tests/test_compiled.py``: equal to a stated tolerance; numba may reorder floating
 point sums, so results agree to rounding, not bit for bit).

@@ -1,6 +1,6 @@
 """The compiled path (bfr_qp.compiled): on when numba is there, same results as numpy.
 
-CI installs the ``fast`` extra, so numba is there and these tests exercise both paths:
+numba is a dependency, so it is there and these tests exercise both paths:
 the numpy functions (``BFR_QP_COMPILED=0``, or :func:`bfr_qp.compiled.numpy_path`)
 and their numba compilations. Each kernel's own module test compares the two on its
 inputs; here the whole controllers are compared on closed-loop runs.
