@@ -656,13 +656,6 @@ def region_viable_rows(
     return rows[0], rows[1]
 
 
-def _region_caps(
-    coordinates: BoundedCoordinates, deceleration: np.ndarray, dt: float
-) -> list[list[float]]:
-    """:func:`region_viable_rows` as ``[down, up]``, lists of Python floats (what the region rows read)."""
-    return _checked_viable_rows(coordinates, deceleration, dt).tolist()
-
-
 def _checked_viable_rows(
     coordinates: BoundedCoordinates, deceleration: np.ndarray, dt: float
 ) -> np.ndarray:

@@ -24,7 +24,7 @@ from bfr_qp.qp.memory import (
     lands_within,
     observed_curvature,
 )
-from bfr_qp.qp.region_limit import region_rows
+from bfr_qp.qp.region_limit import _capped_rows, _viability_capped, region_rows
 from bfr_qp.qp.tracking_task import tracked_rows
 
 RTOL = 1e-12
@@ -298,3 +298,38 @@ def test_velocity_rows_and_stacked_satisfied(seed: int) -> None:
             if bb is not None:
                 ok &= np.all(np.abs(AA @ x - b_v) <= tol * (1 + np.abs(b_v)))
             assert bool(ok) == expected
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_viability_capped(seed: int) -> None:
+    """The region rows' viability cap in one call = its pieces one at a time (numpy formula)."""
+    from bfr_qp.coordinates import BoundedCoordinates
+    from bfr_qp.viability import _approaching, _held_decelerations, region_viable_rows
+
+    rng = np.random.default_rng(seed)
+    m, nv, dt = 3, 7, 4e-3
+    J, JA = rng.normal(size=(m, nv)), rng.normal(size=(int(rng.integers(0, 3)), nv))
+    a, share, velocity = rng.uniform(1.0, 20.0, nv), rng.uniform(0.1, 1.0), rng.normal(size=nv)
+    value, ff = rng.normal(scale=0.05, size=m), rng.normal(size=m)
+    lo, hi = -rng.uniform(0.01, 0.1, m), rng.uniform(0.01, 0.1, m)
+    hi[rng.uniform(size=m) < 0.2] = np.inf
+    lo_next, hi_next = lo + rng.normal(scale=1e-3, size=m), hi.copy()
+    rates = rng.normal(size=(2, m))
+    k = np.array([0, 1, 2, 0, 2], dtype=np.int64)
+    sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0])
+    h, shift = rng.uniform(-0.01, 0.05, k.size), rng.normal(scale=1e-3, size=k.size)
+    args = (J, JA, a, share, velocity, ff, value, lo, hi, lo_next, hi_next, *rates, dt)
+    (py, ok_py), (nb, ok_nb) = _both(_viability_capped, *args, k, sign, h, shift)
+    assert ok_py and ok_nb
+    _close(py, nb)
+    # The independent formula: deceleration, caps, then min(h, cap) - shift and cap < h.
+    alpha, ok = _held_decelerations(J, JA, _approaching(J, velocity, ff, lo, hi), a, share)
+    names = tuple("xyz"[:m])
+    coords = BoundedCoordinates(
+        names, np.arange(m), value, J, ff, lo, hi, lo_next, hi_next, rates[0], rates[1]
+    )
+    down, up = region_viable_rows(coords, alpha, dt)
+    cap = np.where(sign > 0, up[k], -down[k])
+    np.testing.assert_allclose(py[0], np.minimum(h, cap) - shift, rtol=RTOL, atol=1e-15)
+    np.testing.assert_array_equal(py[1], (cap < h).astype(float))
+    _close(_capped_rows(h, shift, np.vstack([down, up]), k, sign), py)

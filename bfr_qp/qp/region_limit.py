@@ -59,7 +59,13 @@ from ..exceptions import InvalidParameterError
 from ..feedforward import check_feedforward
 from ..paths import NominalPath
 from ..region import Region, RegionBounds
-from ..viability import _approach_decelerations, _region_caps
+from ..viability import (
+    _approach_decelerations,
+    _approaching_decelerations,
+    _checked_viable_rows,
+    _tracked,
+    _viable_rows,
+)
 from .kinematics import DeviationCache, resolve_cache
 from .memory import PredictionMemory, lands_inside
 
@@ -147,6 +153,69 @@ def region_rows(
         d_min = min(d_min, d)
         G[row] = s * jacobian[i]
     return G, rows, d_min
+
+
+@kernel
+def _capped_rows(
+    h: np.ndarray, shift: np.ndarray, caps: np.ndarray, k: np.ndarray, sign: np.ndarray
+) -> np.ndarray:
+    """``min(h, cap) - shift`` per row and where the cap is below ``h`` (a kernel).
+
+    Row ``r`` caps coordinate ``i = k_r``: ``cap = up_i`` for a hi row, ``-down_i`` for a
+    lo row (``caps = [down; up]`` of :func:`~bfr_qp.viability.region_viable_rows`).
+    ``h if h <= cap else cap`` is numpy's ``minimum(h, cap)``, a NaN cap included.
+
+    Returns:
+        Shape (2, r): the capped right-hand sides less ``shift``, and 1.0 where the row
+        brakes (``cap < h``), else 0.0.
+
+    """
+    out = np.empty((2, k.size))
+    for row in range(k.size):
+        i = k[row]
+        c = caps[1, i] if sign[row] > 0.0 else -caps[0, i]
+        hr = h[row]
+        out[0, row] = (hr if hr <= c else c) - shift[row]
+        out[1, row] = 1.0 if c < hr else 0.0
+    return out
+
+
+@kernel
+def _viability_capped(
+    J: np.ndarray,
+    JA: np.ndarray,
+    a: np.ndarray,
+    share: float,
+    velocity: np.ndarray,
+    feedforward: np.ndarray,
+    value: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    lo_next: np.ndarray,
+    hi_next: np.ndarray,
+    lo_rate: np.ndarray,
+    hi_rate: np.ndarray,
+    dt: float,
+    k: np.ndarray,
+    sign: np.ndarray,
+    h: np.ndarray,
+    shift: np.ndarray,
+) -> tuple[np.ndarray, bool]:
+    """The viability cap of the region rows in one call: ``(rows, ok)`` (a kernel).
+
+    The deceleration of each coordinate holding those that approach a bound
+    (:func:`bfr_qp.viability.region_deceleration`, by its Gram factorisation), the caps
+    of :func:`bfr_qp.viability.region_viable_rows` and :func:`_capped_rows` of them.
+    ``ok`` is false when the factorisation is not safe or a deceleration or distance
+    is bad: the caller then takes those steps one at a time (fallback or error).
+    """
+    alpha, ok = _approaching_decelerations(J, JA, a, share, velocity, feedforward, lo, hi)
+    if not ok:
+        return np.empty((2, 0)), False
+    caps, ok = _viable_rows(value, lo, hi, lo_next, hi_next, lo_rate, hi_rate, alpha, dt)
+    if not ok:
+        return np.empty((2, 0)), False
+    return _capped_rows(h, shift, caps, k, sign), True
 
 
 class RegionLimit(mink.Limit):
@@ -240,7 +309,7 @@ class RegionLimit(mink.Limit):
                 raise InvalidParameterError(
                     f"acceleration_limits must be a vector of limits > 0, got {acceleration_limits!r}"
                 )
-            self.acceleration_limits = acc
+            self.acceleration_limits = np.ascontiguousarray(acc)
         share = float(braking_share)
         if not (0.0 < share <= 1.0):
             raise InvalidParameterError(f"braking_share must be in (0, 1], got {braking_share!r}")
@@ -580,32 +649,69 @@ class RegionLimit(mink.Limit):
         recovery = rows.rate is not None and d_min < 0.0
         if not recovery and self.acceleration_limits is None:
             return mink.Constraint(G, parts[3])
-        d, rows_h = parts[0].tolist(), parts[1].tolist()
+        rows_h = None
         if recovery:
             assert rows.rate is not None
             bands = self._bands_of(rows, coordinates)
-            rows_h = self._recovery_rows(coordinates, rows.rate, bands, d, rows_h, dt)
-        if self.acceleration_limits is not None:
-            if tracked_jacobian is None:
-                tracked_jacobian = self._tracked_jacobian
-            alpha = self._deceleration(coordinates, tracked_jacobian)
-            down, up = _region_caps(coordinates, alpha, dt)  # region_viable_rows' lists
-            rows_h = self._capped(rows_h, down, up)
-        return mink.Constraint(G, np.array(rows_h) - parts[2])
+            d, h_list = parts[0].tolist(), parts[1].tolist()
+            rows_h = self._recovery_rows(coordinates, rows.rate, bands, d, h_list, dt)
+        h = parts[1] if rows_h is None else np.array(rows_h)
+        if self.acceleration_limits is None:
+            return mink.Constraint(G, h - parts[2])
+        if tracked_jacobian is None:
+            tracked_jacobian = self._tracked_jacobian
+        return mink.Constraint(
+            G, self._capped(coordinates, tracked_jacobian, rows, h, parts[2], dt)
+        )
 
-    def _capped(self, h: list[float], down: list[float], up: list[float]) -> list[float]:
-        """``min(h, cap)`` per row, the viability cap ``up_k`` (hi row) or ``-down_k`` (lo row).
+    def _capped(
+        self,
+        coordinates: BoundedCoordinates,
+        tracked_jacobian: np.ndarray | None,
+        rows: _RowLayout,
+        h: np.ndarray,
+        shift: np.ndarray,
+        dt: float,
+    ) -> np.ndarray:
+        """The rows' ``h`` under the viability cap, minus the feedforward ``shift``.
 
-        Sets :attr:`last_braking` (``cap < h``). ``h if h <= cap else cap`` is numpy's
-        ``minimum(h, cap)``, a NaN cap included.
+        One kernel call (:func:`_viability_capped`): the deceleration of
+        :meth:`_deceleration`, the caps of :func:`~bfr_qp.viability.region_viable_rows`
+        and :func:`_capped_rows`; the pseudo-inverse fallback (or the error of a bad
+        deceleration) by those pieces one at a time. Sets :attr:`last_braking`.
         """
-        braking, out = [], []
-        for (i, side), hr in zip(self.last_rows, h, strict=True):
-            c = up[i] if side > 0 else -down[i]
-            braking.append(c < hr)
-            out.append(hr if hr <= c else c)
-        self.last_braking = np.array(braking, dtype=bool)
-        return out
+        assert self.acceleration_limits is not None
+        J = np.ascontiguousarray(coordinates.jacobian, dtype=float)
+        velocity = self.previous_velocity
+        if velocity is None:
+            velocity = np.zeros(J.shape[1])
+        c = coordinates
+        out, ok = _viability_capped(
+            J,
+            _tracked(tracked_jacobian, J.shape[1]),
+            self.acceleration_limits,
+            self.braking_share,
+            velocity,
+            c.feedforward,
+            c.value,
+            c.lo,
+            c.hi,
+            c.lo_next,
+            c.hi_next,
+            c.lo_rate,
+            c.hi_rate,
+            float(dt),
+            rows.k,
+            rows.sign,
+            h,
+            shift,
+        )
+        if not ok:
+            alpha = self._deceleration(coordinates, tracked_jacobian)
+            caps = _checked_viable_rows(coordinates, alpha, dt)
+            out = _capped_rows(h, shift, caps, rows.k, rows.sign)
+        self.last_braking = out[1] > 0.0
+        return out[0]
 
     def _recovery_rows(
         self,
@@ -655,7 +761,7 @@ class RegionLimit(mink.Limit):
         keep their rates while another one brakes (a corner of the region,
         :func:`bfr_qp.viability.region_deceleration` with ``hold_others``).
         """
-        self.previous_velocity = None if qdot is None else np.asarray(qdot, dtype=float)
+        self.previous_velocity = None if qdot is None else np.ascontiguousarray(qdot, dtype=float)
 
     def row_names(self) -> list[str]:
         """Readable names (``"z<=hi"``, ``"rx>=lo"``) of the rows of the last constraint."""
