@@ -156,3 +156,57 @@ def test_clip_kernels_equal_their_numpy_functions():
             _acceleration_box(qdot, a, 0.004), numpy_path(_acceleration_box)(qdot, a, 0.004)
         ):
             np.testing.assert_allclose(x, y, rtol=1e-12, atol=0.0)
+
+
+def test_tracked_clip_kernel_equals_its_numpy_function_and_the_two_step_clip():
+    """``_tracked_clipped_box`` (one call) = ``_clipped_box`` of ``joint_deceleration`` (1e-12)."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.qp.acceleration_limit import _clipped_box, _tracked_clipped_box
+    from bfr_qp.viability import joint_deceleration
+
+    rng = np.random.default_rng(32)
+    for _ in range(100):
+        n = int(rng.integers(2, 9))
+        q = rng.uniform(-1.2, 1.2, n)
+        lower = np.where(rng.random(n) < 0.2, -np.inf, -np.ones(n))
+        upper = np.where(rng.random(n) < 0.2, np.inf, np.ones(n))
+        a = np.where(rng.random(n) < 0.2, np.inf, rng.uniform(1.0, 20.0, n))
+        JA = rng.standard_normal((int(rng.integers(0, n)), n))
+        share = float(rng.uniform(0.1, 1.0))
+        low, high = -rng.uniform(0.0, 0.02, n), rng.uniform(0.0, 0.02, n)
+        qdot = rng.uniform(-2.0, 2.0, n)
+        args = (q, lower, upper, JA, share, 0.004, low, high, qdot, a)
+        ref, got = numpy_path(_tracked_clipped_box)(*args), _tracked_clipped_box(*args)
+        assert got[1:] == ref[1:]
+        np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=0.0)
+        decel = joint_deceleration(a, JA if JA.shape[0] else None, share)
+        two_step = _clipped_box(q, lower, upper, decel, 0.004, low, high, qdot, a)
+        assert ref[2] and ref[1] == two_step[1]
+        np.testing.assert_allclose(ref[0], two_step[0], rtol=1e-12, atol=0.0)
+
+
+def test_clip_with_tracked_rows_equals_clip_with_their_deceleration():
+    """JointBox's one-call clip (tracked rows given) = :meth:`clip` with ``joint_deceleration``."""
+    from bfr_qp.qp import AccelerationLimit
+    from bfr_qp.viability import joint_deceleration
+
+    panda = load_robot("panda")
+    model = panda.model
+    limit = AccelerationLimit(model, np.full(model.nv, 10.0))
+    rng = np.random.default_rng(33)
+    lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
+    for trial in range(30):
+        q = rng.uniform(lo, hi)
+        limit.reset(rng.uniform(-1.0, 1.0, model.nv))
+        lb, ub = -rng.uniform(0.0, 0.01, model.nv), rng.uniform(0.0, 0.01, model.nv)
+        JA = rng.standard_normal((int(rng.integers(0, 4)), model.nv))
+        tracked = None if trial % 5 == 0 else JA
+        got = limit._clip_tracked(q, DT, lb, ub, tracked, 0.5)
+        got_viable, got_clipped = limit.last_viable, limit.last_clipped
+        decel = joint_deceleration(limit.acceleration, tracked, 0.5)
+        ref = limit.clip(q, DT, lb, ub, decel)
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(got_viable, limit.last_viable, rtol=1e-12, atol=1e-300)
+        np.testing.assert_array_equal(got_clipped, limit.last_clipped)
+    with pytest.raises(InvalidParameterError, match="share"):
+        limit._clip_tracked(q, DT, lb, ub, np.ones((1, model.nv)), 0.0)

@@ -32,7 +32,14 @@ import numpy as np
 from .._validation import as_finite_array
 from ..compiled import kernel
 from ..exceptions import InvalidParameterError
-from ..viability import _joint_box, _raise_bad_steps
+from ..viability import (
+    _checked_share,
+    _joint_box,
+    _joint_decelerations,
+    _raise_bad_steps,
+    _tracked,
+    joint_deceleration,
+)
 
 __all__ = ["AccelerationLimit"]
 
@@ -225,6 +232,42 @@ class AccelerationLimit(mink.Limit):
         )
         if not ok:
             _raise_bad_steps(self._upper - q_dof, q_dof - self._lower, a * dt * dt)
+        return self._keep(rows, clipped, dt)
+
+    def _clip_tracked(
+        self,
+        q: np.ndarray,
+        dt: float,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        tracked_jacobian: np.ndarray | None,
+        share: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`clip` with ``deceleration = joint_deceleration(a, tracked_jacobian, share)``.
+
+        One kernel call (:func:`_tracked_clipped_box`); where its Gram factorisation is not
+        safe, or a position is NaN, :func:`bfr_qp.viability.joint_deceleration` and
+        :meth:`clip` one after the other (its fallback, its errors).
+        """
+        nv = self.nv
+        JA = _tracked(tracked_jacobian, nv)
+        share = _checked_share(share) if JA.shape[0] else 1.0
+        if not self._has_rows:  # the deceleration is not used
+            JA = _tracked(None, nv)
+        q_dof = np.ascontiguousarray(q, dtype=float)
+        if not self._q_is_dofs:
+            q_dof = self._dof_positions(q_dof)
+        low = np.ascontiguousarray(lb, dtype=float)
+        high = np.ascontiguousarray(ub, dtype=float)
+        args = (self._lower, self._upper, JA, share, float(dt), low, high, self._qdot_prev)
+        rows, clipped, ok = _tracked_clipped_box(q_dof, *args, self._a)
+        if not ok:
+            decel = joint_deceleration(self._a, tracked_jacobian, share)
+            return self.clip(q, dt, lb, ub, decel)
+        return self._keep(rows, clipped, dt)
+
+    def _keep(self, rows: np.ndarray, clipped: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Record the boxes of :func:`_clipped_box`'s ``rows``; return the clipped box."""
         viable_lb, viable_ub, acc_lo, acc_hi, low, high, moved = rows
         self.last_viable = (viable_lb, viable_ub)
         self.last_clipped = np.flatnonzero(moved) if clipped else _NO_DOFS
@@ -340,6 +383,33 @@ def _clipped_box(
         rows[5, j] = max(min(hi, acc_hi[j]), acc_lo[j])
         rows[6, j] = 1.0 if moved else 0.0
     return rows, clipped, ok
+
+
+@kernel
+def _tracked_clipped_box(
+    q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    JA: np.ndarray,
+    share: float,
+    dt: float,
+    low: np.ndarray,
+    high: np.ndarray,
+    qdot_prev: np.ndarray,
+    a: np.ndarray,
+) -> tuple[np.ndarray, int, bool]:
+    """:func:`_clipped_box` with the deceleration of the tracked rows ``JA`` (a kernel).
+
+    The deceleration is :func:`bfr_qp.viability.joint_deceleration` of ``JA`` (shape
+    (k, nv)) and ``share``, by its Gram factorisation; ``a`` itself when ``k = 0``.
+    ``ok`` is false when that factorisation is not safe or :func:`_clipped_box` is not ok.
+    """
+    if not JA.shape[0]:
+        return _clipped_box(q, lower, upper, a, dt, low, high, qdot_prev, a)
+    deceleration, ok = _joint_decelerations(JA, a, share)
+    if not ok:
+        return np.empty((7, 0)), 0, False
+    return _clipped_box(q, lower, upper, deceleration, dt, low, high, qdot_prev, a)
 
 
 _FLOAT = np.dtype(np.float64)

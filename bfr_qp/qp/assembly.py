@@ -32,7 +32,6 @@ import numpy as np
 
 from ..compiled import kernel
 from ..exceptions import InvalidParameterError
-from ..viability import joint_deceleration
 from .acceleration_limit import AccelerationLimit
 from .region_limit import RegionLimit
 from .secondary_task import JointLimitObjective
@@ -270,8 +269,9 @@ class JointBox:
         acc = self.acceleration_limit
         if acc is None:
             return Box(lb, ub, parts)
-        decel = joint_deceleration(acc.acceleration, tracked_jacobian, self.braking_share)
-        lb, ub = acc.clip(configuration.q, dt, lb, ub, decel)
+        lb, ub = acc._clip_tracked(
+            configuration.q, dt, lb, ub, tracked_jacobian, self.braking_share
+        )
         parts["joint_viability"] = acc.last_viable
         parts["joint_acceleration"] = acc.acceleration_box(dt)
         return Box(lb, ub, parts, acc.last_clipped)
