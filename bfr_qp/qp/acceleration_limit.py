@@ -164,7 +164,7 @@ class AccelerationLimit(mink.Limit):
         """
         if (
             type(qdot) is np.ndarray
-            and qdot.dtype is _FLOAT
+            and qdot.dtype == _FLOAT  # not "is": arrays made by numba carry an equal copy
             and qdot.shape == self._shape
             and math.isfinite(sum(qdot.tolist()))  # the usual case, checked cheaply
         ):
