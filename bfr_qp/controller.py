@@ -19,7 +19,7 @@ import numpy as np
 
 from ._validation import as_finite_array, as_gain_vector, as_nonnegative_float, as_positive_float
 from .coordinates import coordinate_excess
-from .deviation import Deviation, Frame, compute_deviation, deviation_from_pose
+from .deviation import Deviation, Frame, compute_deviation, pose_deviation
 from .exceptions import InvalidParameterError, InvalidRegionError
 from .joint_limits import JointLimitPotential
 from .joint_selection import secondary_gains
@@ -279,9 +279,9 @@ class DeviationController:
             probe = self._probe = (data, data.qpos, *Frame(*self._frame_args)._pose_views(data))
         probe[1][:] = q
         mujoco.mj_kinematics(self.robot.model, probe[0])
-        nominal = self.path.sample(min(t, self.path.duration))
-        delta = deviation_from_pose(
-            probe[2], probe[3], nominal, self.region.rotation, self._twist.twist
+        R_d, p_d = self.path.pose(min(t, self.path.duration))
+        delta = pose_deviation(
+            probe[2], probe[3], R_d, p_d, self.region.rotation, self._twist.twist
         )
         if self._evaluated is not None and self._evaluated[0].shape == np.shape(q):
             self._landing = (self._evaluated[0], self._evaluated[1], q - self._evaluated[0])

@@ -205,12 +205,22 @@ def deviation_from_pose(
     coordinates with the twist unwrapped against ``twist_reference``
     (:func:`rotation_deviation`).
     """
+    return pose_deviation(R, p, nominal.R, nominal.p, chart, twist_reference)
+
+
+def pose_deviation(
+    R: np.ndarray,
+    p: np.ndarray,
+    R_d: np.ndarray,
+    p_d: np.ndarray,
+    chart: str = "rotation_vector",
+    twist_reference: float | None = None,
+) -> np.ndarray:
+    """:func:`deviation_from_pose` of a nominal pose given as ``(R_d, p_d)`` alone."""
     if chart != "swing_twist":
-        return _pose_deviation(R, p, nominal.R, nominal.p)
-    delta_p = position_deviation(nominal.R, p, nominal.p)
-    delta_r, _ = _rotation_part(
-        so3.mat_t_mul(so3.mat9(nominal.R), so3.mat9(R)), chart, twist_reference
-    )
+        return _pose_deviation(R, p, R_d, p_d)
+    delta_p = position_deviation(R_d, p, p_d)
+    delta_r, _ = _rotation_part(so3.mat_t_mul(so3.mat9(R_d), so3.mat9(R)), chart, twist_reference)
     return np.array([*delta_p, *delta_r])
 
 

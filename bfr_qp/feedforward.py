@@ -87,8 +87,7 @@ def _fixed_orientation_step(
     numbers: its change is exactly 0, and only the position's is computed (from
     ``p_d(s(t + dt))``; the nominal's velocities are not needed).
     """
-    s, _ = path.parameter(t_end)
-    p_next, _ = path.position.evaluate(s)
+    _, p_next = path.pose(t_end)  # kept for the landing check at t + dt
     return position_step_rate(R_d, deviation.p, p_next, deviation.delta, dt)
 
 

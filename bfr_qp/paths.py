@@ -271,6 +271,7 @@ class NominalPath:
         self.orientation = orientation
         self.timing = timing
         self._last_sample: NominalPose | None = None  # sample's one-entry memo
+        self._last_pose: tuple[float, np.ndarray, np.ndarray] | None = None  # pose's
 
     @property
     def duration(self) -> float:
@@ -294,6 +295,27 @@ class NominalPath:
             raise InvalidPathError(f"t={t!r} is outside the path's time range [0, {duration}]")
         t = float(t)
         return self.timing.evaluate(0.0 if t < 0.0 else duration if t > duration else t)
+
+    def pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Nominal ``(R_d, p_d)`` at time ``t`` (read-only), without the velocities.
+
+        The same numbers as :meth:`sample`'s ``R`` and ``p``; the last pose is kept and
+        returned again for the same ``t`` (a step's feedforward and its landing check
+        both need the pose at ``t + dt``), as is the last sample's.
+        """
+        last = self._last_sample
+        if last is not None and last.t == t:
+            return last.R, last.p
+        kept = self._last_pose
+        if kept is not None and kept[0] == t:
+            return kept[1], kept[2]
+        s, _ = self.parameter(t)
+        p, _ = self.position.evaluate(s)
+        R, _ = self.orientation.evaluate(s)
+        R = _read_only(R.copy()) if R.flags.writeable else R
+        p = _read_only(p.copy()) if p.flags.writeable else p
+        self._last_pose = (t, R, p)
+        return R, p
 
     def sample(self, t: float) -> NominalPose:
         """Nominal pose and world velocities at time ``t`` (chain rule through ``s(t)``).

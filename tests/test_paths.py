@@ -189,6 +189,27 @@ def test_a_repeated_sample_is_the_same_read_only_pose(position: str, orientation
         np.testing.assert_array_equal(got, want)
 
 
+@pytest.mark.parametrize("orientation", list(ORIENTATIONS))
+@pytest.mark.parametrize("position", list(POSITIONS))
+def test_pose_is_the_samples_pose(position: str, orientation: str) -> None:
+    """pose(t) gives sample(t)'s R and p (bit for bit, read-only), kept for the same t."""
+    path = NominalPath(POSITIONS[position](), ORIENTATIONS[orientation](), MinimumJerkTiming(3.0))
+    fresh = NominalPath(POSITIONS[position](), ORIENTATIONS[orientation](), MinimumJerkTiming(3.0))
+    for t in (0.0, 0.4, 1.2, 2.9, 3.0):
+        R, p = path.pose(t)
+        want = fresh.sample(t)
+        np.testing.assert_array_equal(R, want.R)
+        np.testing.assert_array_equal(p, want.p)
+        assert not R.flags.writeable and not p.flags.writeable
+        again = path.pose(t)
+        assert again[0] is R and again[1] is p
+    sampled = path.sample(1.7)
+    R, p = path.pose(1.7)
+    assert R is sampled.R and p is sampled.p
+    with pytest.raises(InvalidPathError, match="outside"):
+        path.pose(3.5)
+
+
 class _WritableCurve(Line):
     """A curve that returns its own writable array (as a user's curve might)."""
 
