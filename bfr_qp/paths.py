@@ -29,6 +29,11 @@ def _read_only(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
+def _shared(arr: np.ndarray) -> np.ndarray:
+    """A curve's ``arr``, read-only: the library's curves' (already so) as is, others copied."""
+    return _read_only(arr.copy()) if arr.flags.writeable else arr
+
+
 _ZERO3 = _read_only(np.zeros(3))
 
 
@@ -312,8 +317,7 @@ class NominalPath:
         s, _ = self.parameter(t)
         p, _ = self.position.evaluate(s)
         R, _ = self.orientation.evaluate(s)
-        R = _read_only(R.copy()) if R.flags.writeable else R
-        p = _read_only(p.copy()) if p.flags.writeable else p
+        R, p = _shared(R), _shared(p)
         self._last_pose = (t, R, p)
         return R, p
 
@@ -330,10 +334,7 @@ class NominalPath:
         p, dp = self.position.evaluate(s)
         R, w_s = self.orientation.evaluate(s)
         w = w_s if w_s is _ZERO3 else _read_only(w_s * sdot)  # a fixed orientation: w_d = 0
-        # The library's curves return read-only p and R; another curve's are copied.
-        R = _read_only(R.copy()) if R.flags.writeable else R
-        p = _read_only(p.copy()) if p.flags.writeable else p
-        pose = NominalPose(float(t), s, R, p, _read_only(dp * sdot), w)
+        pose = NominalPose(float(t), s, _shared(R), _shared(p), _read_only(dp * sdot), w)
         self._last_sample = pose
         return pose
 
