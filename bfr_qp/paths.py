@@ -29,6 +29,11 @@ def _read_only(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
+def _shared(arr: np.ndarray) -> np.ndarray:
+    """A curve's ``arr``, read-only: the library's curves' (already so) as is, others copied."""
+    return _read_only(arr.copy()) if arr.flags.writeable else arr
+
+
 _ZERO3 = _read_only(np.zeros(3))
 
 
@@ -271,6 +276,7 @@ class NominalPath:
         self.orientation = orientation
         self.timing = timing
         self._last_sample: NominalPose | None = None  # sample's one-entry memo
+        self._last_pose: tuple[float, np.ndarray, np.ndarray] | None = None  # pose's
 
     @property
     def duration(self) -> float:
@@ -295,6 +301,26 @@ class NominalPath:
         t = float(t)
         return self.timing.evaluate(0.0 if t < 0.0 else duration if t > duration else t)
 
+    def pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Nominal ``(R_d, p_d)`` at time ``t`` (read-only), without the velocities.
+
+        The same numbers as :meth:`sample`'s ``R`` and ``p``; the last pose is kept and
+        returned again for the same ``t`` (a step's feedforward and its landing check
+        both need the pose at ``t + dt``), as is the last sample's.
+        """
+        last = self._last_sample
+        if last is not None and last.t == t:
+            return last.R, last.p
+        kept = self._last_pose
+        if kept is not None and kept[0] == t:
+            return kept[1], kept[2]
+        s, _ = self.parameter(t)
+        p, _ = self.position.evaluate(s)
+        R, _ = self.orientation.evaluate(s)
+        R, p = _shared(R), _shared(p)
+        self._last_pose = (t, R, p)
+        return R, p
+
     def sample(self, t: float) -> NominalPose:
         """Nominal pose and world velocities at time ``t`` (chain rule through ``s(t)``).
 
@@ -308,10 +334,7 @@ class NominalPath:
         p, dp = self.position.evaluate(s)
         R, w_s = self.orientation.evaluate(s)
         w = w_s if w_s is _ZERO3 else _read_only(w_s * sdot)  # a fixed orientation: w_d = 0
-        # The library's curves return read-only p and R; another curve's are copied.
-        R = _read_only(R.copy()) if R.flags.writeable else R
-        p = _read_only(p.copy()) if p.flags.writeable else p
-        pose = NominalPose(float(t), s, R, p, _read_only(dp * sdot), w)
+        pose = NominalPose(float(t), s, _shared(R), _shared(p), _read_only(dp * sdot), w)
         self._last_sample = pose
         return pose
 
