@@ -95,6 +95,9 @@ def test_warm_up_compiles_the_kernels_a_run_reaches() -> None:
     from bfr_qp.harness.warm import warm_kernels
 
     counts = warm_kernels(0.005, ["planar3_polish"])
+    if not compiled.enabled():  # BFR_QP_COMPILED=0: nothing to compile
+        assert counts == {}
+        return
     assert set(counts) == set(compiled.KERNELS)
     assert sum(counts.values()) > 0  # compiled now or loaded from the disk cache
 
@@ -106,7 +109,10 @@ def test_every_kernel_is_cached_under_the_package_stamp() -> None:
     pseudo_inverse's); with numba's own per-file stamp an edit of dead_zone.py left
     law.py's cached law_parts with the old code.
     """
-    assert compiled.enabled() and compiled.KERNELS
+    assert compiled.KERNELS
+    if not compiled.enabled():  # BFR_QP_COMPILED=0: the kernels are the numpy functions
+        assert all(f is used for f, used in compiled.KERNELS.values())
+        return
     stamp = compiled.source_stamp()
     for name, (_, used) in compiled.KERNELS.items():
         locator = used._cache._impl.locator
