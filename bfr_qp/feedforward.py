@@ -12,15 +12,30 @@ accelerates at ``a``. Used with the derivative, a bound held for many steps is m
 that much per step: an O(dt) offset (docs/theory.md, "Discrete time"). Every method of
 the library takes the same :func:`step_feedforward`, so the law and the QP command the
 same tracked-row rates on any path.
+
+The step form predicts where a step ``dq`` lands from the deviation at ``(q, t + dt)``:
+``delta(q + dq, t + dt) = delta(q, t + dt) + J_delta(q, t + dt) dq + O(|dq|^2)``, so the
+Jacobian it pairs with is the one at ``t + dt`` (:func:`step_jacobian`). Where the
+nominal turns, ``J_delta(q, t)`` is ``J_delta(q, t + dt)`` turned back by the nominal's
+rotation over the step: using it misses ``|omega_d| dt |J dq|`` per step, which at a
+bound held in a frame spinning at 15 rad/s is a thousandth of a narrow band's width
+(docs/theory.md, "The step Jacobian").
 """
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from . import so3
 from .compiled import kernel
-from .deviation import Deviation, deviation_from_pose, position_deviation
+from .deviation import (
+    Deviation,
+    Frame,
+    compute_deviation,
+    deviation_from_pose,
+    position_deviation,
+)
 from .exceptions import InvalidParameterError
 from .paths import FixedOrientation, NominalPath
 
@@ -99,3 +114,45 @@ def position_step_rate(
     x, y, z = position_deviation(R_d, p, p_next)
     a, b, c = so3.entries3(delta)  # delta_p, the first three entries
     return np.array(((x - a) / dt, (y - b) / dt, (z - c) / dt, 0.0, 0.0, 0.0))
+
+
+def step_jacobian(
+    deviation: Deviation,
+    path: NominalPath,
+    t: float,
+    dt: float,
+    form: str,
+    frame: Frame,
+    data: mujoco.MjData,
+) -> np.ndarray:
+    """``J_delta(q, t + dt)``: the Jacobian the step form's prediction pairs with.
+
+    Args:
+        deviation: Deviation at ``(q, t)``.
+        path: Nominal path.
+        t: Time of the step, s.
+        dt: Step length, s.
+        form: As in :func:`step_feedforward`.
+        frame: Controlled frame.
+        data: MuJoCo data at ``q`` (``mj_kinematics`` and ``mj_comPos`` run).
+
+    Returns:
+        ``deviation.jacobian`` itself where it is the one at ``t + dt``: with a fixed
+        nominal orientation (``R_d`` and ``delta_r`` do not change), in the
+        ``"derivative"`` form (the paper's literal discretisation) and past the end of
+        the path (where :func:`step_feedforward` takes ``d_t(delta)`` as well).
+        Otherwise the Jacobian of :func:`~bfr_qp.deviation.compute_deviation` at the
+        nominal of ``t + dt``, a swing-twist twist unwrapped against this step's.
+
+    """
+    t_next = t + dt
+    duration = path.duration
+    if (
+        form == "derivative"
+        or t_next > duration + _END_TOLERANCE
+        or isinstance(path.orientation, FixedOrientation)
+    ):
+        return deviation.jacobian
+    nominal_next = path.sample(t_next if t_next < duration else duration)
+    reference = float(deviation.delta[5]) if deviation.chart == "swing_twist" else None
+    return compute_deviation(frame, data, nominal_next, deviation.chart, reference).jacobian

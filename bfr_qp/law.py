@@ -475,6 +475,7 @@ class AnalyticController(DeviationController):
         n_A, m = self._row_counts
         qn = self.secondary_velocity(q, dt)
         ff, applied = self._feedforward(q, t, dt, dev)
+        reported, dev = dev, self.step_deviation(dev, t, dt, self.feedforward)
         coords, J, x, rate, limits = self._rows(dev, applied, bounds, t, dt)
         acting = self._acting_rows(x, limits[3])
         if m:
@@ -508,7 +509,7 @@ class AnalyticController(DeviationController):
             # Prediction without the correction term: the next error measures the drift.
             assert self._evaluated is not None  # (q copied, t) of this step's evaluate
             self.remember_step(self._evaluated[0], t, dev, qdot, ff, dt)
-        return ControlStep(qdot, dev, nominal, bounds, info)
+        return ControlStep(qdot, reported, nominal, bounds, info)
 
 
 def _saturation_setting(

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from bfr_qp.controller import DeviationController
 from bfr_qp.deviation import Frame, compute_deviation
 from bfr_qp.exceptions import (
     DeadZoneError,
@@ -138,8 +139,11 @@ def test_xdot_A_is_eq9(panda) -> None:
     controller = AnalyticController(panda, circle_path(panda), region, damping=0.0)
     q = panda.home + np.array([0.1, -0.2, 0.3, 0.2, -0.1, 0.2, 0.4])
     step = controller.step(q, 3.0, DT)
-    J = step.deviation.jacobian[region.task]
-    J_A = step.deviation.jacobian[region.tracked]
+    # The law's rows take J_delta at (q, t + dt), where its step lands (step_jacobian).
+    J_next = (
+        DeviationController(panda, circle_path(panda), region).evaluate(q, 3.0 + DT)[1].jacobian
+    )
+    J, J_A = J_next[region.task], J_next[region.tracked]
     qn = controller.secondary_velocity(q)
     expected = J @ (qn - np.linalg.pinv(J_A) @ (J_A @ qn))
     assert np.abs(step.info["xdot_A"] - expected).max() < 1e-12
@@ -375,7 +379,7 @@ def test_step_feedforward_is_the_change_of_delta_over_the_step(panda) -> None:
     step = law.step(q, 3.0, DT)
     nxt = law.evaluate(q, 3.0 + DT)[1]
     expected = reference_law(
-        step.deviation.jacobian,
+        nxt.jacobian,  # the step form pairs with J_delta at (q, t + dt)
         -10.0 * step.deviation.delta - (nxt.delta - step.deviation.delta) / DT,
         law.secondary_velocity(q),
     )

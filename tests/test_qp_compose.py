@@ -118,7 +118,11 @@ def test_deviation_computed_once_per_step_when_shared():
     ff = step_feedforward(dev, path, 20 * DT, DT)
     expected = -(10.0 * dev.delta[:2] + ff[:2]) * DT
     assert np.allclose(b, expected, rtol=0, atol=1e-15)
-    assert np.array_equal(A, dev.jacobian[:2])
+    # ... and the Jacobian of the step's prediction, J_delta at (q, t + dt).
+    assert np.array_equal(A, cache.step_deviation(conf, 20 * DT, DT, "step").jacobian[:2])
+    _, landed = DeviationCache(frame, path).get(conf, 21 * DT)
+    assert np.abs(A - landed.jacobian[:2]).max() < 1e-12
+    assert np.abs(A - dev.jacobian[:2]).max() > 1e-6  # the circle's frame turns
 
 
 def test_all_tracked_tracking_task_matches_frame_task_on_still_target():

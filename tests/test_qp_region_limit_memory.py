@@ -175,7 +175,8 @@ def test_rows_after_a_recorded_step_carry_that_steps_prediction_error():
     _, here = fresh.cache.get(configuration, DT)
     landed = fresh._landed_delta(probe.q, 2 * DT)
     ff = fresh.cache.feedforward(configuration, DT, DT, "step")
-    error = landed - (here.delta + here.jacobian @ (v * DT) + ff * DT)
+    J = fresh.cache.step_deviation(configuration, DT, DT, "step").jacobian  # at t + dt
+    error = landed - (here.delta + J @ (v * DT) + ff * DT)
     k = np.array([row[0] for row in limit.last_rows])
     sign = np.array([row[1] for row in limit.last_rows])
     X = REGION.bounded

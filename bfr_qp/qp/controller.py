@@ -423,7 +423,9 @@ class QPController(DeviationController):
         self.memory.observe(correction)
         self._set_pieces(t, dt, correction)
         ff = self.cache.feedforward_of(dev, t, dt, self.feedforward)
+        reported, dev = dev, self.step_deviation(dev, t, dt, self.feedforward)
         state = _StepState(q, t, dt, nominal, dev, bounds, self.region_limit.bounds_after(dt), ff)
+        state.reported = reported
         region = self._region_rows(state, dev, correction)
         tracked = None
         if self.tracking_task is not None:
@@ -527,6 +529,8 @@ class QPController(DeviationController):
             self.remember_prediction(step[2 * n : 3 * n], t + dt, step[3 * n : -1])
             self.memory.record_step(x, float(step[-1]))
         self.last_qdot = chain.v
+        if state.reported is not None and state.reported is not state.deviation:
+            dev = dev._replace(jacobian=state.reported.jacobian)  # J_delta at (q, t)
         return ControlStep(chain.v, dev, state.nominal, state.bounds, info)
 
     def _set_pieces(self, t: float, dt: float, correction: np.ndarray | None) -> None:
@@ -592,6 +596,7 @@ class _StepState:
     region_info: dict[str, Any] = field(default_factory=dict)
     limits_info: dict[str, Any] = field(default_factory=dict)
     rate: tuple[np.ndarray, np.ndarray] | None = None  # (correction, corrected feedforward)
+    reported: Deviation | None = None  # the deviation at (q, t), J_delta at t (the step's)
 
 
 class _LazyRowNames(Sequence[str]):

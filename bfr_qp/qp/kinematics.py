@@ -15,7 +15,7 @@ import numpy as np
 
 from ..deviation import Deviation, Frame, compute_deviation
 from ..exceptions import InvalidParameterError
-from ..feedforward import step_feedforward
+from ..feedforward import step_feedforward, step_jacobian
 from ..paths import NominalPath, NominalPose
 from ..swing_twist import TwistMemory
 
@@ -55,6 +55,7 @@ class DeviationCache:
         self._nominal: NominalPose | None = None
         self._deviation: Deviation | None = None
         self._feedforward: tuple[Deviation, float, float, str, np.ndarray] | None = None
+        self._step: tuple[Deviation, float, float, str, Deviation] | None = None
         self._twist = TwistMemory()  # swing-twist chart: the twist of the last evaluation
 
     def store(
@@ -138,6 +139,29 @@ class DeviationCache:
         self._feedforward = (deviation, t, dt, form, rate)
         return rate
 
+    def step_deviation(
+        self,
+        configuration: mink.Configuration,
+        t: float,
+        dt: float,
+        form: str,
+        chart: str = "rotation_vector",
+    ) -> Deviation:
+        """The deviation at ``(q, t)`` with the Jacobian of its step's prediction.
+
+        :meth:`get`'s deviation with ``J_delta(q, t + dt)``
+        (:func:`bfr_qp.feedforward.step_jacobian`): what the rows of a step of length
+        ``dt`` take. Computed at most once per deviation, step length and form.
+        """
+        _, deviation = self.get(configuration, t, chart)
+        memo = self._step
+        if memo is not None and memo[0] is deviation and memo[1:4] == (t, dt, form):
+            return memo[4]
+        J = step_jacobian(deviation, self.path, t, dt, form, self.frame, configuration.data)
+        step = deviation if J is deviation.jacobian else deviation._replace(jacobian=J)
+        self._step = (deviation, t, dt, form, step)
+        return step
+
     @property
     def last_deviation(self) -> Deviation | None:
         """The deviation computed or stored last (``None`` after :meth:`clear`)."""
@@ -151,6 +175,7 @@ class DeviationCache:
         self._nominal = None
         self._deviation = None
         self._feedforward = None
+        self._step = None
 
 
 def resolve_cache(cache: DeviationCache | None, frame: Frame, path: NominalPath) -> DeviationCache:

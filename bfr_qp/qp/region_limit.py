@@ -482,7 +482,8 @@ class RegionLimit(mink.Limit):
         if not (isinstance(dt, float) and 0.0 < dt < math.inf):
             dt = as_positive_float(dt, "dt")
         chart = self.region.rotation
-        nominal, dev = self.cache.get(configuration, self.t, chart)
+        nominal, _ = self.cache.get(configuration, self.t, chart)
+        dev = self.cache.step_deviation(configuration, self.t, dt, self.feedforward, chart)
         self._tracked_jacobian = dev.jacobian[self.region.tracked]
         bounds = self.region.bounds(self.t, nominal.s)
         bounds_next = self.bounds_after(dt)
@@ -550,7 +551,7 @@ class RegionLimit(mink.Limit):
         ``|guess|^2``); every row keeps that margin from its bound on this step.
         """
         chart = self.region.rotation
-        _, here = self.cache.get(configuration, self.t, chart)
+        here = self.cache.step_deviation(configuration, self.t, dt, self.feedforward, chart)
         self._tracked_jacobian = here.jacobian[self.region.tracked]
         ff = self.cache.feedforward(configuration, self.t, dt, self.feedforward, chart)
         landed = self._delta_at_guess(configuration, guess, dt)

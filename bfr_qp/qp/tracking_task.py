@@ -196,8 +196,16 @@ class TrackingTask(mink.Task):
         )
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
-        """``J_A = J_delta[A]``, the rate of the tracked deviation (docs/conventions.md, section 1)."""
-        _, dev = self.cache.get(configuration, self.t, self.region.rotation)
+        """``J_A = J_delta[A]``, the rate of the tracked deviation (docs/conventions.md, section 1).
+
+        After :meth:`set_dt`, ``J_delta`` at ``(q, t + dt)``: the Jacobian the step
+        form's prediction pairs with (:func:`bfr_qp.feedforward.step_jacobian`).
+        """
+        chart = self.region.rotation
+        if self.dt is None:
+            _, dev = self.cache.get(configuration, self.t, chart)
+        else:  # the Jacobian of the step's prediction (bfr_qp.feedforward.step_jacobian)
+            dev = self.cache.step_deviation(configuration, self.t, self.dt, self.feedforward, chart)
         return dev.jacobian[self.axes]
 
     def target_displacement(self, configuration: mink.Configuration) -> np.ndarray:
