@@ -18,13 +18,25 @@ the kernels it calls compiled into it, possibly from other modules, while numba 
 only the kernel's own file for changes; so every kernel of bfr_qp is cached with one
 stamp, a hash of all the library's sources (not the harness): a change to any of them
 recompiles all, and a kernel never runs with an older copy of one it calls.
+
+numba's cache is a per-kernel index (signature -> data file) that a process reads,
+extends and writes back without a lock. Two processes compiling new signatures of one
+kernel at once (the workers of ``bfr-qp compare --jobs 2``) can give two signatures the
+same data file; the index then maps a signature to code compiled for another one. numba
+registers a loaded entry under the signature it holds, so the asked-for signature is
+never registered and is loaded again on every call (seconds a call, and the loaded
+code is never freed). Each kernel's cache is therefore guarded (:func:`_guard_cache`):
+writes take an exclusive lock on a file beside the index, reads a shared one, and an
+entry whose signature is not the one asked for counts as a miss (compiled and written
+again, which repairs the index).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -148,8 +160,55 @@ def kernel(function: F) -> F:
     compiled = function
     if _NUMBA is not None:
         compiled = _NUMBA.njit(cache=_CACHED, nogil=True)(function)
+        _guard_cache(compiled)
     KERNELS[f"{function.__module__}.{function.__qualname__}"] = (function, compiled)
     return compiled
+
+
+@contextlib.contextmanager
+def _file_lock(path: str, exclusive: bool) -> Iterator[None]:
+    """``flock`` on ``path`` (created if needed); no lock where that is not possible."""
+    try:
+        import fcntl
+
+        handle = open(path, "a+b")  # noqa: SIM115 - closed below
+    except (ImportError, OSError):  # no fcntl (Windows), or a read-only cache
+        yield
+        return
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        yield
+    finally:
+        handle.close()  # releases the lock
+
+
+def _guard_cache(dispatcher: Any) -> bool:
+    """Lock a kernel's cache index and refuse entries of another signature (module docstring).
+
+    Returns ``False`` when the dispatcher has no cache this understands (left as it is).
+    """
+    cache = getattr(dispatcher, "_cache", None)
+    index = getattr(cache, "_cache_file", None)
+    index_path = getattr(index, "_index_path", None)
+    if cache is None or index is None or not isinstance(index_path, str):
+        return False
+    lock_path = index_path + ".lock"
+    load, save = cache.load_overload, index.save
+
+    def checked_load(sig: Any, target_context: Any) -> Any:
+        with _file_lock(lock_path, exclusive=False):
+            result = load(sig, target_context)
+        if result is not None and tuple(result.signature.args) != tuple(sig):
+            return None  # code compiled for another signature: compile this one again
+        return result
+
+    def locked_save(key: Any, data: Any) -> None:
+        with _file_lock(lock_path, exclusive=True):
+            save(key, data)
+
+    cache.load_overload = checked_load
+    index.save = locked_save
+    return True
 
 
 def numpy_path(compiled: Callable[..., Any]) -> Callable[..., Any]:

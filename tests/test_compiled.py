@@ -133,3 +133,95 @@ def test_source_stamp_follows_every_library_file_but_not_the_harness(tmp_path: P
     assert second != first
     (tmp_path / "qp/new.py").write_text("")
     assert compiled.source_stamp(tmp_path) != second
+
+
+_KERNEL_MODULE = """
+from bfr_qp.compiled import kernel
+
+
+@kernel
+def total(a, b):
+    return a.sum() + 2.0 * b.sum()
+"""
+
+_CALLS = """
+import json, sys
+import numpy as np
+import numba.core.dispatcher as dispatcher
+compiles = []
+compile = dispatcher.Dispatcher.compile
+def counted(self, sig):
+    if self.py_func.__name__ == "total":
+        compiles.append(str(sig))
+    return compile(self, sig)
+dispatcher.Dispatcher.compile = counted
+sys.path.insert(0, sys.argv[1])
+import kmod
+w = np.arange(3.0)
+r = np.arange(3.0)
+r.setflags(write=False)
+values = [kmod.total(w, w) for _ in range(5)] + [kmod.total(w, r) for _ in range(5)]
+index = kmod.total._cache._cache_file
+if sys.argv[2] == "swap":  # what two processes saving at once can leave: entries crossed
+    entries = index._load_index()
+    keys = list(entries)
+    entries[keys[0]], entries[keys[1]] = entries[keys[1]], entries[keys[0]]
+    index._save_index(entries)
+print(json.dumps({"values": values, "compiles": len(compiles),
+                  "overloads": len(kmod.total.overloads)}))
+"""
+
+
+def _calls(folder: Path, action: str = "") -> dict:
+    import json
+
+    done = subprocess.run(
+        [sys.executable, "-c", _CALLS, str(folder), action],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_a_cache_entry_of_another_signature_is_compiled_again(tmp_path: Path) -> None:
+    """numba's cache index has no lock: two processes saving new signatures of one kernel
+    at once can cross its entries. numba then registers the loaded code under the
+    signature it holds, never the one asked for, and loads it again on every call
+    (measured: seconds a call and hundreds of MB a run in the spin property test). A
+    guarded kernel treats such an entry as a miss and writes it again."""
+    (tmp_path / "kmod.py").write_text(_KERNEL_MODULE)
+    if not compiled.enabled():  # BFR_QP_COMPILED=0: the kernel is the function itself
+        first = _calls(tmp_path)
+        assert first["values"] == [9.0] * 10
+        return
+    first = _calls(tmp_path, "swap")  # compiles both signatures, then crosses the entries
+    assert first["values"] == [9.0] * 10
+    assert first["compiles"] == 2 and first["overloads"] == 2
+    crossed = _calls(tmp_path)  # each signature finds the other's code: two misses
+    assert crossed["values"] == [9.0] * 10
+    assert crossed["compiles"] == 2 and crossed["overloads"] == 2
+    repaired = _calls(tmp_path)  # written again: both load, each once
+    assert repaired["compiles"] == 2 and repaired["overloads"] == 2
+
+
+def test_cache_writes_are_locked(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A kernel's index is written under an exclusive lock on the file beside it."""
+    if not compiled.enabled():
+        return
+    import fcntl
+
+    taken: list[int] = []
+    flock = fcntl.flock
+    monkeypatch.setattr(fcntl, "flock", lambda f, op: (taken.append(op), flock(f, op))[1])
+
+    fake = type("Index", (), {"_index_path": str(tmp_path / "k.nbi"), "save": lambda *a: None})()
+    dispatcher = type("D", (), {})()
+    dispatcher._cache = type("C", (), {"_cache_file": fake, "load_overload": lambda *a: None})()
+    assert compiled._guard_cache(dispatcher)
+    dispatcher._cache._cache_file.save("key", b"data")
+    assert dispatcher._cache.load_overload(("sig",), None) is None
+    assert taken == [fcntl.LOCK_EX, fcntl.LOCK_SH]
+    assert (tmp_path / "k.nbi.lock").exists()
+    assert compiled._guard_cache(type("Plain", (), {})()) is False
