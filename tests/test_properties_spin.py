@@ -115,9 +115,10 @@ def spins(draw):
     # Start: swing inside the tilt bound, any twist, position on the nominal.
     direction = draw(st.floats(-math.pi, math.pi))
     tilt = draw(st.floats(0.0, 1.0)) * reach
-    chi0 = np.array(
-        [tilt * math.cos(direction), tilt * math.sin(direction), draw(st.floats(-math.pi, math.pi))]
-    )
+    # The twist in the chart's own range (-pi, pi]: -pi is the same rotation as +pi, which
+    # the chart reads at the start (a start of -pi was wrongly taken for a 2 pi jump).
+    twist0 = draw(st.floats(-math.pi, math.pi, exclude_min=True))
+    chi0 = np.array([tilt * math.cos(direction), tilt * math.sin(direction), twist0])
     Rq, pq = robot.frame_pose(q0)
     R0 = Rq @ swing_twist.rotation(chi0).T
     dt = draw(st.sampled_from((0.004, 0.005)))
