@@ -11,6 +11,7 @@ from __future__ import annotations
 import abc
 import bisect
 import math
+import struct
 from collections.abc import Sequence
 from typing import Any, NamedTuple, cast
 
@@ -32,6 +33,28 @@ def _read_only(arr: np.ndarray) -> np.ndarray:
 def _shared(arr: np.ndarray) -> np.ndarray:
     """A curve's ``arr``, read-only: the library's curves' (already so) as is, others copied."""
     return _read_only(arr.copy()) if arr.flags.writeable else arr
+
+
+_PACK3 = struct.Struct("3d").pack
+_FLOAT = np.dtype(np.float64)
+_FROM_BYTES = np.frombuffer
+
+
+def _frozen3(x: float, y: float, z: float) -> np.ndarray:
+    """A new read-only float array ``[x, y, z]``.
+
+    Read-only from the start (an array over immutable bytes): about half the cost of
+    ``np.array`` followed by ``setflags``, a sample's largest share.
+    """
+    return _FROM_BYTES(_PACK3(x, y, z))
+
+
+def _scaled(arr: np.ndarray, k: float) -> np.ndarray:
+    """``arr * k``, read-only (for a 3-vector entry by entry in floats: the same numbers)."""
+    if type(arr) is np.ndarray and arr.dtype is _FLOAT and arr.shape == (3,):
+        x, y, z = arr.tolist()
+        return _frozen3(x * k, y * k, z * k)
+    return _read_only(arr * k)
 
 
 _ZERO3 = _read_only(np.zeros(3))
@@ -56,6 +79,9 @@ class NominalPose(NamedTuple):
     p: np.ndarray
     v: np.ndarray
     w: np.ndarray
+
+
+_new_pose = tuple.__new__  # NominalPose's fields as a tuple: its __new__ without the call
 
 
 class TimeScaling(abc.ABC):
@@ -127,7 +153,7 @@ class Line(PositionCurve):
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(p_d(s), dp_d/ds)`` (read-only; ``dp_d/ds`` shared between calls)."""
         x, y, z, dx, dy, dz = self._scalars  # start + s d, in scalar arithmetic
-        return _read_only(np.array([x + s * dx, y + s * dy, z + s * dz])), self._d
+        return _frozen3(x + s * dx, y + s * dy, z + s * dz), self._d
 
 
 class Circle(PositionCurve):
@@ -172,9 +198,9 @@ class Circle(PositionCurve):
         rc, rs = self.radius * c, self.radius * si
         k = self.radius * span
         kc, ks = k * c, -k * si
-        p = np.array([cx + rc * ax + rs * bx, cy + rc * ay + rs * by, cz + rc * az + rs * bz])
+        p = _frozen3(cx + rc * ax + rs * bx, cy + rc * ay + rs * by, cz + rc * az + rs * bz)
         dp = np.array([ks * ax + kc * bx, ks * ay + kc * by, ks * az + kc * bz])
-        return _read_only(p), dp
+        return p, dp
 
 
 class Waypoints(PositionCurve):
@@ -333,8 +359,8 @@ class NominalPath:
         s, sdot = self.parameter(t)
         p, dp = self.position.evaluate(s)
         R, w_s = self.orientation.evaluate(s)
-        w = w_s if w_s is _ZERO3 else _read_only(w_s * sdot)  # a fixed orientation: w_d = 0
-        pose = NominalPose(float(t), s, _shared(R), _shared(p), _read_only(dp * sdot), w)
+        w = w_s if w_s is _ZERO3 else _scaled(w_s, sdot)  # a fixed orientation: w_d = 0
+        pose = _new_pose(NominalPose, (float(t), s, _shared(R), _shared(p), _scaled(dp, sdot), w))
         self._last_sample = pose
         return pose
 
