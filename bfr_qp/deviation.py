@@ -235,28 +235,39 @@ def _deviation_arrays(
     jac: np.ndarray,
     delta_r: so3.Vec3,
     M: so3.Mat3,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(delta, J_delta, d_t(delta))`` of the module docstring, given ``delta_r`` and ``M``.
+    out: np.ndarray,
+) -> None:
+    """``(delta, d_t(delta), J_delta)`` of the module docstring into ``out``, given ``delta_r``, ``M``.
 
-    ``jac`` is the frame's world-aligned ``[J_p; J_w]``; ``M`` the chart's rate matrix at
-    ``delta_r``, row-major. ``J_delta = blockdiag(R_d^T, M R^T) jac``; ``d_t(delta) =
-    -[R_d^T (v_d + w_d x (p - p_d)); M R^T w_d]``.
+    ``jac`` is the frame's world-aligned ``[J_p; J_w]``, shape (6, nv); ``M`` the chart's
+    rate matrix at ``delta_r``, row-major. ``J_delta = blockdiag(R_d^T, M R^T) jac``;
+    ``d_t(delta) = -[R_d^T (v_d + w_d x (p - p_d)); M R^T w_d]``. ``out`` (12 + 6 nv
+    entries) receives ``delta``, then ``d_t(delta)``, then ``J_delta`` row-major
+    (:func:`compute_deviation` hands out views of it).
     """
     r = so3.entries9(Rd)
     dp = position_offset(p, p_d)
     delta_p = so3.mat_t_vec(r, dp)
-    MRt = so3.mat_mul_t(M, so3.entries9(R))  # M(delta_r) R^T
+    m = so3.mat_mul_t(M, so3.entries9(R))  # M(delta_r) R^T
     w = so3.entries3(w_d)
     vx, vy, vz = so3.entries3(v_d)
     c = so3.cross3(w[0], w[1], w[2], dp[0], dp[1], dp[2])
     tp = so3.mat_t_vec(r, (vx + c[0], vy + c[1], vz + c[2]))
-    tr = so3.mat_vec(MRt, w)
-    delta = np.array((delta_p[0], delta_p[1], delta_p[2], delta_r[0], delta_r[1], delta_r[2]))
-    rate = np.array((-tp[0], -tp[1], -tp[2], -tr[0], -tr[1], -tr[2]))
-    T = np.zeros((6, 6))  # blockdiag(R_d^T, M R^T): one matrix product (its zeros stay)
-    T[:3, :3] = Rd.T
-    T[3:, 3:] = np.array(MRt).reshape(3, 3)
-    return delta, T.dot(jac), rate
+    tr = so3.mat_vec(m, w)
+    out[0], out[1], out[2] = delta_p[0], delta_p[1], delta_p[2]
+    out[3], out[4], out[5] = delta_r[0], delta_r[1], delta_r[2]
+    out[6], out[7], out[8] = -tp[0], -tp[1], -tp[2]
+    out[9], out[10], out[11] = -tr[0], -tr[1], -tr[2]
+    n = jac.shape[1]
+    for j in range(n):  # the two 3x3 blocks times jac's columns (no products with zeros)
+        a, b, e = jac[0, j], jac[1, j], jac[2, j]
+        out[12 + j] = r[0] * a + r[3] * b + r[6] * e
+        out[12 + n + j] = r[1] * a + r[4] * b + r[7] * e
+        out[12 + 2 * n + j] = r[2] * a + r[5] * b + r[8] * e
+        a, b, e = jac[3, j], jac[4, j], jac[5, j]
+        out[12 + 3 * n + j] = m[0] * a + m[1] * b + m[2] * e
+        out[12 + 4 * n + j] = m[3] * a + m[4] * b + m[5] * e
+        out[12 + 5 * n + j] = m[6] * a + m[7] * b + m[8] * e
 
 
 @kernel
@@ -268,11 +279,15 @@ def _rotation_vector_deviation(
     v_d: np.ndarray,
     w_d: np.ndarray,
     jac: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    out: np.ndarray,
+) -> None:
     """:func:`_deviation_arrays` in the rotation-vector chart: ``log(R_d^T R)``, ``Jr^{-1}``."""
     phi = so3.log9(so3.mat_t_mul(so3.entries9(Rd), so3.entries9(R)))
     M = so3.right_jacobian_inverse9(phi[0], phi[1], phi[2])
-    return _deviation_arrays(R, p, Rd, p_d, v_d, w_d, jac, phi, M)
+    _deviation_arrays(R, p, Rd, p_d, v_d, w_d, jac, phi, M, out)
+
+
+_new_deviation = tuple.__new__  # Deviation's fields as a tuple: its __new__ without the call
 
 
 def compute_deviation(
@@ -300,11 +315,14 @@ def compute_deviation(
     """
     R, p = frame._pose_views(data)
     jac = frame._jacobian_buffer(data)
-    Rd, p_d, v_d, w_d = nominal.R, nominal.p, nominal.v, nominal.w
+    _, _, Rd, p_d, v_d, w_d = nominal
+    nv = jac.shape[1]
+    out = np.empty(12 + 6 * nv)  # delta, d_t(delta), J_delta: one array, three views
     if chart == "swing_twist":
         E = so3.mat_t_mul(so3.mat9(Rd), so3.mat9(R))
         delta_r, M = _rotation_part(E, chart, twist_reference)
-        delta, J, rate = _deviation_arrays(R, p, Rd, p_d, v_d, w_d, jac, delta_r, M)
+        _deviation_arrays(R, p, Rd, p_d, v_d, w_d, jac, delta_r, M, out)
     else:
-        delta, J, rate = _rotation_vector_deviation(R, p, Rd, p_d, v_d, w_d, jac)
-    return Deviation(delta, J, rate, R.copy(), p.copy(), chart, step_guess)
+        _rotation_vector_deviation(R, p, Rd, p_d, v_d, w_d, jac, out)
+    fields = (out[:6], out[12:].reshape(6, nv), out[6:12], R.copy(), p.copy(), chart, step_guess)
+    return _new_deviation(Deviation, fields)

@@ -202,8 +202,6 @@ def test_deviation_kernels_compiled_equal_numpy_path(robot_name: str) -> None:
         nominal = moving_path(R, p, phi, 1.0).sample(1.0)
         args = (R, p, nominal.R, nominal.p, nominal.v, nominal.w, jac)
         for kernel, kargs in (
-            (deviation._rotation_vector_deviation, args),
-            (deviation._deviation_arrays, (*args, tuple(phi.tolist()), so3.mat9(R))),
             (deviation._pose_deviation, args[:4]),
             (deviation.position_deviation, (nominal.R, p, nominal.p)),
         ):
@@ -212,6 +210,22 @@ def test_deviation_kernels_compiled_equal_numpy_path(robot_name: str) -> None:
                 fast, slow = (fast,), (slow,)
             for a, b in zip(fast, slow, strict=True):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+        # The kernels that fill an output array: delta, d_t(delta), J_delta row-major.
+        for kernel, kargs in (
+            (deviation._rotation_vector_deviation, args),
+            (deviation._deviation_arrays, (*args, tuple(phi.tolist()), so3.mat9(R))),
+        ):
+            fast, slow = np.full(12 + 6 * robot.nv, np.nan), np.full(12 + 6 * robot.nv, np.nan)
+            kernel(*kargs, fast)
+            numpy_path(kernel)(*kargs, slow)
+            np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-15)
+        # Independent reference: J_delta = blockdiag(R_d^T, Jr^{-1}(phi) R^T) jac.
+        filled = np.empty(12 + 6 * robot.nv)
+        deviation._rotation_vector_deviation(*args, filled)
+        block = np.zeros((6, 6))
+        block[:3, :3] = nominal.R.T
+        block[3:, 3:] = so3.right_jacobian_inverse(filled[3:6]) @ R.T
+        np.testing.assert_allclose(filled[12:].reshape(6, -1), block @ jac, atol=1e-12)
         # Independent reference: delta = [R_d^T (p - p_d); log(R_d^T R)] in numpy.
         expected = np.concatenate((nominal.R.T @ (p - nominal.p), phi))
         np.testing.assert_allclose(deviation._pose_deviation(*args[:4]), expected, atol=1e-10)
