@@ -29,6 +29,8 @@ from .region import BoundRates, Region, RegionBounds
 from .robots import Robot
 from .swing_twist import TwistMemory
 
+_FLOAT = np.dtype(np.float64)
+
 #: A step is ``inside`` A when no bounded coordinate exceeds its bounds by more than
 #: this, in bound widths (:func:`region_info`).
 INSIDE_TOLERANCE = 1e-6
@@ -158,9 +160,11 @@ class DeviationController:
             self.potential if objective is None else check_objective(objective, robot.nv)
         )
         self.configuration = mink.Configuration(robot.model)
-        self._qpos = self.configuration.data.qpos  # a view, for _forward_kinematics
-        # delta_at's kinematic state: (data, its qpos, the frame's R and p in it).
-        self._probe: tuple[mujoco.MjData, np.ndarray, np.ndarray, np.ndarray] | None = None
+        # _forward_kinematics: (model, data, its qpos (a view), whether it has equalities).
+        data = self.configuration.data
+        self._kinematics = (robot.model, data, data.qpos, robot.model.neq > 0)
+        # delta_at's kinematic state: (model, data, its qpos, the frame's R and p in it).
+        self._probe: tuple[Any, mujoco.MjData, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._frame_args = (robot.model, robot.frame_name, robot.frame_type)
         # Swing-twist chart: the unwrapped twist of the last evaluation (docs/conventions.md,
         # section 9), the reference of the next one and of delta_at.
@@ -179,9 +183,9 @@ class DeviationController:
             InvalidPathError: ``t`` outside the path's time range.
 
         """
-        q_arr = q if type(q) is np.ndarray and q.dtype == np.float64 else None
+        q_arr = q if type(q) is np.ndarray and q.dtype is _FLOAT else None
         if q_arr is None and isinstance(q, np.ndarray):
-            q_arr = np.asarray(q, dtype=float)
+            q_arr = np.asarray(q, dtype=float)  # the same array for an equal float64 dtype
         if q_arr is None or q_arr.shape != self._q_shape or not math.isfinite(sum(q_arr.tolist())):
             q_arr = self.robot.check_configuration(q, "q")  # Raises with a clear message.
         if not (isinstance(dt, float) and 0.0 < dt < math.inf):
@@ -202,35 +206,40 @@ class DeviationController:
         evaluation's (re-evaluating the same ``(q, t)`` gives the same twist); a new run
         (``t`` going back) or a jump restarts it (:class:`~bfr_qp.swing_twist.TwistMemory`).
         """
-        if type(q) is not np.ndarray or q.dtype != np.float64:
+        if type(q) is not np.ndarray or q.dtype is not _FLOAT:
             q = np.asarray(q, dtype=float)
         self._forward_kinematics(q)
         nominal = self.path.sample(t)
         guess = self._step_guess(q, t)
-        chart = self.region.rotation
-        if chart == "swing_twist":
-            reference = self._twist.reference(t)
+        region = self.region
+        if region.rotation == "swing_twist":
+            twist = self._twist
             deviation = compute_deviation(
-                self.frame, self.configuration.data, nominal, chart, reference, guess
+                self.frame,
+                self.configuration.data,
+                nominal,
+                "swing_twist",
+                twist.reference(t),
+                guess,
             )
-            deviation.delta[3:] = self._twist.update(t, deviation.delta[3:])
+            deviation.delta[3:] = twist.update(t, deviation.delta[3:])
         else:
             deviation = compute_deviation(
                 self.frame, self.configuration.data, nominal, step_guess=guess
             )
-        self._evaluated = (q.copy() if type(q) is np.ndarray else np.array(q, dtype=float), t)
+        self._evaluated = (q.copy(), t)
         if self._holds_joints:  # held joints: zero Jacobian columns (bfr_qp.joint_selection)
             deviation = deviation._replace(jacobian=deviation.jacobian * self.controlled)
-        return nominal, deviation, self.region.bounds(t, nominal.s)
+        return nominal, deviation, region.bounds(t, nominal.s)
 
     def _forward_kinematics(self, q: np.ndarray) -> None:
         """``self.configuration.update(q)``: the same MuJoCo calls, without its lookups."""
-        config = self.configuration
-        self._qpos[:] = q
-        mujoco.mj_kinematics(config.model, config.data)
-        mujoco.mj_comPos(config.model, config.data)
-        if config.model.neq > 0:
-            mujoco.mj_makeConstraint(config.model, config.data)
+        model, data, qpos, constrained = self._kinematics
+        qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        if constrained:
+            mujoco.mj_makeConstraint(model, data)
 
     def _step_guess(self, q: np.ndarray, t: float) -> np.ndarray | None:
         """Where this step will likely go (:attr:`~bfr_qp.deviation.Deviation.step_guess`).
@@ -239,9 +248,9 @@ class DeviationController:
         else the last step's displacement; ``None`` at the start of a run.
         """
         landing, self._landing = self._landing, None
-        last = self._evaluated
         if landing is not None and landing[1] == t and np.array_equal(landing[0], q):
             return landing[2]
+        last = self._evaluated
         if last is not None and last[1] < t and last[0].shape == q.shape:
             return q - last[0]
         return None
@@ -275,16 +284,22 @@ class DeviationController:
         """
         probe = self._probe
         if probe is None:  # the pose needs mj_kinematics alone (no mj_comPos)
-            data = mujoco.MjData(self.robot.model)
-            probe = self._probe = (data, data.qpos, *Frame(*self._frame_args)._pose_views(data))
-        probe[1][:] = q
-        mujoco.mj_kinematics(self.robot.model, probe[0])
-        R_d, p_d = self.path.pose(min(t, self.path.duration))
-        delta = pose_deviation(
-            probe[2], probe[3], R_d, p_d, self.region.rotation, self._twist.twist
-        )
-        if self._evaluated is not None and self._evaluated[0].shape == np.shape(q):
-            self._landing = (self._evaluated[0], self._evaluated[1], q - self._evaluated[0])
+            model = self.robot.model
+            data = mujoco.MjData(model)
+            frame = Frame(*self._frame_args)
+            probe = self._probe = (model, data, data.qpos, *frame._pose_views(data))
+        model, data, qpos, R, p = probe
+        qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        path = self.path
+        duration = path.timing.duration
+        R_d, p_d = path.pose(t if t < duration else duration)
+        chart = self.region.rotation
+        twist = self._twist.twist if chart == "swing_twist" else None
+        delta = pose_deviation(R, p, R_d, p_d, chart, twist)
+        evaluated = self._evaluated
+        if evaluated is not None and evaluated[0].shape == np.shape(q):
+            self._landing = (evaluated[0], evaluated[1], q - evaluated[0])
         return delta
 
     def reset_twist(self) -> None:

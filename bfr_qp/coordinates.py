@@ -425,7 +425,11 @@ def coordinate_excess(
     if not layout.zero.size:
         return layout.zero
     lo, hi, width = layout.bounds(region, bounds)
-    return _excess(coordinate_values(region, delta) if values is None else values, lo, hi, width)
+    if values is None:
+        values = coordinate_values(region, delta)
+    elif type(values) is np.ndarray and values.shape == lo.shape:  # the rows' own values
+        return excess_of(values, lo, hi, width)
+    return _excess(values, lo, hi, width)
 
 
 def excess_in_widths(value: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
