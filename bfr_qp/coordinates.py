@@ -62,6 +62,10 @@ class BoundedCoordinates:
             infinite side), shape (m,); see :meth:`bfr_qp.region.Region.bound_rates`.
         hi_rate: ``d hi / dt`` along the path at ``t``, shape (m,).
 
+    For a box region ``value``, ``jacobian`` and ``feedforward`` are the deviation's and
+    the rate's own rows (views where the bounded axes are consecutive, not copies): the
+    coordinates are read, never written, by the methods.
+
     """
 
     names: tuple[str, ...]
@@ -115,6 +119,10 @@ class _Layout:
         """The bounded axes' entries (rows) of ``values``, as a new array."""
         rows = self.rows
         return values[rows].copy() if isinstance(rows, slice) else values[rows]
+
+    def view(self, values: np.ndarray) -> np.ndarray:
+        """The bounded axes' entries (rows) of ``values``: a view where they are consecutive."""
+        return values[self.rows]
 
     def bounds(
         self, region: Region, bounds: RegionBounds
@@ -195,9 +203,9 @@ def bounded_coordinates(
         return _coordinates(
             names=layout.names,
             axes=X,
-            value=layout.select(deviation.delta),
-            jacobian=layout.select(deviation.jacobian),
-            feedforward=layout.select(np.asarray(rate)),
+            value=layout.view(deviation.delta),
+            jacobian=layout.view(deviation.jacobian),
+            feedforward=layout.view(rate if type(rate) is np.ndarray else np.asarray(rate)),
             lo=lo,
             hi=hi,
             lo_next=lo_next,

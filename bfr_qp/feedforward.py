@@ -63,32 +63,23 @@ def step_feedforward(
 
     """
     t_next = t + dt
-    duration = path.duration
+    duration = path.timing.duration
     if form == "derivative" or t_next > duration + _END_TOLERANCE:
         return deviation.time_derivative
     t_end = t_next if t_next < duration else duration
     orientation = path.orientation
     if deviation.chart == "rotation_vector" and isinstance(orientation, FixedOrientation):
-        return _fixed_orientation_step(deviation, path, orientation.rotation, t_end, dt)
+        # delta_r = log(R_d^T R) is the same at t + dt, from the same numbers: its change
+        # is exactly 0, and only the position's is computed, from p_d(s(t + dt)) (the
+        # pose is kept for the landing check at t + dt; no velocities needed).
+        _, p_next = path.pose(t_end)
+        return position_step_rate(orientation.rotation, deviation.p, p_next, deviation.delta, dt)
     nominal_next = path.sample(t_end)
     # The swing-twist chart's twist at t + dt is unwrapped against this step's twist.
     delta_next = deviation_from_pose(
         deviation.R, deviation.p, nominal_next, deviation.chart, float(deviation.delta[5])
     )
     return (delta_next - deviation.delta) / dt
-
-
-def _fixed_orientation_step(
-    deviation: Deviation, path: NominalPath, R_d: np.ndarray, t_end: float, dt: float
-) -> np.ndarray:
-    """The step feedforward of a nominal whose orientation ``R_d`` does not move.
-
-    ``delta_r = log(R_d^T R)`` is then the same at ``t + dt``, computed from the same
-    numbers: its change is exactly 0, and only the position's is computed (from
-    ``p_d(s(t + dt))``; the nominal's velocities are not needed).
-    """
-    _, p_next = path.pose(t_end)  # kept for the landing check at t + dt
-    return position_step_rate(R_d, deviation.p, p_next, deviation.delta, dt)
 
 
 @kernel

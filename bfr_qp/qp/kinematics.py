@@ -50,6 +50,7 @@ class DeviationCache:
         self.path = path
         self.evaluations = 0
         self._configuration: mink.Configuration | None = None
+        self._qpos = np.zeros(0)  # the stored configuration's qpos (a view)
         self._q: bytes | None = None
         self._t: float | None = None
         self._nominal: NominalPose | None = None
@@ -69,8 +70,10 @@ class DeviationCache:
         Controllers that evaluate the kinematics themselves (the base class's
         :meth:`~bfr_qp.controller.DeviationController.evaluate`) prime the cache with it.
         """
-        self._configuration = configuration
-        self._q = configuration.data.qpos.tobytes()
+        if configuration is not self._configuration:
+            self._configuration = configuration
+            self._qpos = configuration.data.qpos  # a view: read when stored
+        self._q = self._qpos.tobytes()
         self._t = float(t)
         self._nominal = nominal
         self._deviation = deviation
