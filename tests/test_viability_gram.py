@@ -146,12 +146,18 @@ def _agreement(got, ref, J, a, share):
     """``(relative error, locked error)`` of ``got`` against ``ref``, per row of ``J``.
 
     Rows whose reference is below ``1e-8`` of their unprojected deceleration are
-    locked (0 up to rounding): their difference is measured in that unit instead.
+    locked (0 up to rounding): their difference is measured in that unit instead. Rows
+    of ``J`` that are exactly 0 (no such unit) must agree exactly.
     """
     got, ref = np.asarray(got), np.asarray(ref)
     np.testing.assert_array_equal(np.isfinite(got), np.isfinite(ref))
     finite = np.isfinite(ref)
     np.testing.assert_array_equal(got[~finite], ref[~finite])
+    # A row no joint moves (exactly 0, e.g. a stretched arm's row along itself) has no
+    # unit below: there the two must be equal.
+    still = ~np.any(J, axis=1)
+    np.testing.assert_array_equal(got[still], ref[still])
+    finite &= ~still
     with np.errstate(divide="ignore", invalid="ignore"):
         scale = share * np.einsum("ij,ij->i", J, J) / np.max(np.abs(J) / a, axis=1)
     locked = finite & (np.abs(ref) < 1e-8 * scale)
