@@ -99,3 +99,73 @@ def test_active_constraints_are_named_only_when_read():
     assert names["joint_velocity"] == [robot.joint_names[j] for j in np.flatnonzero(on_velocity)]
     assert names["joint_velocity"] == ["joint2", "joint4", "joint6"]
     assert names["region"] == [] and names["joint_position"] == []
+
+
+def _random_stage(rng, n=7, mineq=8, meq=2):
+    """A stage as direct_stage fills it: H, and DaqpBuffers holding its rows."""
+    from bfr_qp.qp.backends import DaqpBuffers
+    from bfr_qp.qp.fallback import velocity_rows
+
+    M = rng.normal(size=(n, n))
+    H = M @ M.T + 0.1 * np.eye(n)
+    c = rng.normal(size=n)
+    lb, ub = -rng.uniform(0.0, 1.0, n), rng.uniform(0.0, 1.0, n)
+    G, h = rng.normal(size=(mineq, n)), rng.uniform(-0.5, 1.0, mineq)
+    A, b = (rng.normal(size=(meq, n)), 0.1 * rng.normal(size=meq)) if meq else (None, None)
+    buf = DaqpBuffers(n, mineq, meq, n)
+    velocity_rows(buf.rows, buf.vectors, buf.sense, 1.0, c, lb, ub, G, h, A, b)
+    return H, buf
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_daqp_c_call_equals_daqp_solve(seed):
+    # The direct stage calls DAQP's C function on its structs; daqp.solve fills the same
+    # structs: the solution, bit for bit, and the verdict (feasible or not) agree.
+    import daqp
+
+    rng = np.random.default_rng(seed)
+    meq = (0, 1, 2)[seed % 3]
+    H, buf = _random_stage(rng, meq=meq)
+    backend = DaqpBackend()
+    assert backend.calls_c  # the pinned daqp release: the C call is made
+    sense = buf.sense.copy()
+    x_ref, _, flag, _ = daqp.solve(H, buf.c, buf.rows, buf.bupper, buf.blower, sense)
+    x = backend.solve_filled(H, buf)
+    if flag > 0:
+        assert x is not None and x is not buf.x  # a new array, not the buffer
+        np.testing.assert_array_equal(x, x_ref)
+    else:
+        assert x is None
+    # Again with another Hessian object (the struct follows it) and a strided one.
+    H2 = np.asfortranarray(H + np.eye(H.shape[0]))
+    buf.sense[:] = buf.template
+    x_ref2, _, flag2, _ = daqp.solve(
+        np.ascontiguousarray(H2), buf.c, buf.rows, buf.bupper, buf.blower, buf.template.copy()
+    )
+    x2 = backend.solve_filled(H2, buf)
+    assert (x2 is None) == (flag2 <= 0)
+    if x2 is not None:
+        np.testing.assert_array_equal(x2, x_ref2)
+
+
+def test_daqp_settings_reach_the_c_call_and_others_use_daqp_solve(monkeypatch):
+    import bfr_qp.qp.backends as backends
+
+    rng = np.random.default_rng(3)
+    H, buf = _random_stage(rng, meq=0)
+    assert DaqpBackend({"iter_limit": 1}).calls_c
+    # One iteration is not enough for this problem: DAQP's exit flag says so, both ways.
+    limited = DaqpBackend({"iter_limit": 1}).solve_filled(H, buf)
+    buf.sense[:] = buf.template
+    assert limited is None
+    assert DaqpBackend({"iter_limit": 1, "dual_start": None}).calls_c is False
+    monkeypatch.setattr(backends.metadata, "version", lambda name: "0.10.0")
+    other = DaqpBackend()
+    assert other.calls_c is False  # another release: its structs may differ
+    buf.sense[:] = buf.template
+    x = other.solve_filled(H, buf)
+    buf.sense[:] = buf.template
+    np.testing.assert_array_equal(x, DaqpBackend({}).solve_filled(H, buf))
+    monkeypatch.undo()
+    with pytest.raises(ValueError, match="shape"):
+        DaqpBackend().solve_filled(np.eye(3), buf)

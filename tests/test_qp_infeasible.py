@@ -134,25 +134,28 @@ def test_solver_failing_at_every_stage_raises_and_controller_recovers(monkeypatc
 
 def test_direct_daqp_stage_failing_is_solved_again_and_says_why(monkeypatch):
     # The direct DAQP stage (fallback.direct_stage) leaves any failure to solve_stage,
-    # which records it: a crash of the first call only, then DAQP as usual.
+    # which records it: a crash of the direct call, then DAQP as usual (daqp.solve).
     import bfr_qp.qp.backends as backends
 
     robot, path, region = _panda_hold()
     qp = QPController(robot, path, region)
     reference = QPController(robot, path, region).step(robot.home, 0.0, 1e-3)
-    real, calls = backends._daqp.solve, []
+    real, calls, direct = backends._daqp.solve, [], []
 
-    def crash_once(*args, **kwargs):
+    def counted(*args, **kwargs):
         calls.append(1)
-        if len(calls) == 1:
-            raise RuntimeError("daqp crashed")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(backends._daqp, "solve", crash_once)
+    def crash(*args, **kwargs):
+        direct.append(1)
+        raise RuntimeError("daqp crashed")
+
+    monkeypatch.setattr(backends._daqp, "solve", counted)
+    monkeypatch.setattr(qp.backend, "solve_filled", crash)
     step = qp.step(robot.home, 0.0, 1e-3)
     assert step.info["status"] == "optimal" and step.info["fallback"] is None
     assert step.info["tried"] == [("optimal", "solved")]
-    assert len(calls) == 2  # the direct stage's crash, then solve_stage's solve
+    assert len(direct) == 1 and len(calls) == 1  # the direct crash, then solve_stage's solve
     np.testing.assert_array_equal(step.qdot, reference.qdot)
 
 

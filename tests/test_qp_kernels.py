@@ -14,7 +14,7 @@ import pytest
 
 from bfr_qp.compiled import numpy_path
 from bfr_qp.qp.assembly import UNBOUNDED, box_intersection, joint_box
-from bfr_qp.qp.backends import daqp_rows
+from bfr_qp.qp.backends import DaqpBuffers, daqp_rows
 from bfr_qp.qp.controller import accepted_step
 from bfr_qp.qp.fallback import rows_satisfied, stacked_satisfied, velocity_rows, velocity_units
 from bfr_qp.qp.memory import (
@@ -265,20 +265,20 @@ def test_velocity_rows_and_stacked_satisfied(seed: int) -> None:
         mi, me = (0 if hh is None else m), (0 if bb is None else e)
         filled = []
         for fill in (numpy_path(velocity_rows), velocity_rows):
-            rows, bup, blo = (
-                np.zeros((mi + me, n)),
-                np.zeros(n + mi + me),
-                np.full(n + mi + me, -1e30),
-            )
-            c_v = fill(rows, bup, blo, inv, c, lb, ub, GG, hh, AA, bb)
-            filled.append((c_v, rows, bup, blo))
+            buf = DaqpBuffers(n, mi, me, n)
+            buf.sense[:] = 1  # DAQP's marks of an earlier solve: overwritten
+            assert fill(buf.rows, buf.vectors, buf.sense, inv, c, lb, ub, GG, hh, AA, bb) is None
+            filled.append((buf.rows, buf.vectors, buf.sense))
         for x, y in zip(*filled, strict=True):
             np.testing.assert_array_equal(x, y)
-        c_v, rows, bup, blo = filled[0]
+        rows, vectors, sense = filled[0]
+        c_v, bup, blo = vectors[:n], vectors[n : 2 * n + mi + me], vectors[2 * n + mi + me :]
         units = velocity_units(inv, c, lb, ub, hh, bb)
         np.testing.assert_array_equal(c_v, c * inv)
         np.testing.assert_array_equal(bup, units[2 * n :])  # [ub; h; b] / dt
         np.testing.assert_array_equal(blo[:n], lb * inv)
+        assert np.all(blo[n:] == -1e30)
+        np.testing.assert_array_equal(sense, [0] * (n + mi) + [5] * me)
         np.testing.assert_array_equal(
             rows, np.vstack([np.zeros((0, n))] + [a for a in (GG, AA) if a is not None])
         )
@@ -287,7 +287,7 @@ def test_velocity_rows_and_stacked_satisfied(seed: int) -> None:
         for scale in (0.0, 0.5, 3.0, 50.0):
             x = rng.normal(size=n) * scale
             expected = rows_satisfied(x, lb * inv, ub * inv, GG, h_v, AA, b_v, 1e-6)
-            py, nb = _both(stacked_satisfied, x, rows, bup, blo, mi, 1e-6)
+            py, nb = _both(stacked_satisfied, x, rows, vectors, mi, 1e-6)
             assert py == nb == expected
             # independent formula: every row's miss within tol (1 + |rhs|)
             tol = 1e-6

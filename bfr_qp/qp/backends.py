@@ -8,7 +8,8 @@ Every stage of :class:`~bfr_qp.qp.QPController`'s fallback chain hands a backend
 The backend is chosen by name, explicitly, when the controller is built:
 
 - ``"daqp"``: :class:`DaqpBackend`, DAQP called directly (the call qpsolvers' DAQP
-  interface makes, without its per-call conversions);
+  interface makes, without its per-call conversions; the fallback chain's first stage
+  calls DAQP's C function on arrays kept per problem shape, :class:`DaqpBuffers`);
 - ``"qpsolvers:NAME"``: :class:`QpsolversBackend`, ``qpsolvers.solve_problem`` with
   ``solver=NAME`` for any solver of ``qpsolvers.available_solvers`` (also DAQP, as
   ``"qpsolvers:daqp"``);
@@ -21,9 +22,12 @@ passed instead of a name.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from ctypes import c_int
+import ctypes
+import inspect
+from collections.abc import Callable, Mapping
+from ctypes import c_double, c_int, c_void_p
 from dataclasses import dataclass
+from importlib import metadata
 from typing import Any
 
 import numpy as np
@@ -42,6 +46,84 @@ QPSOLVERS_PREFIX = "qpsolvers:"
 _DAQP_INF = 1e30  # DAQP's "no lower bound" (as in qpsolvers' DAQP interface).
 _SENSE_DTYPE = np.dtype(c_int)  # DAQP's constraint types (0: inequality, 5: equality).
 _QPSOLVERS_ONLY_OPTIONS = frozenset({"initvals", "verbose"})
+_DAQP_C_RELEASE = "0.11.0"  # the daqp release whose C structs the classes below lay out
+
+
+class _DaqpProblem(ctypes.Structure):
+    """DAQP's ``DAQPProblem`` (its ``types.h``, release :data:`_DAQP_C_RELEASE`)."""
+
+    _fields_ = [
+        ("n", c_int),
+        ("m", c_int),
+        ("ms", c_int),
+        ("H", c_void_p),
+        ("f", c_void_p),
+        ("A", c_void_p),
+        ("bupper", c_void_p),
+        ("blower", c_void_p),
+        ("sense", c_void_p),
+        ("break_points", c_void_p),
+        ("nh", c_int),
+        ("problem_type", c_int),
+    ]
+
+
+_DAQP_INT_SETTINGS = frozenset({"cycle_tol", "iter_limit", "eq_reduction", "presolve"})
+_DAQP_SETTINGS = (  # DAQPSettings' fields in order; daqp.solve takes each as a keyword
+    "primal_tol dual_tol zero_tol pivot_tol progress_tol cycle_tol iter_limit fval_bound "
+    "eps_prox eta_prox rho_soft rel_subopt abs_subopt sing_tol refactor_tol time_limit "
+    "w_soft eq_reduction presolve"
+).split()
+
+
+class _DaqpSettings(ctypes.Structure):
+    """DAQP's ``DAQPSettings`` (release :data:`_DAQP_C_RELEASE`)."""
+
+    _fields_ = [
+        (name, c_int if name in _DAQP_INT_SETTINGS else c_double) for name in _DAQP_SETTINGS
+    ]
+
+
+class _DaqpResult(ctypes.Structure):
+    """DAQP's ``DAQPResult`` (release :data:`_DAQP_C_RELEASE`)."""
+
+    _fields_ = [
+        ("x", c_void_p),
+        ("lam", c_void_p),
+        ("fval", c_double),
+        ("soft_slack", c_double),
+        ("exitflag", c_int),
+        ("iter", c_int),
+        ("nodes", c_int),
+        ("solve_time", c_double),
+        ("setup_time", c_double),
+    ]
+
+
+def _daqp_c_call(options: Mapping[str, Any]) -> tuple[Callable[..., None], Any] | None:
+    """DAQP's C function ``daqp_quadprog`` and its settings for ``options``, or ``None``.
+
+    ``daqp.solve`` fills the same three structs and calls that function; its Python
+    wrapper costs about three times the solve of a step's problem. The structs are laid
+    out as in daqp :data:`_DAQP_C_RELEASE`, so the call is made only with that release
+    installed, with every setting named by ``daqp.solve`` (the defaults are its own)
+    and with options that are all settings; otherwise ``None`` (``daqp.solve`` is used).
+    """
+    try:
+        if _daqp is None or metadata.version("daqp") != _DAQP_C_RELEASE:
+            return None
+        defaults = inspect.signature(_daqp.solve).parameters
+        settings = {name: defaults[name].default for name in _DAQP_SETTINGS}
+        if not set(options) <= settings.keys():
+            return None
+        settings.update(options)
+        struct = _DaqpSettings(**settings)
+        function = ctypes.CDLL(_daqp.__file__).daqp_quadprog
+    except (ImportError, LookupError, TypeError, ValueError, OSError, AttributeError):
+        return None  # no daqp metadata, a setting daqp.solve lacks, no such symbol...
+    function.argtypes = (c_void_p, c_void_p, c_void_p)
+    function.restype = None
+    return function, struct
 
 
 @dataclass
@@ -85,6 +167,62 @@ class SolverBackend:
         raise NotImplementedError
 
 
+class DaqpBuffers:
+    """DAQP's stacked problem of one shape, filled in place by each solve (kept per shape).
+
+    The arrays DAQP reads and writes (:meth:`DaqpBackend.buffers`): ``rows`` is
+    ``[G; A]``; ``vectors`` is ``[c; bupper; blower]`` with views ``c`` (the linear
+    term), ``bupper`` (``[ub; h; b]``) and ``blower`` (``lb``, then ``-inf`` on the
+    general rows: ``G`` is one-sided and DAQP bounds an equality by ``bupper``);
+    ``sense`` holds DAQP's constraint types, 0 on the box and ``G``, 5 (equality) on
+    ``A``, and DAQP marks its working set in it, so it is set again (from
+    ``template``) before every solve; ``x`` receives the solution of a C call
+    (:meth:`DaqpBackend.solve_filled`), whose structs point at these arrays.
+    """
+
+    def __init__(self, ms: int, mineq: int, meq: int, n: int):
+        m = ms + mineq + meq
+        self.rows = np.zeros((mineq + meq, n))
+        self.vectors = np.empty(n + 2 * m)
+        self.c, self.bupper = self.vectors[:n], self.vectors[n : n + m]
+        self.blower = self.vectors[n + m :]
+        self.blower[ms:] = -_DAQP_INF
+        self.template = np.zeros(m, dtype=_SENSE_DTYPE)
+        self.template[ms + mineq :] = 5
+        self.sense = self.template.copy()
+        self.x, self.lam = np.empty(n), np.empty(m)
+        address = _address
+        self.problem = _DaqpProblem(
+            n, m, ms, None, address(self.c), address(self.rows) if mineq + meq else None,
+            address(self.bupper), address(self.blower), address(self.sense), None, 0, 0,
+        )  # fmt: skip
+        self.result = _DaqpResult(address(self.x), address(self.lam))
+        self.addresses = (ctypes.addressof(self.result), ctypes.addressof(self.problem))
+        self.H: np.ndarray | None = None  # the Hessian the problem struct points at
+        self._H_data: np.ndarray | None = None
+
+    def point_at(self, H: np.ndarray) -> None:
+        """Point the problem struct at the Hessian ``H`` (kept while it is the same object).
+
+        Raises:
+            ValueError: ``H`` is not ``(n, n)``.
+
+        """
+        n = self.c.size
+        if H.shape != (n, n):
+            raise ValueError(f"H must have shape ({n}, {n}), got {H.shape}")
+        own = H.dtype == np.float64 and H.flags.c_contiguous
+        data = H if own else np.ascontiguousarray(H, dtype=np.float64)
+        self.problem.H = _address(data)
+        self._H_data = data  # keeps the memory the struct points at alive
+        self.H = H if own else None  # a copy is made again for every solve
+
+
+def _address(array: np.ndarray) -> int:
+    """Address of ``array``'s first element."""
+    return int(array.__array_interface__["data"][0])
+
+
 class DaqpBackend(SolverBackend):
     """DAQP called directly: the box as simple bounds, equalities as sense-5 rows."""
 
@@ -94,14 +232,22 @@ class DaqpBackend(SolverBackend):
         super().__init__(options)
         if _daqp is None:  # pragma: no cover - daqp is a runtime dependency
             raise UnknownNameError("solver 'daqp' needs the daqp package, which is not installed")
-        self._cache: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
-        self._last: tuple[tuple[int, ...], tuple[np.ndarray, ...]] | None = None
+        self._cache: dict[tuple[int, ...], DaqpBuffers] = {}
+        self._last: tuple[tuple[int, ...], DaqpBuffers] | None = None
         bad = sorted(_QPSOLVERS_ONLY_OPTIONS & set(self.options))
         if bad:
             raise InvalidParameterError(
                 f"solver_options {bad} are qpsolvers options; use solver='qpsolvers:daqp' "
                 "to pass them, or drop them for the direct DAQP backend"
             )
+        self._c_call = _daqp_c_call(self.options)
+        self._settings = None if self._c_call is None else self._c_call[1]
+        self._settings_address = 0 if self._settings is None else ctypes.addressof(self._settings)
+
+    @property
+    def calls_c(self) -> bool:
+        """Whether :meth:`solve_filled` calls DAQP's C function (else ``daqp.solve``)."""
+        return self._c_call is not None
 
     def solve(self, problem: QPProblem) -> np.ndarray | None:
         """Solve with ``daqp.solve``; ``None`` unless DAQP's exit flag is positive.
@@ -116,56 +262,42 @@ class DaqpBackend(SolverBackend):
         ms = p.ub.size
         mineq = 0 if p.G is None else p.G.shape[0]
         meq = 0 if p.A is None else p.A.shape[0]
-        Atot, bupper, blower, _, sense_template = self.buffers(ms, mineq, meq, p.c.size)
-        daqp_rows(Atot, bupper, blower, p.lb, p.ub, p.G, p.h, p.A, p.b)
-        return self.solve_rows(p.H, p.c, Atot, bupper, blower, sense_template)
-
-    def solve_rows(
-        self,
-        H: np.ndarray,
-        c: np.ndarray,
-        rows: np.ndarray,
-        bupper: np.ndarray,
-        blower: np.ndarray,
-        sense_template: np.ndarray,
-    ) -> np.ndarray | None:
-        """``daqp.solve`` on stacked rows already filled (:meth:`buffers`, :func:`daqp_rows`).
-
-        ``None`` unless DAQP's exit flag is positive.
-        """
-        # blower[ms:] holds -inf from the buffers' creation (DAQP reads, never writes it);
-        # DAQP marks its working set in sense: a fresh copy every call (cheaper than copyto).
-        sense = sense_template.copy()
+        buf = self.buffers(ms, mineq, meq, p.c.size)
+        daqp_rows(buf.rows, buf.bupper, buf.blower, p.lb, p.ub, p.G, p.h, p.A, p.b)
+        # DAQP marks its working set in sense: a fresh copy every call.
         x, _, exitflag, _ = _daqp.solve(
-            H, c, rows, bupper, blower, sense, primal_start=None, **self.options
+            p.H, p.c, buf.rows, buf.bupper, buf.blower, buf.template.copy(), **self.options
         )
         return x if exitflag > 0 else None
 
-    def buffers(self, ms: int, mineq: int, meq: int, n: int) -> tuple[np.ndarray, ...]:
-        """``(A, bupper, blower, sense, sense_template)`` for this problem shape (kept).
+    def solve_filled(self, H: np.ndarray, buffers: DaqpBuffers) -> np.ndarray | None:
+        """DAQP on ``buffers`` as filled (``c``, rows, bounds; ``sense`` set to its template).
 
-        ``blower`` is ``-inf`` on the general rows (``G``: one-sided, ``A``: equalities,
-        which DAQP bounds by ``bupper``); ``sense_template`` is 0 on the box and ``G``,
-        5 (equality) on ``A``.
+        Calls DAQP's C function on the buffers' structs when :attr:`calls_c`, else
+        ``daqp.solve`` on the same arrays: the same function on the same numbers
+        either way. Returns the solution (a new array) or ``None`` unless DAQP's exit
+        flag is positive.
         """
+        buf = buffers
+        if self._c_call is None:
+            x, _, exitflag, _ = _daqp.solve(
+                H, buf.c, buf.rows, buf.bupper, buf.blower, buf.sense, **self.options
+            )
+            return x if exitflag > 0 else None
+        if H is not buf.H:
+            buf.point_at(H)
+        self._c_call[0](*buf.addresses, self._settings_address)
+        return buf.x.copy() if buf.result.exitflag > 0 else None
+
+    def buffers(self, ms: int, mineq: int, meq: int, n: int) -> DaqpBuffers:
+        """The :class:`DaqpBuffers` of this problem shape (kept, the last 17 shapes)."""
         key = (ms, mineq, meq, n)
         last = self._last
         if last is not None and last[0] == key:  # the common case: the shape of the last call
             return last[1]
         cached = self._cache.get(key)
         if cached is None:
-            m = ms + mineq + meq
-            blower = np.empty(m)
-            blower[ms:] = -_DAQP_INF
-            template = np.zeros(m, dtype=_SENSE_DTYPE)
-            template[ms + mineq :] = 5
-            cached = (
-                np.zeros((mineq + meq, n)),
-                np.empty(m),
-                blower,
-                np.zeros(m, dtype=_SENSE_DTYPE),
-                template,
-            )
+            cached = DaqpBuffers(ms, mineq, meq, n)
             if len(self._cache) > 16:
                 self._cache.clear()
             self._cache[key] = cached

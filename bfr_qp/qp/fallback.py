@@ -179,8 +179,8 @@ def velocity_units(
 @kernel
 def velocity_rows(
     rows: np.ndarray,
-    bupper: np.ndarray,
-    blower: np.ndarray,
+    vectors: np.ndarray,
+    sense: np.ndarray,
     inv: float,
     c: np.ndarray,
     lb: np.ndarray,
@@ -189,44 +189,49 @@ def velocity_rows(
     h: np.ndarray | None,
     A: np.ndarray | None,
     b: np.ndarray | None,
-) -> np.ndarray:
-    """DAQP's stacked rows of a stage in velocity units, filled in place; returns ``c / dt``.
+) -> None:
+    """DAQP's stacked problem of a stage in velocity units, filled in place.
 
-    :func:`velocity_units` of the displacement problem, written into DAQP's arrays by
-    :func:`~bfr_qp.qp.backends.daqp_rows` (``inv = 1 / dt``; ``G, h`` and ``A, b`` may
-    be ``None``).
+    :func:`velocity_units` of the displacement problem (``inv = 1 / dt``; ``G, h`` and
+    ``A, b`` may be ``None``) written into a :class:`~bfr_qp.qp.backends.DaqpBuffers`'
+    arrays: ``vectors = [c / dt; bupper; blower]`` (:func:`~bfr_qp.qp.backends.daqp_rows`
+    fills ``rows``, ``bupper`` and ``blower``'s box part) and ``sense`` set to 0 on the
+    box and ``G``, 5 on ``A``.
     """
     units = velocity_units(inv, c, lb, ub, h, b)
     n = c.size
+    m = (vectors.size - n) // 2
     e = 0
     if b is not None:
         e = b.size
-    m = units.size - 3 * n - e
+    mineq = units.size - 3 * n - e
+    vectors[:n] = units[:n]
     daqp_rows(
         rows,
-        bupper,
-        blower,
+        vectors[n : n + m],
+        vectors[n + m :],
         units[n : 2 * n],
         units[2 * n : 3 * n],
         G,
-        units[3 * n : 3 * n + m],
+        units[3 * n : 3 * n + mineq],
         A,
-        units[3 * n + m :],
+        units[3 * n + mineq :],
     )
-    return units[:n]
+    sense[: n + mineq] = 0
+    sense[n + mineq :] = 5
 
 
 @kernel
 def stacked_satisfied(
-    x: np.ndarray,
-    rows: np.ndarray,
-    bupper: np.ndarray,
-    blower: np.ndarray,
-    mineq: int,
-    tolerance: float,
+    x: np.ndarray, rows: np.ndarray, vectors: np.ndarray, mineq: int, tolerance: float
 ) -> bool:
-    """:func:`rows_satisfied` on DAQP's stacked rows (box, ``mineq`` inequalities, equalities)."""
+    """:func:`rows_satisfied` on DAQP's stacked rows (box, ``mineq`` inequalities, equalities).
+
+    ``vectors`` is ``[c; bupper; blower]`` as :func:`velocity_rows` fills it.
+    """
     ms = x.size
+    m = (vectors.size - ms) // 2
+    bupper, blower = vectors[ms : ms + m], vectors[ms + m :]
     return rows_satisfied(
         x,
         blower[:ms],
@@ -253,21 +258,22 @@ def direct_stage(
     """A stage's checked solution by DAQP on its own arrays, or ``None`` (any failure).
 
     The same numbers as :func:`solve_stage` on the stage's velocity-unit
-    :class:`~bfr_qp.qp.backends.QPProblem` (:func:`velocity_rows` fills DAQP's rows
-    with them, :func:`stacked_satisfied` is the same check), without the problem's
-    objects; ``step_arrays`` is ``(c, lb, ub)`` in displacement units. A failure is
-    left to :func:`solve_stage`, which solves again and says why.
+    :class:`~bfr_qp.qp.backends.QPProblem` (:func:`velocity_rows` fills DAQP's arrays
+    with them, :meth:`~bfr_qp.qp.backends.DaqpBackend.solve_filled` solves them,
+    :func:`stacked_satisfied` is the same check), without the problem's objects;
+    ``step_arrays`` is ``(c, lb, ub)`` in displacement units, with ``lb``, ``ub`` of
+    the problem's size (the box is square). A failure is left to :func:`solve_stage`,
+    which solves again and says why.
     """
     c, lb, ub = step_arrays
     mineq = 0 if h is None else h.size
-    meq = 0 if b is None else b.size
-    rows, bupper, blower, _, sense = backend.buffers(ub.size, mineq, meq, c.size)
-    c_v = velocity_rows(rows, bupper, blower, inv, c, lb, ub, G, h, A, b)
+    buf = backend.buffers(ub.size, mineq, 0 if b is None else b.size, c.size)
+    velocity_rows(buf.rows, buf.vectors, buf.sense, inv, c, lb, ub, G, h, A, b)
     try:
-        x = backend.solve_rows(H, c_v, rows, bupper, blower, sense)
+        x = backend.solve_filled(H, buf)
     except Exception:  # noqa: BLE001 - solve_stage records it
         return None
-    if x is None or not stacked_satisfied(x, rows, bupper, blower, mineq, tolerance):
+    if x is None or not stacked_satisfied(x, buf.rows, buf.vectors, mineq, tolerance):
         return None
     return x
 
