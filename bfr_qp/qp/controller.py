@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import mink
@@ -337,7 +337,7 @@ class QPController(DeviationController):
         cuts: list[mink.Constraint] = []
         for attempt in range(_LANDING_SOLVES + 1):
             q_next, t_next, predicted = self._last
-            if attempt == 0 and self._clear_of_bounds(q_next - q, predicted):
+            if attempt == 0 and self._clear_of_bounds(q, q_next, predicted):
                 return result
             landed = self.delta_at(q_next, t_next)
             if attempt == _LANDING_SOLVES or self._landed_inside(landed):
@@ -349,8 +349,8 @@ class QPController(DeviationController):
                 return result
         return result
 
-    def _clear_of_bounds(self, dq: np.ndarray, predicted: np.ndarray) -> bool:
-        """Whether what the rows held stays :meth:`landing_margin` inside every bound.
+    def _clear_of_bounds(self, q: np.ndarray, q_next: np.ndarray, predicted: np.ndarray) -> bool:
+        """Whether the held prediction of the step ``q -> q_next`` stays :meth:`landing_margin` inside.
 
         The margin is at least the landing tolerance (``1e-9`` of the width), so a step
         whose rows hold it on a bound is always checked, even when the curvature
@@ -365,7 +365,7 @@ class QPController(DeviationController):
         coordinates = self.region_limit.last_coordinates
         assert coordinates is not None
         return clear_of_bounds(
-            dq,
+            q_next - q,
             memory.kappa,
             memory.miss,
             held,
@@ -436,8 +436,8 @@ class QPController(DeviationController):
         values, coordinates = None, self.region_limit.last_coordinates
         if self.region.tilt_cone is None and coordinates is not None:
             values = coordinates.value  # the rows' values: delta's own entries
-        state.region_info = region_info(self.region, dev.delta, bounds, values)
-        state.limits_info = self.limits_info(q)
+        state.info = region_info(self.region, dev.delta, bounds, values)
+        state.info.update(self.limits_info(q))
         return self._solve(state, dev, correction), state
 
     def _resolve(
@@ -550,35 +550,42 @@ class QPController(DeviationController):
         self, chain: ChainResult, problem: StepProblem, x: np.ndarray, state: _StepState
     ) -> dict[str, Any]:
         """The step's ``info`` (active constraints computed when read), with ``state``'s."""
-        region = problem.blocks[0] if problem.n_region else None
+        G = h = None
+        if problem.n_region:
+            G, h = problem.blocks[0].G, problem.blocks[0].h
+        tried, box = chain.tried, problem.box
+        assert state.info is not None
         info: dict[str, Any] = {
             "status": chain.status,
-            "fallback": None if len(chain.tried) == 1 else _describe_fallback(chain.tried),
-            "tried": chain.tried,
+            "fallback": None if len(tried) == 1 else _describe_fallback(tried),
+            "tried": tried,
             "solver": self.backend.name,
             "active_constraints": ActiveConstraints(
                 x,
-                None if region is None else region.G,
-                None if region is None else region.h,
+                G,
+                h,
                 chain.slack,
                 _LazyRowNames(self.region_limit),
-                problem.box,
+                box,
                 self.joint_names,
                 self.active_tolerance,
             ),
-            **state.region_info,
-            **state.limits_info,
+            **state.info,
         }
         if chain.slack is not None:
             info["slack"] = chain.slack
         if self.acceleration_limit is not None:
-            info["joint_box_clipped"] = [self.joint_names[j] for j in problem.box.clipped]
+            clipped, names = box.clipped, self.joint_names
+            info["joint_box_clipped"] = [names[j] for j in clipped.tolist()] if clipped.size else []
         return info
 
 
-@dataclass
+@dataclass(slots=True)
 class _StepState:
-    """What one step's solves share: the state, its kinematics and the assembled problem."""
+    """What one step's solves share: the state, its kinematics and the assembled problem.
+
+    ``info`` holds the step's ``inside``, ``excess`` and ``joints_beyond_limits``.
+    """
 
     q: np.ndarray
     t: float
@@ -589,8 +596,7 @@ class _StepState:
     bounds_next: RegionBounds
     feedforward: np.ndarray
     problem: StepProblem | None = None
-    region_info: dict[str, Any] = field(default_factory=dict)
-    limits_info: dict[str, Any] = field(default_factory=dict)
+    info: dict[str, Any] | None = None
     rate: tuple[np.ndarray, np.ndarray] | None = None  # (correction, corrected feedforward)
 
 
