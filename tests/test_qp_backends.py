@@ -117,15 +117,15 @@ def _random_stage(rng, n=7, mineq=8, meq=2):
     return H, buf
 
 
-@pytest.mark.parametrize("seed", range(30))
+@pytest.mark.parametrize("seed", range(32))
 def test_daqp_c_call_equals_daqp_solve(seed):
     # The direct stage calls DAQP's C function on its structs; daqp.solve fills the same
     # structs: the solution, bit for bit, and the verdict (feasible or not) agree.
     import daqp
 
     rng = np.random.default_rng(seed)
-    meq = (0, 1, 2)[seed % 3]
-    H, buf = _random_stage(rng, meq=meq)
+    mineq, meq = ((8, 0), (8, 1), (8, 2), (0, 2), (0, 0), (3, 0), (1, 1), (12, 3))[seed % 8]
+    H, buf = _random_stage(rng, mineq=mineq, meq=meq)
     backend = DaqpBackend()
     assert backend.calls_c  # the pinned daqp release: the C call is made
     sense = buf.sense.copy()
@@ -159,6 +159,12 @@ def test_daqp_settings_reach_the_c_call_and_others_use_daqp_solve(monkeypatch):
     buf.sense[:] = buf.template
     assert limited is None
     assert DaqpBackend({"iter_limit": 1, "dual_start": None}).calls_c is False
+    changed = DaqpBackend({"iter_limit": 1})
+    changed.options["iter_limit"] = 10000  # options changed after construction: followed
+    buf.sense[:] = buf.template
+    assert changed.solve_filled(H, buf) is not None and changed.calls_c
+    changed.options["dual_start"] = None  # not a setting: daqp.solve takes it
+    assert changed.calls_c is False
     monkeypatch.setattr(backends.metadata, "version", lambda name: "0.10.0")
     other = DaqpBackend()
     assert other.calls_c is False  # another release: its structs may differ

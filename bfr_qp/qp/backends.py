@@ -240,13 +240,20 @@ class DaqpBackend(SolverBackend):
                 f"solver_options {bad} are qpsolvers options; use solver='qpsolvers:daqp' "
                 "to pass them, or drop them for the direct DAQP backend"
             )
-        self._c_call = _daqp_c_call(self.options)
-        self._settings = None if self._c_call is None else self._c_call[1]
-        self._settings_address = 0 if self._settings is None else ctypes.addressof(self._settings)
+        self._set_c_call()
+
+    def _set_c_call(self) -> None:
+        """The C call and its settings struct for the current :attr:`options`."""
+        self._c_options = dict(self.options)
+        self._c_call = _daqp_c_call(self._c_options)
+        settings = None if self._c_call is None else self._c_call[1]
+        self._settings_address = 0 if settings is None else ctypes.addressof(settings)
 
     @property
     def calls_c(self) -> bool:
         """Whether :meth:`solve_filled` calls DAQP's C function (else ``daqp.solve``)."""
+        if self.options != self._c_options:  # options changed since: settings again
+            self._set_c_call()
         return self._c_call is not None
 
     def solve(self, problem: QPProblem) -> np.ndarray | None:
@@ -279,7 +286,9 @@ class DaqpBackend(SolverBackend):
         flag is positive.
         """
         buf = buffers
-        if self._c_call is None:
+        if self._c_call is None or self.options != self._c_options:
+            if self.calls_c:  # the options changed, and still allow the C call
+                return self.solve_filled(H, buf)
             x, _, exitflag, _ = _daqp.solve(
                 H, buf.c, buf.rows, buf.bupper, buf.blower, buf.sense, **self.options
             )
