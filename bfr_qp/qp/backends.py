@@ -175,9 +175,10 @@ class DaqpBuffers:
     term), ``bupper`` (``[ub; h; b]``) and ``blower`` (``lb``, then ``-inf`` on the
     general rows: ``G`` is one-sided and DAQP bounds an equality by ``bupper``);
     ``sense`` holds DAQP's constraint types, 0 on the box and ``G``, 5 (equality) on
-    ``A``, and DAQP marks its working set in it, so it is set again (from
-    ``template``) before every solve; ``x`` receives the solution of a C call
-    (:meth:`DaqpBackend.solve_filled`), whose structs point at these arrays.
+    ``A`` (as ``template``), and DAQP marks its working set in it, so it is written
+    again before every solve (:func:`~bfr_qp.qp.fallback.velocity_rows`); ``x``
+    receives the solution of a C call (:meth:`DaqpBackend.solve_filled`), whose
+    structs point at these arrays.
     """
 
     def __init__(self, ms: int, mineq: int, meq: int, n: int):
@@ -286,9 +287,9 @@ class DaqpBackend(SolverBackend):
         flag is positive.
         """
         buf = buffers
-        if self._c_call is None or self.options != self._c_options:
-            if self.calls_c:  # the options changed, and still allow the C call
-                return self.solve_filled(H, buf)
+        if self.options != self._c_options:  # options changed since: settings again
+            self._set_c_call()
+        if self._c_call is None:
             x, _, exitflag, _ = _daqp.solve(
                 H, buf.c, buf.rows, buf.bupper, buf.blower, buf.sense, **self.options
             )
