@@ -24,7 +24,7 @@ from bfr_qp.qp.memory import (
     lands_within,
     observed_curvature,
 )
-from bfr_qp.qp.region_limit import _capped_rows, _viability_capped, region_rows
+from bfr_qp.qp.region_limit import _capped_rows, _recovered, region_constraint, region_rows
 from bfr_qp.qp.tracking_task import tracked_rows
 
 RTOL = 1e-12
@@ -54,10 +54,13 @@ def test_region_rows(seed: int) -> None:
     J = rng.normal(size=(m, nv))
     k = np.array([0, 2, 3, 0, 1], dtype=np.int64)
     sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0])
-    py, nb = _both(region_rows, value, ff, lo, hi, J, k, sign, gain, dt)
-    for a, b in zip(py, nb, strict=True):
+    filled = []
+    for fill in (numpy_path(region_rows), region_rows):
+        G, rows = np.empty((k.size, nv)), np.empty((4, k.size))
+        filled.append((G, rows, fill(value, ff, lo, hi, J, k, sign, gain, dt, G, rows)))
+    for a, b in zip(*filled, strict=True):
         np.testing.assert_array_equal(a, b)  # elementwise: the same IEEE operations
-    G, rows, d_min = py
+    G, rows, d_min = filled[0]
     bound = np.where(sign > 0, hi[k], lo[k])
     d = sign * (bound - value[k])
     np.testing.assert_array_equal(G, J[k] * sign[:, None])
@@ -300,13 +303,23 @@ def test_velocity_rows_and_stacked_satisfied(seed: int) -> None:
             assert bool(ok) == expected
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_viability_capped(seed: int) -> None:
-    """The region rows' viability cap in one call = its pieces one at a time (numpy formula)."""
-    from bfr_qp.coordinates import BoundedCoordinates
-    from bfr_qp.viability import _approaching, _held_decelerations, region_viable_rows
+def _recovery_reference(d, gd, value, lo, hi, lo_next, hi_next, k, sign, rate, gain, band, dt):
+    """The recovery rule of the region rows, row by row in Python floats (module docstring)."""
+    out = []
+    for row, (i, s) in enumerate(zip(k.tolist(), sign.tolist(), strict=True)):
+        hk = gd[row]
+        if d[row] < 0.0:
+            width = hi_next[i] - lo_next[i]
+            scale = width if np.isfinite(width) else abs(hi_next[i] if s > 0 else lo_next[i])
+            d_now = s * ((hi[i] if s > 0 else lo[i]) - value[i])
+            r = min(gain, rate[row] * dt)
+            back = (min(r * d_now, -band * scale) if d_now < 0.0 else 0.0) + (d[row] - d_now)
+            hk = max(d[row], back)
+        out.append(hk)
+    return np.array(out)
 
-    rng = np.random.default_rng(seed)
+
+def _region_inputs(rng):
     m, nv, dt = 3, 7, 4e-3
     J, JA = rng.normal(size=(m, nv)), rng.normal(size=(int(rng.integers(0, 3)), nv))
     a, share, velocity = rng.uniform(1.0, 20.0, nv), rng.uniform(0.1, 1.0), rng.normal(size=nv)
@@ -317,19 +330,72 @@ def test_viability_capped(seed: int) -> None:
     rates = rng.normal(size=(2, m))
     k = np.array([0, 1, 2, 0, 2], dtype=np.int64)
     sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0])
-    h, shift = rng.uniform(-0.01, 0.05, k.size), rng.normal(scale=1e-3, size=k.size)
-    args = (J, JA, a, share, velocity, ff, value, lo, hi, lo_next, hi_next, *rates, dt)
-    (py, ok_py), (nb, ok_nb) = _both(_viability_capped, *args, k, sign, h, shift)
-    assert ok_py and ok_nb
-    _close(py, nb)
-    # The independent formula: deceleration, caps, then min(h, cap) - shift and cap < h.
-    alpha, ok = _held_decelerations(J, JA, _approaching(J, velocity, ff, lo, hi), a, share)
-    names = tuple("xyz"[:m])
-    coords = BoundedCoordinates(
-        names, np.arange(m), value, J, ff, lo, hi, lo_next, hi_next, rates[0], rates[1]
-    )
-    down, up = region_viable_rows(coords, alpha, dt)
-    cap = np.where(sign > 0, up[k], -down[k])
-    np.testing.assert_allclose(py[0], np.minimum(h, cap) - shift, rtol=RTOL, atol=1e-15)
-    np.testing.assert_array_equal(py[1], (cap < h).astype(float))
-    _close(_capped_rows(h, shift, np.vstack([down, up]), k, sign), py)
+    keep = np.isfinite(np.where(sign > 0, hi_next[k], lo_next[k]))
+    k, sign = k[keep], sign[keep]
+    coords = (value, ff, lo, hi, lo_next, hi_next, rates[0], rates[1], J)
+    return coords, JA, a, share, velocity, k, sign, dt
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_recovered(seed: int) -> None:
+    """The recovery rule's kernel = the rule row by row (Python floats), both paths."""
+    rng = np.random.default_rng(seed)
+    coords, _, _, _, _, k, sign, dt = _region_inputs(rng)
+    value, ff, lo, hi, lo_next, hi_next, _, _, J = coords
+    value = value + rng.choice([0.0, 0.2, -0.2], size=value.size)  # some beyond a bound
+    rate, gain, band = rng.uniform(1.0, 50.0, k.size), rng.uniform(0.1, 1.0), 1e-3
+    G, rows = np.empty((k.size, J.shape[1])), np.empty((4, k.size))
+    region_rows(value, ff, lo_next, hi_next, J, k, sign, gain, dt, G, rows)
+    args = (rows, value, lo, hi, lo_next, hi_next, k, sign, rate, gain, band, dt)
+    py, nb = _both(_recovered, *args)
+    np.testing.assert_array_equal(py, nb)
+    ref = _recovery_reference(rows[0], rows[1], *args[1:])
+    np.testing.assert_array_equal(py, ref)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_region_constraint(seed: int) -> None:
+    """The region rows with recovery and viability cap in one call = its pieces (numpy formula)."""
+    from bfr_qp.coordinates import BoundedCoordinates
+    from bfr_qp.viability import _approaching, _held_decelerations, region_viable_rows
+
+    rng = np.random.default_rng(seed)
+    coords, JA, a, share, velocity, k, sign, dt = _region_inputs(rng)
+    value, ff, lo, hi, lo_next, hi_next, lo_rate, hi_rate, J = coords
+    r, nv, gain, band = k.size, J.shape[1], rng.uniform(0.1, 1.0), 1e-3
+    rate = rng.uniform(1.0, 50.0, r) if seed % 2 else np.zeros(0)
+    for limits in (a, np.zeros(0)):
+        filled = []
+        for kernel in (numpy_path(region_constraint), region_constraint):
+            G, out = np.empty((r, nv)), np.empty((4, r))
+            layout = (k, sign, rate, gain, band, dt)
+            ok = kernel(*coords, *layout, JA, limits, share, velocity, G, out)
+            filled.append((ok, G, out))
+        assert filled[0][0] and filled[1][0]
+        _close(filled[0][1:], filled[1][1:])
+        _, G, out = filled[0]
+        # The independent formula: rows, recovery, then the cap min(h, cap) - shift.
+        G_ref, rows = np.empty((r, nv)), np.empty((4, r))
+        region_rows(value, ff, lo_next, hi_next, J, k, sign, gain, dt, G_ref, rows)
+        np.testing.assert_array_equal(G, G_ref)
+        h = rows[1]
+        if rate.size and rows[0].min() < 0.0:
+            h = _recovery_reference(
+                rows[0], rows[1], value, lo, hi, lo_next, hi_next, k, sign, rate, gain, band, dt
+            )
+        np.testing.assert_allclose(out[2], h, rtol=RTOL)
+        np.testing.assert_array_equal(out[3], sign * ff[k] * dt)
+        if not limits.size:
+            np.testing.assert_allclose(out[0], h - out[3], rtol=RTOL, atol=1e-15)
+            np.testing.assert_array_equal(out[1], 0.0)
+            continue
+        alpha, ok = _held_decelerations(J, JA, _approaching(J, velocity, ff, lo, hi), a, share)
+        names = tuple("xyz"[: value.size])
+        bc = BoundedCoordinates(
+            names, np.arange(value.size), value, J, ff, lo, hi, lo_next, hi_next, lo_rate, hi_rate
+        )
+        down, up = region_viable_rows(bc, alpha, dt)
+        cap = np.where(sign > 0, up[k], -down[k])
+        np.testing.assert_allclose(out[0], np.minimum(h, cap) - out[3], rtol=RTOL, atol=1e-15)
+        np.testing.assert_array_equal(out[1], (cap < h).astype(float))
+        _close(_capped_rows(h, out[3], np.vstack([down, up]), k, sign), out[:2])

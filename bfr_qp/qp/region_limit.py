@@ -95,7 +95,7 @@ class _RowLayout(NamedTuple):
 
     k: np.ndarray  # coordinate of each row
     sign: np.ndarray  # +1 for a hi row, -1 for a lo row
-    rate: list[float] | None  # recovery rate of each row (None: recovery off)
+    rate: np.ndarray  # recovery rate of each row, shape (r,) (shape (0,): recovery off)
     pairs: list[tuple[int, int]]  # (k, side) of each row, as Python ints
 
 
@@ -110,7 +110,9 @@ def region_rows(
     sign: np.ndarray,
     gain: float,
     dt: float,
-) -> tuple[np.ndarray, np.ndarray, float]:
+    G: np.ndarray,
+    rows: np.ndarray,
+) -> float:
     """The rows ``G dq <= h`` of the bounded coordinates, before recovery and viability.
 
     Row ``r`` bounds coordinate ``i = k_r`` on side ``s = sign_r`` (``+1``: ``hi``,
@@ -128,20 +130,17 @@ def region_rows(
         sign: Side of each row, ``+1.0`` or ``-1.0``, shape (r,).
         gain: Gain ``g`` in ``(0, 1]``.
         dt: Step length, s.
+        G: Filled with ``s J_k``, shape (r, nv).
+        rows: Filled with the distances ``d``, the gained distances ``g d``, the shifts
+            ``s ff dt`` and the right-hand sides ``g d - s ff dt``, shape (4, r).
 
     Returns:
-        ``(G, rows, d_min)``: ``G = s J_k``, shape (r, nv); ``rows``, shape (4, r): the
-        distances ``d``, the gained distances ``g d``, the shifts ``s ff dt`` and the
-        right-hand sides ``g d - s ff dt``; and the smallest ``d`` (``inf`` without rows;
-        negative: the frame is beyond a bound, the recovery rule applies).
+        The smallest ``d`` (``inf`` without rows; negative: the frame is beyond a bound,
+        the recovery rule applies).
 
     """
-    r = k.size
-    nv = jacobian.shape[1]
-    G = np.empty((r, nv))
-    rows = np.empty((4, r))
     d_min = np.inf
-    for row in range(r):
+    for row in range(k.size):
         i = k[row]
         s = sign[row]
         d = s * ((hi[i] if s > 0.0 else lo[i]) - value[i])
@@ -152,7 +151,53 @@ def region_rows(
         rows[3, row] = gain * d - shift
         d_min = min(d_min, d)
         G[row] = s * jacobian[i]
-    return G, rows, d_min
+    return d_min
+
+
+@kernel
+def _recovered(
+    rows: np.ndarray,
+    value: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    lo_next: np.ndarray,
+    hi_next: np.ndarray,
+    k: np.ndarray,
+    sign: np.ndarray,
+    rate: np.ndarray,
+    gain: float,
+    band: float,
+    dt: float,
+) -> np.ndarray:
+    """The rows' ``h`` (before the feedforward shift) with the recovery rule (a kernel).
+
+    ``rows`` as :func:`region_rows` fills it. A row whose distance ``d`` (to the bound
+    at ``t + dt``) is negative gets ``max(d, min(r d_now, -b) + d - d_now)`` (``d_now < 0``,
+    the distance to the bound at ``t``) or ``max(d, d - d_now)``, with
+    ``r = min(g, rate dt)`` and the band ``b``: ``band`` times the bound width at
+    ``t + dt`` (a one-sided coordinate: its finite bound's magnitude); the others keep
+    ``g d`` (the module docstring). ``min``/``max`` are Python's (first argument on ties).
+    """
+    out = rows[1].copy()
+    for row in range(k.size):
+        di = rows[0, row]
+        if di < 0.0:
+            i = k[row]
+            s = sign[row]
+            # Recovery is measured from the bound at t (the excess the frame has now);
+            # the bound's own motion over the step, d - d_now, is followed in full.
+            width = hi_next[i] - lo_next[i]
+            scale = width if math.isfinite(width) else abs(hi_next[i] if s > 0.0 else lo_next[i])
+            b = band * scale
+            d_now = s * ((hi[i] if s > 0.0 else lo[i]) - value[i])
+            step = rate[row] * dt
+            r = step if step < gain else gain
+            back = 0.0
+            if d_now < 0.0:
+                back = -b if -b < r * d_now else r * d_now
+            back = back + (di - d_now)
+            out[row] = back if back > di else di
+    return out
 
 
 @kernel
@@ -181,41 +226,65 @@ def _capped_rows(
 
 
 @kernel
-def _viability_capped(
-    J: np.ndarray,
-    JA: np.ndarray,
-    a: np.ndarray,
-    share: float,
-    velocity: np.ndarray,
-    feedforward: np.ndarray,
+def region_constraint(
     value: np.ndarray,
+    feedforward: np.ndarray,
     lo: np.ndarray,
     hi: np.ndarray,
     lo_next: np.ndarray,
     hi_next: np.ndarray,
     lo_rate: np.ndarray,
     hi_rate: np.ndarray,
-    dt: float,
+    J: np.ndarray,
     k: np.ndarray,
     sign: np.ndarray,
-    h: np.ndarray,
-    shift: np.ndarray,
-) -> tuple[np.ndarray, bool]:
-    """The viability cap of the region rows in one call: ``(rows, ok)`` (a kernel).
+    rate: np.ndarray,
+    gain: float,
+    band: float,
+    dt: float,
+    JA: np.ndarray,
+    a: np.ndarray,
+    share: float,
+    velocity: np.ndarray,
+    G: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """:meth:`RegionLimit.constraint`'s rows in one call, filled into ``G`` and ``out`` (a kernel).
 
-    The deceleration of each coordinate holding those that approach a bound
-    (:func:`bfr_qp.viability.region_deceleration`, by its Gram factorisation), the caps
-    of :func:`bfr_qp.viability.region_viable_rows` and :func:`_capped_rows` of them.
-    ``ok`` is false when the factorisation is not safe or a deceleration or distance
-    is bad: the caller then takes those steps one at a time (fallback or error).
+    :func:`region_rows`, the recovery rule (:func:`_recovered`, when ``rate`` has an
+    entry per row and a distance is negative) and, with acceleration limits ``a``
+    (shape (0,): none), the viability cap: the deceleration of each coordinate holding
+    those that approach a bound (:func:`bfr_qp.viability.region_deceleration`, by its
+    Gram factorisation), the caps of :func:`bfr_qp.viability.region_viable_rows` and
+    :func:`_capped_rows` of them. The arguments are those of the pieces (the bounded
+    coordinates' arrays, the row layout, ``JA`` the tracked rows, shape (k, nv),
+    ``velocity`` the previous joint velocity).
+
+    ``G`` (shape (r, nv)) gets the rows, ``out`` (shape (4, r)) the right-hand sides,
+    1.0 where the cap brakes a row (else 0.0), and ``h`` before the cap and the shift
+    ``s ff dt``. Returns false when the factorisation is not safe or a deceleration or
+    distance is bad: ``out[0:2]`` are then not filled and the caller caps ``out[2]``
+    the long way (fallback or error).
     """
+    rows = np.empty((4, k.size))
+    d_min = region_rows(value, feedforward, lo_next, hi_next, J, k, sign, gain, dt, G, rows)
+    h = rows[1]
+    if rate.size and d_min < 0.0:
+        h = _recovered(rows, value, lo, hi, lo_next, hi_next, k, sign, rate, gain, band, dt)
+    out[2] = h
+    out[3] = rows[2]
+    if not a.size:
+        out[0] = h - rows[2]
+        out[1] = 0.0
+        return True
     alpha, ok = _approaching_decelerations(J, JA, a, share, velocity, feedforward, lo, hi)
     if not ok:
-        return np.empty((2, 0)), False
+        return False
     caps, ok = _viable_rows(value, lo, hi, lo_next, hi_next, lo_rate, hi_rate, alpha, dt)
     if not ok:
-        return np.empty((2, 0)), False
-    return _capped_rows(h, shift, caps, k, sign), True
+        return False
+    out[0:2] = _capped_rows(h, rows[2], caps, k, sign)
+    return True
 
 
 class RegionLimit(mink.Limit):
@@ -314,9 +383,16 @@ class RegionLimit(mink.Limit):
         if not (0.0 < share <= 1.0):
             raise InvalidParameterError(f"braking_share must be in (0, 1], got {braking_share!r}")
         self.braking_share = share
-        self.last_braking = np.zeros(0, dtype=bool)
+        self._braking: np.ndarray | None = None  # out[1] of the last capped constraint
         self.previous_velocity: np.ndarray | None = None
         self._tracked_jacobian: np.ndarray | None = None
+        tracked = region.tracked
+        consecutive = tracked.size > 0 and bool(np.all(np.diff(tracked) == 1))
+        # The tracked rows of J_delta: a view where the axes are consecutive (rows_at).
+        self._tracked_rows: slice | np.ndarray = (
+            slice(int(tracked[0]), int(tracked[-1]) + 1) if consecutive else tracked
+        )
+        self._no_limits = np.zeros(0)  # region_constraint's ``a`` without acceleration limits
         self.t = 0.0
         self.prediction_error: np.ndarray | None = None
         self.memory = PredictionMemory()
@@ -325,12 +401,10 @@ class RegionLimit(mink.Limit):
         self.last_coordinates: BoundedCoordinates | None = None
         # Which rows there are (constant region: once; else per pattern of finite bounds).
         self._rows: _RowLayout | None = None
-        self._bands: list[float] = []
         self._layout_memo: tuple[tuple, _RowLayout] | None = None
         if not region.is_time_varying:
             lo, hi = coordinate_bounds(region, region.bounds())
             self._rows = self._make_rows(lo, hi, coordinate_axes(region))
-            self._bands = self._row_bands(self._rows, lo.tolist(), hi.tolist())
 
     def _make_rows(self, lo: np.ndarray, hi: np.ndarray, axes: np.ndarray) -> _RowLayout:
         """The rows of the bounded coordinates with bounds ``lo``, ``hi`` (finite ones only).
@@ -341,20 +415,8 @@ class RegionLimit(mink.Limit):
         up, down = m[np.isfinite(hi)], m[np.isfinite(lo)]
         k = np.concatenate((up, down)).astype(int)
         sign = np.concatenate((np.ones(up.size), -np.ones(down.size)))
-        rate = None if self.recovery_rate is None else self.recovery_rate[axes[k]].tolist()
-        return _RowLayout(k, sign, rate, _row_list(k, sign))
-
-    def _row_bands(self, rows: _RowLayout, lo: list[float], hi: list[float]) -> list[float]:
-        """Recovery band of each row: ``recovery_band`` times the bound width.
-
-        A one-sided coordinate (infinite width) uses its finite bound's magnitude.
-        """
-        bands = []
-        for i, side in rows.pairs:
-            width = hi[i] - lo[i]
-            scale = width if math.isfinite(width) else abs(hi[i] if side > 0 else lo[i])
-            bands.append(self.recovery_band * scale)
-        return bands
+        rate = np.zeros(0) if self.recovery_rate is None else self.recovery_rate[axes[k]]
+        return _RowLayout(k, sign, np.ascontiguousarray(rate, dtype=float), _row_list(k, sign))
 
     def _layout(self, coordinates: BoundedCoordinates) -> _RowLayout:
         """The rows of the coordinates' bounds at ``t + dt`` (their pattern of finite bounds)."""
@@ -367,12 +429,6 @@ class RegionLimit(mink.Limit):
             rows = self._make_rows(coordinates.lo_next, coordinates.hi_next, coordinates.axes)
             memo = self._layout_memo = (key, rows)
         return memo[1]
-
-    def _bands_of(self, rows: _RowLayout, coordinates: BoundedCoordinates) -> list[float]:
-        """:meth:`_row_bands` at the coordinates' bounds at ``t + dt`` (once for constant ones)."""
-        if self._rows is not None:
-            return self._bands
-        return self._row_bands(rows, coordinates.lo_next.tolist(), coordinates.hi_next.tolist())
 
     def set_last_integration(self, velocity: np.ndarray, dt: float) -> None:
         """Tell the limit which velocity was applied, for ``dt``, after the last solve.
@@ -523,7 +579,7 @@ class RegionLimit(mink.Limit):
 
         """
         if self.acceleration_limits is not None:  # what the viability cap needs
-            self._tracked_jacobian = deviation.jacobian[self.region.tracked]
+            self._tracked_jacobian = deviation.jacobian[self._tracked_rows]
         coordinates = bounded_coordinates(self.region, deviation, rate, dt, bounds, bounds_next)
         return self.constraint(coordinates, dt)
 
@@ -632,110 +688,62 @@ class RegionLimit(mink.Limit):
         """
         self.last_coordinates = coordinates
         rows = self._layout(coordinates)
-        self.last_rows = row_list = rows.pairs
-        if not row_list:
+        self.last_rows = rows.pairs
+        if not rows.pairs:
             return mink.Constraint()
-        G, parts, d_min = region_rows(
-            coordinates.value,
-            coordinates.feedforward,
-            coordinates.lo_next,
-            coordinates.hi_next,
-            coordinates.jacobian,
-            rows.k,
-            rows.sign,
-            self.gain,
-            dt,
-        )
-        recovery = rows.rate is not None and d_min < 0.0
-        if not recovery and self.acceleration_limits is None:
-            return mink.Constraint(G, parts[3])
-        rows_h = None
-        if recovery:
-            assert rows.rate is not None
-            bands = self._bands_of(rows, coordinates)
-            d, h_list = parts[0].tolist(), parts[1].tolist()
-            rows_h = self._recovery_rows(coordinates, rows.rate, bands, d, h_list, dt)
-        h = parts[1] if rows_h is None else np.array(rows_h)
-        if self.acceleration_limits is None:
-            return mink.Constraint(G, h - parts[2])
-        if tracked_jacobian is None:
-            tracked_jacobian = self._tracked_jacobian
-        return mink.Constraint(
-            G, self._capped(coordinates, tracked_jacobian, rows, h, parts[2], dt)
-        )
-
-    def _capped(
-        self,
-        coordinates: BoundedCoordinates,
-        tracked_jacobian: np.ndarray | None,
-        rows: _RowLayout,
-        h: np.ndarray,
-        shift: np.ndarray,
-        dt: float,
-    ) -> np.ndarray:
-        """The rows' ``h`` under the viability cap, minus the feedforward ``shift``.
-
-        One kernel call (:func:`_viability_capped`): the deceleration of
-        :meth:`_deceleration`, the caps of :func:`~bfr_qp.viability.region_viable_rows`
-        and :func:`_capped_rows`; the pseudo-inverse fallback (or the error of a bad
-        deceleration) by those pieces one at a time. Sets :attr:`last_braking`.
-        """
-        assert self.acceleration_limits is not None
-        J = np.ascontiguousarray(coordinates.jacobian, dtype=float)
-        velocity = self.previous_velocity
-        if velocity is None:
-            velocity = np.zeros(J.shape[1])
         c = coordinates
-        out, ok = _viability_capped(
-            J,
-            _tracked(tracked_jacobian, J.shape[1]),
-            self.acceleration_limits,
-            self.braking_share,
-            velocity,
-            c.feedforward,
+        J = c.jacobian
+        nv = J.shape[1]
+        a, velocity = self.acceleration_limits, self.previous_velocity
+        if a is None:
+            a, JA = self._no_limits, J[:0]
+        else:
+            if tracked_jacobian is None:
+                tracked_jacobian = self._tracked_jacobian
+            JA = _tracked(tracked_jacobian, nv)
+        if velocity is None:
+            velocity = np.zeros(nv)
+        G = np.empty((rows.k.size, nv))
+        out = np.empty((4, rows.k.size))
+        if not region_constraint(
             c.value,
+            c.feedforward,
             c.lo,
             c.hi,
             c.lo_next,
             c.hi_next,
             c.lo_rate,
             c.hi_rate,
-            float(dt),
+            J,
             rows.k,
             rows.sign,
-            h,
-            shift,
-        )
-        if not ok:
+            rows.rate,
+            self.gain,
+            self.recovery_band,
+            float(dt),
+            JA,
+            a,
+            self.braking_share,
+            velocity,
+            G,
+            out,
+        ):
             alpha = self._deceleration(coordinates, tracked_jacobian)
             caps = _checked_viable_rows(coordinates, alpha, dt)
-            out = _capped_rows(h, shift, caps, rows.k, rows.sign)
-        self.last_braking = out[1] > 0.0
-        return out[0]
+            out[0:2] = _capped_rows(out[2], out[3], caps, rows.k, rows.sign)
+        if self.acceleration_limits is not None:
+            self._braking = out[1]
+        return mink.Constraint(G, out[0])
 
-    def _recovery_rows(
-        self,
-        coordinates: BoundedCoordinates,
-        rate: list[float],
-        band: list[float],
-        d: list[float],
-        h: list[float],
-        dt: float,
-    ) -> list[float]:
-        """The rows' ``h`` with the recovery rule where a row's distance ``d`` is negative."""
-        value = coordinates.value.tolist()
-        hi, lo = coordinates.hi.tolist(), coordinates.lo.tolist()
-        out = []
-        for (i, side), di, hk, bk, rk in zip(self.last_rows, d, h, band, rate, strict=True):
-            if di < 0.0:
-                # Recovery is measured from the bound at t (the excess the frame has now);
-                # the bound's own motion over the step, d - d_now, is followed in full.
-                d_now = side * ((hi[i] if side > 0 else lo[i]) - value[i])
-                r = min(self.gain, rk * dt)
-                back = (min(r * d_now, -bk) if d_now < 0.0 else 0.0) + (di - d_now)
-                hk = max(di, back)
-            out.append(hk)
-        return out
+    @property
+    def last_braking(self) -> np.ndarray:
+        """For each row of the last constraint, whether the viability cap was tighter.
+
+        Empty without acceleration limits (the class docstring).
+        """
+        if self._braking is None:
+            return np.zeros(0, dtype=bool)
+        return self._braking > 0.0
 
     def _deceleration(
         self, coordinates: BoundedCoordinates, tracked_jacobian: np.ndarray | None
