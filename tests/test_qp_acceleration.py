@@ -210,3 +210,67 @@ def test_clip_with_tracked_rows_equals_clip_with_their_deceleration():
         np.testing.assert_array_equal(got_clipped, limit.last_clipped)
     with pytest.raises(InvalidParameterError, match="share"):
         limit._clip_tracked(q, DT, lb, ub, np.ones((1, model.nv)), 0.0)
+
+
+def test_clipped_joint_box_kernel():
+    """``clipped_joint_box`` (one call) = its numpy path (1e-12) = ``joint_box`` then the clip."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.qp import AccelerationLimit
+    from bfr_qp.qp.assembly import clipped_joint_box, joint_box
+
+    panda = load_robot("panda")
+    model = panda.model
+    limit = AccelerationLimit(model, np.full(model.nv, 10.0))
+    rng = np.random.default_rng(21)
+    lower, upper = model.jnt_range[:, 0].copy(), model.jnt_range[:, 1].copy()
+    idx = np.arange(model.nv, dtype=np.int64)
+    for trial in range(30):
+        q = rng.uniform(lower - 0.05, upper + 0.05)
+        limit.reset(rng.uniform(-1.0, 1.0, model.nv))
+        vel = rng.uniform(0.001, 0.01, model.nv)
+        JA = rng.standard_normal((int(rng.integers(0, 4)), model.nv))
+        tracked = None if trial % 5 == 0 else JA
+        q_dof, JA_k, share = limit._clip_inputs(q, tracked, 0.5)
+        args = (q, idx, lower, upper, 0.95, -vel, vel, q_dof, limit._lower, limit._upper)
+        more = (JA_k, share, DT, limit.qdot_prev, limit.acceleration)
+        outs = []
+        for kernel in (numpy_path(clipped_joint_box), clipped_joint_box):
+            out = np.empty((11, model.nv))
+            outs.append((kernel(*args, *more, out), out))
+        assert outs[0][0] == outs[1][0] >= 0
+        np.testing.assert_allclose(outs[0][1], outs[1][1], rtol=1e-12, atol=1e-300)
+        clipped, out = outs[0]
+        box = joint_box(q, idx, lower, upper, 0.95, -vel, vel)
+        np.testing.assert_array_equal(out[:4], box)
+        lb, ub = limit._clip_tracked(q, DT, box[0], box[1], tracked, 0.5)
+        np.testing.assert_allclose(out[8], lb, rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(out[9], ub, rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(out[4:6], limit.last_viable, rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(out[6:8], limit.acceleration_box(DT), rtol=1e-12, atol=1e-300)
+        assert np.flatnonzero(out[10]).tolist() == limit.last_clipped.tolist()
+        assert clipped == limit.last_clipped.size
+
+
+def test_joint_box_parts_follow_the_step(panda):
+    """The box's parts (read when asked for) are this step's, whatever the limit does next."""
+    qp = QPController(panda, _circle(panda), REGION)
+    acc = qp.acceleration_limit
+    rng = np.random.default_rng(5)
+    q = panda.lower + (panda.upper - panda.lower) * rng.uniform(0.1, 0.9, 7)
+    qdot = rng.normal(0.0, 0.5, 7)
+    acc.set_previous_velocity(qdot)
+    lb, ub, parts = qp.joint_box(q, DT)
+    assert list(parts) == [
+        "joint_position",
+        "joint_velocity",
+        "joint_viability",
+        "joint_acceleration",
+    ]
+    lo, hi = parts["joint_acceleration"]
+    assert not lo.flags.writeable and not hi.flags.writeable
+    np.testing.assert_array_equal(lo, qdot * DT - acc.acceleration * DT * DT)
+    np.testing.assert_array_equal(parts["joint_viability"][0], acc.last_viable[0])
+    acc.set_previous_velocity(-qdot)
+    qp.joint_box(q + 0.01, DT)  # the next evaluation leaves the first one's parts alone
+    np.testing.assert_array_equal(lo, qdot * DT - acc.acceleration * DT * DT)
+    assert np.all(lb <= ub)

@@ -131,9 +131,13 @@ class AccelerationLimit(mink.Limit):
         self._q_is_dofs = isinstance(qpos, slice) and qpos == slice(0, nv) == slice(0, model.nq)
         self._shape = (nv,)
         self._box: tuple[float, np.ndarray, np.ndarray] | None = None
+        # The last evaluation's rows (see _record): the viable box at row ``_offset``,
+        # the acceleration box, the clipped box and the moved mask after it.
+        self._rows = np.vstack([np.full(nv, -np.inf), np.full(nv, np.inf)])
+        self._offset = 0
+        self._clipped = 0
+        self._last_box: tuple[float, np.ndarray, int] | None = None  # (dt, rows, row)
         self._qdot_prev = np.zeros(nv)
-        self.last_clipped = np.zeros(0, dtype=int)
-        self.last_viable = (np.full(nv, -np.inf), np.full(nv, np.inf))
         self.reset(qdot)
 
     # ------------------------------------------------------------------ state
@@ -141,6 +145,19 @@ class AccelerationLimit(mink.Limit):
     def acceleration(self) -> np.ndarray:
         """The limits ``a_max`` on every dof, shape (nv,) (``inf``: none; read-only)."""
         return self._a
+
+    @property
+    def last_viable(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lb, ub)`` of the viable position box of the last evaluation (class docstring)."""
+        rows, o = self._rows, self._offset
+        return rows[o], rows[o + 1]
+
+    @property
+    def last_clipped(self) -> np.ndarray:
+        """Dofs whose bound the clip rule moved in the last evaluation (class docstring)."""
+        if not self._clipped:
+            return _NO_DOFS
+        return np.flatnonzero(self._rows[self._offset + 6])
 
     @property
     def qdot_prev(self) -> np.ndarray:
@@ -151,7 +168,7 @@ class AccelerationLimit(mink.Limit):
         """Start again from the velocity ``qdot`` (default: rest)."""
         if qdot is None:
             self._qdot_prev = _read_only(np.zeros(self.nv))
-            self._box = None
+            self._box = self._last_box = None
         else:
             self.set_previous_velocity(qdot)
 
@@ -174,17 +191,22 @@ class AccelerationLimit(mink.Limit):
             if arr.shape != (self.nv,):
                 raise InvalidParameterError(f"qdot must have shape ({self.nv},), got {arr.shape}")
             self._qdot_prev = _read_only(arr.astype(float, copy=True))
-        self._box = None
+        self._box = self._last_box = None
 
     # ------------------------------------------------------------------- rows
     def acceleration_box(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """``dq_prev -/+ a_max dt^2`` on every dof (``-inf``/``inf`` where unlimited).
 
-        Computed once per previous velocity and ``dt`` (read-only arrays).
+        Computed once per previous velocity and ``dt`` (read-only arrays): by the last
+        evaluation's kernel when it had this ``dt``.
         """
         box = self._box
         if box is None or box[0] != dt:
-            lo, hi = _acceleration_box(self._qdot_prev, self._a, float(dt))
+            last = self._last_box
+            if last is not None and last[0] == dt:
+                lo, hi = last[1][last[2]], last[1][last[2] + 1]
+            else:
+                lo, hi = _acceleration_box(self._qdot_prev, self._a, float(dt))
             box = self._box = (dt, _read_only(lo), _read_only(hi))
         return box[1], box[2]
 
@@ -232,7 +254,8 @@ class AccelerationLimit(mink.Limit):
         )
         if not ok:
             _raise_bad_steps(self._upper - q_dof, q_dof - self._lower, a * dt * dt)
-        return self._keep(rows, clipped, dt)
+        self._record(rows, 0, clipped, dt)
+        return rows[4], rows[5]
 
     def _clip_tracked(
         self,
@@ -249,14 +272,7 @@ class AccelerationLimit(mink.Limit):
         safe, or a position is NaN, :func:`bfr_qp.viability.joint_deceleration` and
         :meth:`clip` one after the other (its fallback, its errors).
         """
-        nv = self.nv
-        JA = _tracked(tracked_jacobian, nv)
-        share = _checked_share(share) if JA.shape[0] else 1.0
-        if not self._has_rows:  # the deceleration is not used
-            JA = _tracked(None, nv)
-        q_dof = np.ascontiguousarray(q, dtype=float)
-        if not self._q_is_dofs:
-            q_dof = self._dof_positions(q_dof)
+        q_dof, JA, share = self._clip_inputs(q, tracked_jacobian, share)
         low = np.ascontiguousarray(lb, dtype=float)
         high = np.ascontiguousarray(ub, dtype=float)
         args = (self._lower, self._upper, JA, share, float(dt), low, high, self._qdot_prev)
@@ -264,17 +280,36 @@ class AccelerationLimit(mink.Limit):
         if not ok:
             decel = joint_deceleration(self._a, tracked_jacobian, share)
             return self.clip(q, dt, lb, ub, decel)
-        return self._keep(rows, clipped, dt)
+        self._record(rows, 0, clipped, dt)
+        return rows[4], rows[5]
 
-    def _keep(self, rows: np.ndarray, clipped: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Record the boxes of :func:`_clipped_box`'s ``rows``; return the clipped box."""
-        viable_lb, viable_ub, acc_lo, acc_hi, low, high, moved = rows
-        self.last_viable = (viable_lb, viable_ub)
-        self.last_clipped = np.flatnonzero(moved) if clipped else _NO_DOFS
-        acc_lo.setflags(write=False)
-        acc_hi.setflags(write=False)
-        self._box = (dt, acc_lo, acc_hi)
-        return low, high
+    def _clip_inputs(
+        self, q: np.ndarray, tracked_jacobian: np.ndarray | None, share: float
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(q_dof, JA, share)`` of :func:`_tracked_clipped_box` for :meth:`_clip_tracked`.
+
+        The dofs' positions (:meth:`_dof_positions`), the tracked rows (none when no
+        joint has viability rows: the deceleration is not used) and the checked share.
+        """
+        nv = self.nv
+        JA = _tracked(tracked_jacobian, nv)
+        share = _checked_share(share) if JA.shape[0] else 1.0
+        if not self._has_rows:
+            JA = _tracked(None, nv)
+        q_dof = np.ascontiguousarray(q, dtype=float)
+        if not self._q_is_dofs:
+            q_dof = self._dof_positions(q_dof)
+        return q_dof, JA, share
+
+    def _record(self, rows: np.ndarray, offset: int, clipped: int, dt: float) -> None:
+        """Keep the boxes of :func:`_clipped_box`'s rows, found at ``rows[offset:offset + 7]``.
+
+        :attr:`last_viable`, :attr:`last_clipped` and :meth:`acceleration_box` read them
+        when asked for (``clipped``: how many dofs the clip rule moved).
+        """
+        self._rows, self._offset, self._clipped = rows, offset, clipped
+        self._last_box = (dt, rows, offset + 2)
+        self._box = None
 
     def _dof_positions(self, q: np.ndarray) -> np.ndarray:
         """The positions of the dofs with viability rows, shape (nv,) (0 on the others)."""

@@ -24,7 +24,7 @@ limit's ``|dq - qdot_prev dt| <= a_max dt^2``) is one more :class:`JointBox` par
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import mink
@@ -32,7 +32,7 @@ import numpy as np
 
 from ..compiled import kernel
 from ..exceptions import InvalidParameterError
-from .acceleration_limit import AccelerationLimit
+from .acceleration_limit import _NO_DOFS, AccelerationLimit, _read_only, _tracked_clipped_box
 from .region_limit import RegionLimit
 from .secondary_task import JointLimitObjective
 from .tracking_task import TrackingTask
@@ -59,7 +59,7 @@ class Box:
 
     lb: np.ndarray
     ub: np.ndarray
-    parts: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    parts: Mapping[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     clipped: np.ndarray = field(default_factory=lambda: _NONE_CLIPPED)
     """Joints whose box the acceleration limit's clip rule moved (see :class:`JointBox`)."""
 
@@ -170,7 +170,9 @@ class JointBox:
     is :func:`bfr_qp.viability.joint_deceleration` of the tracked rows) and clipped into
     the acceleration box (part ``joint_acceleration``): acceleration > velocity >
     position, the box is never empty (docs/theory.md, section 9); ``Box.clipped`` lists
-    the joints where the clip rule moved it.
+    the joints where the clip rule moved it. For the direct position rows all of this
+    is one kernel call (:func:`clipped_joint_box`), and the parts are views of its rows
+    made when read.
 
     Args:
         configuration_limit: mink position limit (hinge and slide joints).
@@ -250,6 +252,9 @@ class JointBox:
         viability counts on.
         """
         vel_lb, vel_ub = self.velocity_part(configuration, dt)
+        acc = self.acceleration_limit
+        if self._direct and acc is not None:
+            return self._clipped(configuration, dt, vel_lb, vel_ub, tracked_jacobian)
         if self._direct:
             limit = self.configuration_limit
             box = joint_box(
@@ -266,7 +271,6 @@ class JointBox:
             pos_lb, pos_ub = self.position_part(configuration, dt)
             lb, ub = box_intersection(pos_lb, pos_ub, vel_lb, vel_ub)
         parts = {"joint_position": (pos_lb, pos_ub), "joint_velocity": (vel_lb, vel_ub)}
-        acc = self.acceleration_limit
         if acc is None:
             return Box(lb, ub, parts)
         lb, ub = acc._clip_tracked(
@@ -275,6 +279,119 @@ class JointBox:
         parts["joint_viability"] = acc.last_viable
         parts["joint_acceleration"] = acc.acceleration_box(dt)
         return Box(lb, ub, parts, acc.last_clipped)
+
+    def _clipped(
+        self,
+        configuration: mink.Configuration,
+        dt: float,
+        vel_lb: np.ndarray,
+        vel_ub: np.ndarray,
+        tracked_jacobian: np.ndarray | None,
+    ) -> Box:
+        """:meth:`compute` of a direct box with an acceleration limit: one kernel call.
+
+        :func:`clipped_joint_box` fills the position, velocity and clipped boxes in one
+        array, which the box's parts read when asked for (:class:`_JointBoxParts`); where
+        its Gram factorisation is not safe (or a position is NaN) the clip is
+        :meth:`~bfr_qp.qp.AccelerationLimit._clip_tracked`'s, with its fallback and errors.
+        """
+        acc = self.acceleration_limit
+        assert acc is not None
+        qpos = configuration.data.qpos
+        q_dof, JA, share = acc._clip_inputs(qpos, tracked_jacobian, self.braking_share)
+        out = np.empty((11, self.nv))
+        clipped = clipped_joint_box(
+            qpos,
+            self._idx,
+            self._lower,
+            self._upper,
+            self.configuration_limit.gain,
+            vel_lb,
+            vel_ub,
+            q_dof,
+            acc._lower,
+            acc._upper,
+            JA,
+            share,
+            float(dt),
+            acc._qdot_prev,
+            acc._a,
+            out,
+        )
+        if clipped < 0:
+            acc._clip_tracked(qpos, dt, out[0], out[1], tracked_jacobian, self.braking_share)
+            out[4:] = acc._rows[acc._offset : acc._offset + 7]
+            clipped = acc._clipped
+        acc._record(out, 4, clipped, dt)
+        moved = _NO_DOFS if not clipped else np.flatnonzero(out[10])
+        return Box(out[8], out[9], _JointBoxParts(out, vel_lb, vel_ub), moved)
+
+
+class _JointBoxParts(Mapping[str, tuple[np.ndarray, np.ndarray]]):
+    """:attr:`Box.parts` of :meth:`JointBox._clipped`: views of its rows, made when read.
+
+    The rows of :func:`clipped_joint_box`; ``joint_acceleration`` as read-only views, as
+    :meth:`~bfr_qp.qp.AccelerationLimit.acceleration_box` gives it.
+    """
+
+    _ROWS = {"joint_position": 2, "joint_velocity": -1, "joint_viability": 4}
+    _KEYS = ("joint_position", "joint_velocity", "joint_viability", "joint_acceleration")
+
+    def __init__(self, rows: np.ndarray, vel_lb: np.ndarray, vel_ub: np.ndarray):
+        self._rows = rows
+        self._velocity = (vel_lb, vel_ub)
+
+    def __getitem__(self, key: str) -> tuple[np.ndarray, np.ndarray]:
+        if key == "joint_acceleration":
+            return _read_only(self._rows[6]), _read_only(self._rows[7])
+        row = self._ROWS[key]
+        if row < 0:
+            return self._velocity
+        return self._rows[row], self._rows[row + 1]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._KEYS)
+
+    def __len__(self) -> int:
+        return len(self._KEYS)
+
+
+@kernel
+def clipped_joint_box(
+    qpos: np.ndarray,
+    idx: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    gain: float,
+    vel_lb: np.ndarray,
+    vel_ub: np.ndarray,
+    q_dof: np.ndarray,
+    acc_lower: np.ndarray,
+    acc_upper: np.ndarray,
+    JA: np.ndarray,
+    share: float,
+    dt: float,
+    qdot_prev: np.ndarray,
+    a: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """:func:`joint_box`, then the acceleration limit's clip of it, into ``out`` (a kernel).
+
+    ``out`` (shape (11, nv)) gets :func:`joint_box`'s rows (``lb``, ``ub``, ``pos_lb``,
+    ``pos_ub``), then those of
+    :func:`~bfr_qp.qp.acceleration_limit._tracked_clipped_box` of that box (the viable
+    box, the acceleration box, the clipped box and the moved mask; its arguments
+    ``q_dof`` ... ``a``). Returns how many dofs the clip rule moved, or -1 when that
+    kernel is not ok (``out[4:]`` then not filled).
+    """
+    out[0:4] = joint_box(qpos, idx, lower, upper, gain, vel_lb, vel_ub)
+    rows, clipped, ok = _tracked_clipped_box(
+        q_dof, acc_lower, acc_upper, JA, share, dt, out[0], out[1], qdot_prev, a
+    )
+    if not ok:
+        return -1
+    out[4:] = rows
+    return clipped
 
 
 @kernel

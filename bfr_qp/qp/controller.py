@@ -274,7 +274,7 @@ class QPController(DeviationController):
         """
         self.configuration.update(q)
         box = self.box.compute(self.configuration, dt, tracked_jacobian)
-        return box.lb, box.ub, box.parts
+        return box.lb, box.ub, dict(box.parts)
 
     def reset(self, qdot: np.ndarray | None = None) -> None:
         """Start a new run from the joint velocity ``qdot`` (default: rest).
