@@ -62,7 +62,7 @@ class JointLimitPotential:
         return np.einsum("ij,ij->i", z, z)
 
     def gradient(self, q: np.ndarray) -> np.ndarray:
-        """``grad H(q)``, shape (nv,); zero on unlimited joints."""
+        """``grad H(q)``, shape (nv,), a new array; zero on unlimited joints."""
         if self._all_joints:
             g = q - self.middle
             g /= self._half_width_squared

@@ -215,3 +215,19 @@ def test_bad_input_raises(scene, panda) -> None:
     region = Region.from_axes(tracked=["x", "y", "z", "rx", "ry"], free=["rz"])
     with pytest.raises(InvalidParameterError, match="objective"):
         AnalyticController(panda, path, region, objective="H")
+
+
+def test_negative_target_is_the_target_negated(scene, panda) -> None:
+    """``negative_target`` = ``-target_displacement`` bit for bit, scalar and per-joint gains."""
+    robot, pairs = scene
+    rng = np.random.default_rng(3)
+    for potential in (JointLimitPotential(panda.model), ClearanceObjective(robot.model, pairs)):
+        task = JointLimitObjective(potential, kn=2.5, dt=0.004)
+        for gains in (None, rng.uniform(0.0, 5.0, 7)):
+            task.gains = gains
+            for _ in range(5):
+                q = panda.home + 0.3 * rng.standard_normal(7)
+                target = task.target_displacement(q)
+                np.testing.assert_array_equal(task.negative_target(q), -target)
+                gain = 2.5 if gains is None else gains
+                np.testing.assert_array_equal(target, -gain * potential.gradient(q) * 0.004)

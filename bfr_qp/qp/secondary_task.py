@@ -18,6 +18,7 @@ import numpy as np
 
 from .._validation import as_finite_array, as_nonnegative_float, as_positive_float
 from ..exceptions import InvalidParameterError
+from ..joint_limits import JointLimitPotential
 from ..objectives.base import SecondaryObjective, check_objective, secondary_velocity
 
 
@@ -98,7 +99,8 @@ class JointLimitObjective(mink.tasks.BaseTask):
         """``-qdot_n dt`` at ``q``: :meth:`target_displacement` negated, the same numbers.
 
         ``k_n grad H dt`` (a sign change is exact), without the two negations; the
-        objective's linear term ``c`` when ``W = I``.
+        objective's linear term ``c`` when ``W = I``. For the joint-limit potential, whose
+        gradient is a new array, the products are taken in place (the same numbers).
 
         Raises:
             InvalidParameterError: :meth:`set_dt` was never called.
@@ -107,6 +109,11 @@ class JointLimitObjective(mink.tasks.BaseTask):
         if self.dt is None:
             raise InvalidParameterError("JointLimitObjective needs set_dt(dt) before it is used")
         gain = self.kn if self.gains is None else self.gains
+        if type(self.potential) is JointLimitPotential:  # its gradient is a new array
+            g = self.potential.gradient(q)
+            g *= gain  # in place: the same products as gain * g, then * dt
+            g *= self.dt
+            return g
         return secondary_velocity(self.potential, q, gain, gain) * self.dt
 
     def compute_qp_objective(self, configuration: mink.Configuration) -> mink.tasks.Objective:
