@@ -25,7 +25,7 @@ limit's ``|dq - qdot_prev dt| <= a_max dt^2``) is one more :class:`JointBox` par
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import mink
 import numpy as np
@@ -554,12 +554,16 @@ class ProblemAssembler:
         the objective, the tracked rows' Jacobian, the joint box and the extra limits'
         rows are those of ``problem``.
         """
-        blocks = [blk for blk in problem.blocks if blk.name != "region"]
+        blocks = list(problem.blocks)
+        if blocks and blocks[0].name == "region":  # the region block is always the first
+            del blocks[0]
         region_block = _region_block(region)
+        n_region = 0
         if region_block is not None:
             blocks.insert(0, region_block)
-        n_region = 0 if region_block is None else region_block.h.size
-        return replace(problem, blocks=blocks, n_region=n_region, b=b)
+            n_region = region_block.h.size
+        p = problem
+        return StepProblem(p.H, p.c, blocks, n_region, p.A, b, p.box, p.dt)
 
     def row_blocks(
         self,
