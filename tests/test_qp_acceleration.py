@@ -240,7 +240,8 @@ def test_clipped_joint_box_kernel():
         assert outs[0][0] == outs[1][0] >= 0
         np.testing.assert_allclose(outs[0][1], outs[1][1], rtol=1e-12, atol=1e-300)
         clipped, out = outs[0]
-        box = joint_box(q, idx, lower, upper, 0.95, -vel, vel)
+        box = np.empty((4, model.nv))
+        joint_box(q, idx, lower, upper, 0.95, -vel, vel, box)
         np.testing.assert_array_equal(out[:4], box)
         lb, ub = limit._clip_tracked(q, DT, box[0], box[1], tracked, 0.5)
         np.testing.assert_allclose(out[8], lb, rtol=1e-12, atol=1e-300)

@@ -128,7 +128,9 @@ def test_joint_box(seed: int) -> None:
         qpos[idx] + rng.uniform(-0.1, 1.0, idx.size),
     )
     vel = rng.uniform(0.01, 0.2, nv)
-    py, nb = _both(joint_box, qpos, idx, lower, upper, 0.95, -vel, vel)
+    py, nb = np.empty((4, nv)), np.empty((4, nv))
+    numpy_path(joint_box)(qpos, idx, lower, upper, 0.95, -vel, vel, py)
+    joint_box(qpos, idx, lower, upper, 0.95, -vel, vel, nb)
     np.testing.assert_array_equal(py, nb)
     pos_lb, pos_ub = np.full(nv, -UNBOUNDED), np.full(nv, UNBOUNDED)
     pos_lb[idx], pos_ub[idx] = 0.95 * (lower - qpos[idx]), 0.95 * (upper - qpos[idx])
@@ -136,9 +138,10 @@ def test_joint_box(seed: int) -> None:
     np.testing.assert_array_equal(py[3], pos_ub)
     np.testing.assert_array_equal(py[0], np.minimum(np.maximum(pos_lb, -vel), vel))
     np.testing.assert_array_equal(py[1], np.maximum(np.minimum(pos_ub, vel), -vel))
+    box = py
     py, nb = _both(box_intersection, pos_lb, pos_ub, -vel, vel)
     np.testing.assert_array_equal(py, nb)
-    np.testing.assert_array_equal(py, joint_box(qpos, idx, lower, upper, 0.95, -vel, vel)[:2])
+    np.testing.assert_array_equal(py, box[:2])
 
 
 def _bounds(rng, m):
@@ -251,7 +254,9 @@ def test_tracked_rows(seed: int) -> None:
     kp = rng.uniform(1, 20, 3)
     ratio, kp_ref, gain = kp / kp.max(), float(kp.max()), 0.01
     for scale in (1.0, -gain):
-        py, nb = _both(tracked_rows, delta, rate, axes, ratio, kp_ref, scale)
+        py, nb = np.empty(3), np.empty(3)
+        numpy_path(tracked_rows)(delta, rate, axes, ratio, kp_ref, scale, py)
+        tracked_rows(delta, rate, axes, ratio, kp_ref, scale, nb)
         np.testing.assert_array_equal(py, nb)
         np.testing.assert_array_equal(py, scale * (ratio * delta[axes] + rate[axes] / kp_ref))
 

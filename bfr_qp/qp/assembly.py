@@ -214,7 +214,8 @@ class JointBox:
         limit = self.configuration_limit
         if not self._direct:
             return self._position_rows(limit.compute_qp_inequalities(configuration, dt))
-        box = joint_box(
+        box = np.empty((4, self.nv))
+        joint_box(
             configuration.data.qpos,
             self._idx,
             self._lower,
@@ -222,6 +223,7 @@ class JointBox:
             limit.gain,
             self._free[0],
             self._free[1],
+            box,
         )
         return box[2], box[3]
 
@@ -256,16 +258,19 @@ class JointBox:
         if self._direct and acc is not None:
             return self._clipped(configuration, dt, vel_lb, vel_ub, tracked_jacobian)
         if self._direct:
-            limit = self.configuration_limit
-            box = joint_box(
+            box = np.empty((4, self.nv))
+            joint_box(
                 configuration.data.qpos,
                 self._idx,
                 self._lower,
                 self._upper,
-                limit.gain,
+                self.configuration_limit.gain,
                 vel_lb,
                 vel_ub,
+                box,
             )
+            if acc is None:  # the parts read from box when asked for
+                return Box(box[0], box[1], _JointBoxParts(box, vel_lb, vel_ub))
             lb, ub, pos_lb, pos_ub = box[0], box[1], box[2], box[3]
         else:
             pos_lb, pos_ub = self.position_part(configuration, dt)
@@ -328,10 +333,12 @@ class JointBox:
 
 
 class _JointBoxParts(Mapping[str, tuple[np.ndarray, np.ndarray]]):
-    """:attr:`Box.parts` of :meth:`JointBox._clipped`: views of its rows, made when read.
+    """:attr:`Box.parts` of a direct :class:`JointBox`: views of its rows, made when read.
 
-    The rows of :func:`clipped_joint_box`; ``joint_acceleration`` as read-only views, as
-    :meth:`~bfr_qp.qp.AccelerationLimit.acceleration_box` gives it.
+    The rows of :func:`joint_box` (parts ``joint_position``, ``joint_velocity``) or of
+    :func:`clipped_joint_box` (also ``joint_viability`` and ``joint_acceleration``, the
+    latter as read-only views, as :meth:`~bfr_qp.qp.AccelerationLimit.acceleration_box`
+    gives it).
     """
 
     _ROWS = {"joint_position": 2, "joint_velocity": -1, "joint_viability": 4}
@@ -340,8 +347,11 @@ class _JointBoxParts(Mapping[str, tuple[np.ndarray, np.ndarray]]):
     def __init__(self, rows: np.ndarray, vel_lb: np.ndarray, vel_ub: np.ndarray):
         self._rows = rows
         self._velocity = (vel_lb, vel_ub)
+        self._keys = self._KEYS if rows.shape[0] > 4 else self._KEYS[:2]
 
     def __getitem__(self, key: str) -> tuple[np.ndarray, np.ndarray]:
+        if key not in self._keys:
+            raise KeyError(key)
         if key == "joint_acceleration":
             return _read_only(self._rows[6]), _read_only(self._rows[7])
         row = self._ROWS[key]
@@ -350,10 +360,10 @@ class _JointBoxParts(Mapping[str, tuple[np.ndarray, np.ndarray]]):
         return self._rows[row], self._rows[row + 1]
 
     def __iter__(self) -> Iterator[str]:
-        return iter(self._KEYS)
+        return iter(self._keys)
 
     def __len__(self) -> int:
-        return len(self._KEYS)
+        return len(self._keys)
 
 
 @kernel
@@ -384,7 +394,7 @@ def clipped_joint_box(
     ``q_dof`` ... ``a``). Returns how many dofs the clip rule moved, or -1 when that
     kernel is not ok (``out[4:]`` then not filled).
     """
-    out[0:4] = joint_box(qpos, idx, lower, upper, gain, vel_lb, vel_ub)
+    joint_box(qpos, idx, lower, upper, gain, vel_lb, vel_ub, out[0:4])
     rows, clipped, ok = _tracked_clipped_box(
         q_dof, acc_lower, acc_upper, JA, share, dt, out[0], out[1], qdot_prev, a
     )
@@ -403,20 +413,17 @@ def joint_box(
     gain: float,
     vel_lb: np.ndarray,
     vel_ub: np.ndarray,
-) -> np.ndarray:
+    out: np.ndarray,
+) -> None:
     """The box of the position and velocity limits (hinge and slide joints, ``nq == nv``).
 
     The position rows are mink's ``ConfigurationLimit``'s,
     ``gain (lower - q) <= dq <= gain (upper - q)`` on the limited joints ``idx``
     (``lower``, ``upper``: their limits), ``+-UNBOUNDED`` elsewhere; the box is their
-    :func:`box_intersection` with the velocity box.
-
-    Returns:
-        Shape (4, nv): ``lb``, ``ub``, ``pos_lb``, ``pos_ub``.
-
+    :func:`box_intersection` with the velocity box. Fills ``out``, shape (4, nv), with
+    ``lb``, ``ub``, ``pos_lb``, ``pos_ub``.
     """
     nv = vel_lb.size
-    out = np.empty((4, nv))
     for j in range(nv):
         out[2, j] = -UNBOUNDED
         out[3, j] = UNBOUNDED
@@ -425,7 +432,6 @@ def joint_box(
         out[2, j] = gain * (lower[k] - qpos[j])
         out[3, j] = gain * (upper[k] - qpos[j])
     out[0:2] = box_intersection(out[2], out[3], vel_lb, vel_ub)
-    return out
 
 
 @kernel

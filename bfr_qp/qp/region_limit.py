@@ -150,7 +150,8 @@ def region_rows(
         rows[2, row] = shift
         rows[3, row] = gain * d - shift
         d_min = min(d_min, d)
-        G[row] = s * jacobian[i]
+        for j in range(G.shape[1]):
+            G[row, j] = s * jacobian[i, j]
     return d_min
 
 

@@ -47,17 +47,17 @@ def tracked_rows(
     ratio: np.ndarray,
     kp_ref: float,
     scale: float,
-) -> np.ndarray:
+    out: np.ndarray,
+) -> None:
     """``scale * e`` with ``e_i = (Kp_i / kp_ref) delta_i + rate_i / kp_ref`` on the tracked axes.
 
     ``scale = 1`` gives the task error ``e`` (the module docstring), ``scale = -gain``
-    the right-hand side ``b = (-Kp delta_A - d_t(delta_A)) dt`` of eq. 6's rows.
+    the right-hand side ``b = (-Kp delta_A - d_t(delta_A)) dt`` of eq. 6's rows. Fills
+    ``out``, shape (k,) (an array the caller allocated is cheaper than one handed back).
     """
-    out = np.empty(axes.size)
     for r in range(axes.size):
         i = axes[r]
         out[r] = scale * (ratio[r] * delta[i] + rate[i] / kp_ref)
-    return out
 
 
 class TrackingTask(mink.Task):
@@ -182,7 +182,9 @@ class TrackingTask(mink.Task):
         )
         if self.prediction_error is not None:
             rate = rate + self.prediction_error / self.dt
-        return tracked_rows(dev.delta, rate, A, self._kp_ratio, self.kp_ref, 1.0)
+        out = np.empty(self.k)
+        tracked_rows(dev.delta, rate, A, self._kp_ratio, self.kp_ref, 1.0, out)
+        return out
 
     def displacement_at(self, deviation: Deviation, rate: np.ndarray) -> np.ndarray:
         """:meth:`target_displacement` from a computed deviation and feedforward ``rate``.
@@ -191,9 +193,11 @@ class TrackingTask(mink.Task):
         as :meth:`compute_error` forms it); the same :func:`tracked_rows` as
         ``-gain * compute_error``.
         """
-        return tracked_rows(
-            deviation.delta, rate, self._axes_int, self._kp_ratio, self.kp_ref, -self.gain
+        out = np.empty(self.k)
+        tracked_rows(
+            deviation.delta, rate, self._axes_int, self._kp_ratio, self.kp_ref, -self.gain, out
         )
+        return out
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
         """``J_A = J_delta[A]``, the rate of the tracked deviation (docs/conventions.md, section 1)."""
