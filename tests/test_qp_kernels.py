@@ -369,38 +369,33 @@ def test_region_constraint(seed: int) -> None:
     value, ff, lo, hi, lo_next, hi_next, lo_rate, hi_rate, J = coords
     r, nv, gain, band = k.size, J.shape[1], rng.uniform(0.1, 1.0), 1e-3
     rate = rng.uniform(1.0, 50.0, r) if seed % 2 else np.zeros(0)
-    for limits in (a, np.zeros(0)):
-        filled = []
-        for kernel in (numpy_path(region_constraint), region_constraint):
-            G, out = np.empty((r, nv)), np.empty((4, r))
-            layout = (k, sign, rate, gain, band, dt)
-            ok = kernel(*coords, *layout, JA, limits, share, velocity, G, out)
-            filled.append((ok, G, out))
-        assert filled[0][0] and filled[1][0]
-        _close(filled[0][1:], filled[1][1:])
-        _, G, out = filled[0]
-        # The independent formula: rows, recovery, then the cap min(h, cap) - shift.
-        G_ref, rows = np.empty((r, nv)), np.empty((4, r))
-        region_rows(value, ff, lo_next, hi_next, J, k, sign, gain, dt, G_ref, rows)
-        np.testing.assert_array_equal(G, G_ref)
-        h = rows[1]
-        if rate.size and rows[0].min() < 0.0:
-            h = _recovery_reference(
-                rows[0], rows[1], value, lo, hi, lo_next, hi_next, k, sign, rate, gain, band, dt
-            )
-        np.testing.assert_allclose(out[2], h, rtol=RTOL)
-        np.testing.assert_array_equal(out[3], sign * ff[k] * dt)
-        if not limits.size:
-            np.testing.assert_allclose(out[0], h - out[3], rtol=RTOL, atol=1e-15)
-            np.testing.assert_array_equal(out[1], 0.0)
-            continue
-        alpha, ok = _held_decelerations(J, JA, _approaching(J, velocity, ff, lo, hi), a, share)
-        names = tuple("xyz"[: value.size])
-        bc = BoundedCoordinates(
-            names, np.arange(value.size), value, J, ff, lo, hi, lo_next, hi_next, lo_rate, hi_rate
+    filled = []
+    for kernel in (numpy_path(region_constraint), region_constraint):
+        G, out = np.empty((r, nv)), np.empty((4, r))
+        layout = (k, sign, rate, gain, band, dt)
+        ok = kernel(*coords, *layout, JA, a, share, velocity, G, out)
+        filled.append((ok, G, out))
+    assert filled[0][0] and filled[1][0]
+    _close(filled[0][1:], filled[1][1:])
+    _, G, out = filled[0]
+    # The independent formula: rows, recovery, then the cap min(h, cap) - shift.
+    G_ref, rows = np.empty((r, nv)), np.empty((4, r))
+    region_rows(value, ff, lo_next, hi_next, J, k, sign, gain, dt, G_ref, rows)
+    np.testing.assert_array_equal(G, G_ref)
+    h = rows[1]
+    if rate.size and rows[0].min() < 0.0:
+        h = _recovery_reference(
+            rows[0], rows[1], value, lo, hi, lo_next, hi_next, k, sign, rate, gain, band, dt
         )
-        down, up = region_viable_rows(bc, alpha, dt)
-        cap = np.where(sign > 0, up[k], -down[k])
-        np.testing.assert_allclose(out[0], np.minimum(h, cap) - out[3], rtol=RTOL, atol=1e-15)
-        np.testing.assert_array_equal(out[1], (cap < h).astype(float))
-        _close(_capped_rows(h, out[3], np.vstack([down, up]), k, sign), out[:2])
+    np.testing.assert_allclose(out[2], h, rtol=RTOL)
+    np.testing.assert_array_equal(out[3], sign * ff[k] * dt)
+    alpha, ok = _held_decelerations(J, JA, _approaching(J, velocity, ff, lo, hi), a, share)
+    names = tuple("xyz"[: value.size])
+    bc = BoundedCoordinates(
+        names, np.arange(value.size), value, J, ff, lo, hi, lo_next, hi_next, lo_rate, hi_rate
+    )
+    down, up = region_viable_rows(bc, alpha, dt)
+    cap = np.where(sign > 0, up[k], -down[k])
+    np.testing.assert_allclose(out[0], np.minimum(h, cap) - out[3], rtol=RTOL, atol=1e-15)
+    np.testing.assert_array_equal(out[1], (cap < h).astype(float))
+    _close(_capped_rows(h, out[3], np.vstack([down, up]), k, sign), out[:2])

@@ -253,11 +253,11 @@ def region_constraint(
     """:meth:`RegionLimit.constraint`'s rows in one call, filled into ``G`` and ``out`` (a kernel).
 
     :func:`region_rows`, the recovery rule (:func:`_recovered`, when ``rate`` has an
-    entry per row and a distance is negative) and, with acceleration limits ``a``
-    (shape (0,): none), the viability cap: the deceleration of each coordinate holding
-    those that approach a bound (:func:`bfr_qp.viability.region_deceleration`, by its
-    Gram factorisation), the caps of :func:`bfr_qp.viability.region_viable_rows` and
-    :func:`_capped_rows` of them. The arguments are those of the pieces (the bounded
+    entry per row and a distance is negative) and the viability cap of the acceleration
+    limits ``a``: the deceleration of each coordinate holding those that approach a
+    bound (:func:`bfr_qp.viability.region_deceleration`, by its Gram factorisation),
+    the caps of :func:`bfr_qp.viability.region_viable_rows` and :func:`_capped_rows` of
+    them. The arguments are those of the pieces (the bounded
     coordinates' arrays, the row layout, ``JA`` the tracked rows, shape (k, nv),
     ``velocity`` the previous joint velocity).
 
@@ -274,10 +274,6 @@ def region_constraint(
         h = _recovered(rows, value, lo, hi, lo_next, hi_next, k, sign, rate, gain, band, dt)
     out[2] = h
     out[3] = rows[2]
-    if not a.size:
-        out[0] = h - rows[2]
-        out[1] = 0.0
-        return True
     alpha, ok = _approaching_decelerations(J, JA, a, share, velocity, feedforward, lo, hi)
     if not ok:
         return False
@@ -393,7 +389,6 @@ class RegionLimit(mink.Limit):
         self._tracked_rows: slice | np.ndarray = (
             slice(int(tracked[0]), int(tracked[-1]) + 1) if consecutive else tracked
         )
-        self._no_limits = np.zeros(0)  # region_constraint's ``a`` without acceleration limits
         self.t = 0.0
         self.prediction_error: np.ndarray | None = None
         self.memory = PredictionMemory()
@@ -695,16 +690,25 @@ class RegionLimit(mink.Limit):
         c = coordinates
         J = c.jacobian
         nv = J.shape[1]
-        a, velocity = self.acceleration_limits, self.previous_velocity
-        if a is None:
-            a, JA = self._no_limits, J[:0]
-        else:
-            if tracked_jacobian is None:
-                tracked_jacobian = self._tracked_jacobian
-            JA = _tracked(tracked_jacobian, nv)
+        G = np.empty((rows.k.size, nv))
+        a = self.acceleration_limits
+        if a is None:  # no viability cap: the rows and the recovery rule alone
+            parts = np.empty((4, rows.k.size))
+            k, sign, gain = rows.k, rows.sign, self.gain
+            d_min = region_rows(
+                c.value, c.feedforward, c.lo_next, c.hi_next, J, k, sign, gain, float(dt), G, parts
+            )
+            if not (rows.rate.size and d_min < 0.0):
+                return mink.Constraint(G, parts[3])
+            args = (c.value, c.lo, c.hi, c.lo_next, c.hi_next, k, sign, rows.rate)
+            h = _recovered(parts, *args, gain, self.recovery_band, float(dt))
+            return mink.Constraint(G, h - parts[2])
+        if tracked_jacobian is None:
+            tracked_jacobian = self._tracked_jacobian
+        JA = _tracked(tracked_jacobian, nv)
+        velocity = self.previous_velocity
         if velocity is None:
             velocity = np.zeros(nv)
-        G = np.empty((rows.k.size, nv))
         out = np.empty((4, rows.k.size))
         if not region_constraint(
             c.value,
@@ -732,8 +736,7 @@ class RegionLimit(mink.Limit):
             alpha = self._deceleration(coordinates, tracked_jacobian)
             caps = _checked_viable_rows(coordinates, alpha, dt)
             out[0:2] = _capped_rows(out[2], out[3], caps, rows.k, rows.sign)
-        if self.acceleration_limits is not None:
-            self._braking = out[1]
+        self._braking = out[1]
         return mink.Constraint(G, out[0])
 
     @property
