@@ -24,15 +24,15 @@ limit's ``|dq - qdot_prev dt| <= a_max dt^2``) is one more :class:`JointBox` par
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 
 import mink
 import numpy as np
 
 from ..compiled import kernel
 from ..exceptions import InvalidParameterError
-from .acceleration_limit import AccelerationLimit
+from .acceleration_limit import _NO_DOFS, AccelerationLimit, _read_only, _tracked_clipped_box
 from .region_limit import RegionLimit
 from .secondary_task import JointLimitObjective
 from .tracking_task import TrackingTask
@@ -59,7 +59,7 @@ class Box:
 
     lb: np.ndarray
     ub: np.ndarray
-    parts: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    parts: Mapping[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     clipped: np.ndarray = field(default_factory=lambda: _NONE_CLIPPED)
     """Joints whose box the acceleration limit's clip rule moved (see :class:`JointBox`)."""
 
@@ -170,7 +170,9 @@ class JointBox:
     is :func:`bfr_qp.viability.joint_deceleration` of the tracked rows) and clipped into
     the acceleration box (part ``joint_acceleration``): acceleration > velocity >
     position, the box is never empty (docs/theory.md, section 9); ``Box.clipped`` lists
-    the joints where the clip rule moved it.
+    the joints where the clip rule moved it. For the direct position rows all of this
+    is one kernel call (:func:`clipped_joint_box`), and the parts are views of its rows
+    made when read.
 
     Args:
         configuration_limit: mink position limit (hinge and slide joints).
@@ -212,7 +214,8 @@ class JointBox:
         limit = self.configuration_limit
         if not self._direct:
             return self._position_rows(limit.compute_qp_inequalities(configuration, dt))
-        box = joint_box(
+        box = np.empty((4, self.nv))
+        joint_box(
             configuration.data.qpos,
             self._idx,
             self._lower,
@@ -220,6 +223,7 @@ class JointBox:
             limit.gain,
             self._free[0],
             self._free[1],
+            box,
         )
         return box[2], box[3]
 
@@ -250,23 +254,28 @@ class JointBox:
         viability counts on.
         """
         vel_lb, vel_ub = self.velocity_part(configuration, dt)
+        acc = self.acceleration_limit
+        if self._direct and acc is not None:
+            return self._clipped(configuration, dt, vel_lb, vel_ub, tracked_jacobian)
         if self._direct:
-            limit = self.configuration_limit
-            box = joint_box(
+            box = np.empty((4, self.nv))
+            joint_box(
                 configuration.data.qpos,
                 self._idx,
                 self._lower,
                 self._upper,
-                limit.gain,
+                self.configuration_limit.gain,
                 vel_lb,
                 vel_ub,
+                box,
             )
+            if acc is None:  # the parts read from box when asked for
+                return Box(box[0], box[1], _JointBoxParts(box, vel_lb, vel_ub))
             lb, ub, pos_lb, pos_ub = box[0], box[1], box[2], box[3]
         else:
             pos_lb, pos_ub = self.position_part(configuration, dt)
             lb, ub = box_intersection(pos_lb, pos_ub, vel_lb, vel_ub)
         parts = {"joint_position": (pos_lb, pos_ub), "joint_velocity": (vel_lb, vel_ub)}
-        acc = self.acceleration_limit
         if acc is None:
             return Box(lb, ub, parts)
         lb, ub = acc._clip_tracked(
@@ -275,6 +284,124 @@ class JointBox:
         parts["joint_viability"] = acc.last_viable
         parts["joint_acceleration"] = acc.acceleration_box(dt)
         return Box(lb, ub, parts, acc.last_clipped)
+
+    def _clipped(
+        self,
+        configuration: mink.Configuration,
+        dt: float,
+        vel_lb: np.ndarray,
+        vel_ub: np.ndarray,
+        tracked_jacobian: np.ndarray | None,
+    ) -> Box:
+        """:meth:`compute` of a direct box with an acceleration limit: one kernel call.
+
+        :func:`clipped_joint_box` fills the position, velocity and clipped boxes in one
+        array, which the box's parts read when asked for (:class:`_JointBoxParts`); where
+        its Gram factorisation is not safe (or a position is NaN) the clip is
+        :meth:`~bfr_qp.qp.AccelerationLimit._clip_tracked`'s, with its fallback and errors.
+        """
+        acc = self.acceleration_limit
+        assert acc is not None
+        qpos = configuration.data.qpos
+        q_dof, JA, share = acc._clip_inputs(qpos, tracked_jacobian, self.braking_share)
+        out = np.empty((11, self.nv))
+        clipped = clipped_joint_box(
+            qpos,
+            self._idx,
+            self._lower,
+            self._upper,
+            self.configuration_limit.gain,
+            vel_lb,
+            vel_ub,
+            q_dof,
+            acc._lower,
+            acc._upper,
+            JA,
+            share,
+            float(dt),
+            acc._qdot_prev,
+            acc._a,
+            out,
+        )
+        if clipped < 0:
+            acc._clip_tracked(qpos, dt, out[0], out[1], tracked_jacobian, self.braking_share)
+            out[4:] = acc._rows[acc._offset : acc._offset + 7]
+            clipped = acc._clipped
+        acc._record(out, 4, clipped, dt)
+        moved = _NO_DOFS if not clipped else np.flatnonzero(out[10])
+        return Box(out[8], out[9], _JointBoxParts(out, vel_lb, vel_ub), moved)
+
+
+class _JointBoxParts(Mapping[str, tuple[np.ndarray, np.ndarray]]):
+    """:attr:`Box.parts` of a direct :class:`JointBox`: views of its rows, made when read.
+
+    The rows of :func:`joint_box` (parts ``joint_position``, ``joint_velocity``) or of
+    :func:`clipped_joint_box` (also ``joint_viability`` and ``joint_acceleration``, the
+    latter as read-only views, as :meth:`~bfr_qp.qp.AccelerationLimit.acceleration_box`
+    gives it).
+    """
+
+    _ROWS = {"joint_position": 2, "joint_velocity": -1, "joint_viability": 4}
+    _KEYS = ("joint_position", "joint_velocity", "joint_viability", "joint_acceleration")
+
+    def __init__(self, rows: np.ndarray, vel_lb: np.ndarray, vel_ub: np.ndarray):
+        self._rows = rows
+        self._velocity = (vel_lb, vel_ub)
+        self._keys = self._KEYS if rows.shape[0] > 4 else self._KEYS[:2]
+
+    def __getitem__(self, key: str) -> tuple[np.ndarray, np.ndarray]:
+        if key not in self._keys:
+            raise KeyError(key)
+        if key == "joint_acceleration":
+            return _read_only(self._rows[6]), _read_only(self._rows[7])
+        row = self._ROWS[key]
+        if row < 0:
+            return self._velocity
+        return self._rows[row], self._rows[row + 1]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._keys)
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+
+@kernel
+def clipped_joint_box(
+    qpos: np.ndarray,
+    idx: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    gain: float,
+    vel_lb: np.ndarray,
+    vel_ub: np.ndarray,
+    q_dof: np.ndarray,
+    acc_lower: np.ndarray,
+    acc_upper: np.ndarray,
+    JA: np.ndarray,
+    share: float,
+    dt: float,
+    qdot_prev: np.ndarray,
+    a: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """:func:`joint_box`, then the acceleration limit's clip of it, into ``out`` (a kernel).
+
+    ``out`` (shape (11, nv)) gets :func:`joint_box`'s rows (``lb``, ``ub``, ``pos_lb``,
+    ``pos_ub``), then those of
+    :func:`~bfr_qp.qp.acceleration_limit._tracked_clipped_box` of that box (the viable
+    box, the acceleration box, the clipped box and the moved mask; its arguments
+    ``q_dof`` ... ``a``). Returns how many dofs the clip rule moved, or -1 when that
+    kernel is not ok (``out[4:]`` then not filled).
+    """
+    joint_box(qpos, idx, lower, upper, gain, vel_lb, vel_ub, out[0:4])
+    rows, clipped, ok = _tracked_clipped_box(
+        q_dof, acc_lower, acc_upper, JA, share, dt, out[0], out[1], qdot_prev, a
+    )
+    if not ok:
+        return -1
+    out[4:] = rows
+    return clipped
 
 
 @kernel
@@ -286,20 +413,17 @@ def joint_box(
     gain: float,
     vel_lb: np.ndarray,
     vel_ub: np.ndarray,
-) -> np.ndarray:
+    out: np.ndarray,
+) -> None:
     """The box of the position and velocity limits (hinge and slide joints, ``nq == nv``).
 
     The position rows are mink's ``ConfigurationLimit``'s,
     ``gain (lower - q) <= dq <= gain (upper - q)`` on the limited joints ``idx``
     (``lower``, ``upper``: their limits), ``+-UNBOUNDED`` elsewhere; the box is their
-    :func:`box_intersection` with the velocity box.
-
-    Returns:
-        Shape (4, nv): ``lb``, ``ub``, ``pos_lb``, ``pos_ub``.
-
+    :func:`box_intersection` with the velocity box. Fills ``out``, shape (4, nv), with
+    ``lb``, ``ub``, ``pos_lb``, ``pos_ub``.
     """
     nv = vel_lb.size
-    out = np.empty((4, nv))
     for j in range(nv):
         out[2, j] = -UNBOUNDED
         out[3, j] = UNBOUNDED
@@ -308,7 +432,6 @@ def joint_box(
         out[2, j] = gain * (lower[k] - qpos[j])
         out[3, j] = gain * (upper[k] - qpos[j])
     out[0:2] = box_intersection(out[2], out[3], vel_lb, vel_ub)
-    return out
 
 
 @kernel
@@ -437,12 +560,16 @@ class ProblemAssembler:
         the objective, the tracked rows' Jacobian, the joint box and the extra limits'
         rows are those of ``problem``.
         """
-        blocks = [blk for blk in problem.blocks if blk.name != "region"]
+        blocks = list(problem.blocks)
+        if blocks and blocks[0].name == "region":  # the region block is always the first
+            del blocks[0]
         region_block = _region_block(region)
+        n_region = 0
         if region_block is not None:
             blocks.insert(0, region_block)
-        n_region = 0 if region_block is None else region_block.h.size
-        return replace(problem, blocks=blocks, n_region=n_region, b=b)
+            n_region = region_block.h.size
+        p = problem
+        return StepProblem(p.H, p.c, blocks, n_region, p.A, b, p.box, p.dt)
 
     def row_blocks(
         self,
