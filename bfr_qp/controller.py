@@ -21,7 +21,7 @@ from ._validation import as_finite_array, as_gain_vector, as_nonnegative_float, 
 from .coordinates import coordinate_excess
 from .deviation import Deviation, Frame, compute_deviation, pose_deviation
 from .exceptions import InvalidParameterError, InvalidRegionError
-from .feedforward import step_jacobian
+from .feedforward import step_linearisation
 from .joint_limits import JointLimitPotential
 from .joint_selection import secondary_gains
 from .objectives.base import SecondaryObjective, check_objective, secondary_velocity
@@ -233,21 +233,26 @@ class DeviationController:
             deviation = deviation._replace(jacobian=deviation.jacobian * self.controlled)
         return nominal, deviation, region.bounds(t, nominal.s)
 
-    def step_deviation(self, deviation: Deviation, t: float, dt: float, form: str) -> Deviation:
-        """``deviation`` with the Jacobian its step's prediction pairs with.
+    def step_model(
+        self, deviation: Deviation, t: float, dt: float, form: str
+    ) -> tuple[np.ndarray, Deviation]:
+        """The step's feedforward and ``deviation`` with the Jacobian its prediction pairs with.
 
         The step form's prediction of the step's landing is ``delta(q, t + dt) +
-        J_delta(q, t + dt) dq`` (:func:`~bfr_qp.feedforward.step_jacobian`): the rows of
-        the law and the QP take this Jacobian (held joints' columns zero, as in
-        :meth:`evaluate`). ``deviation`` itself where the Jacobian does not change over
-        the step. Call it right after :meth:`evaluate` (it reads the same kinematic state).
+        J_delta(q, t + dt) dq`` (:func:`~bfr_qp.feedforward.step_linearisation`, one
+        evaluation at ``t + dt`` for both): the rows of the law and the QP take this
+        Jacobian (held joints' columns zero, as in :meth:`evaluate`); ``deviation``
+        itself where the Jacobian does not change over the step. Call it right after
+        :meth:`evaluate` (it reads the same kinematic state).
         """
-        J = step_jacobian(deviation, self.path, t, dt, form, self.frame, self.configuration.data)
+        rate, J = step_linearisation(
+            deviation, self.path, t, dt, form, self.frame, self.configuration.data
+        )
         if J is deviation.jacobian:
-            return deviation
+            return rate, deviation
         if self._holds_joints:
             J = J * self.controlled
-        return deviation._replace(jacobian=J)
+        return rate, deviation._replace(jacobian=J)
 
     def _forward_kinematics(self, q: np.ndarray) -> None:
         """``self.configuration.update(q)``: the same MuJoCo calls, without its lookups."""

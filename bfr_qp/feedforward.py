@@ -15,7 +15,7 @@ same tracked-row rates on any path.
 
 The step form predicts where a step ``dq`` lands from the deviation at ``(q, t + dt)``:
 ``delta(q + dq, t + dt) = delta(q, t + dt) + J_delta(q, t + dt) dq + O(|dq|^2)``, so the
-Jacobian it pairs with is the one at ``t + dt`` (:func:`step_jacobian`). Where the
+Jacobian it pairs with is the one at ``t + dt`` (:func:`step_linearisation`). Where the
 nominal turns, ``J_delta(q, t)`` is ``J_delta(q, t + dt)`` turned back by the nominal's
 rotation over the step: using it misses ``|omega_d| dt |J dq|`` per step, which at a
 bound held in a frame spinning at 15 rad/s is a thousandth of a narrow band's width
@@ -107,7 +107,7 @@ def position_step_rate(
     return np.array(((x - a) / dt, (y - b) / dt, (z - c) / dt, 0.0, 0.0, 0.0))
 
 
-def step_jacobian(
+def step_linearisation(
     deviation: Deviation,
     path: NominalPath,
     t: float,
@@ -115,8 +115,8 @@ def step_jacobian(
     form: str,
     frame: Frame,
     data: mujoco.MjData,
-) -> np.ndarray:
-    """``J_delta(q, t + dt)``: the Jacobian the step form's prediction pairs with.
+) -> tuple[np.ndarray, np.ndarray]:
+    """The step's linear prediction: its feedforward and ``J_delta(q, t + dt)``.
 
     Args:
         deviation: Deviation at ``(q, t)``.
@@ -128,12 +128,14 @@ def step_jacobian(
         data: MuJoCo data at ``q`` (``mj_kinematics`` and ``mj_comPos`` run).
 
     Returns:
-        ``deviation.jacobian`` itself where it is the one at ``t + dt``: with a fixed
-        nominal orientation (``R_d`` and ``delta_r`` do not change), in the
-        ``"derivative"`` form (the paper's literal discretisation) and past the end of
-        the path (where :func:`step_feedforward` takes ``d_t(delta)`` as well).
-        Otherwise the Jacobian of :func:`~bfr_qp.deviation.compute_deviation` at the
-        nominal of ``t + dt``, a swing-twist twist unwrapped against this step's.
+        ``(rate, J)``. Where the Jacobian is the deviation's own (a fixed nominal
+        orientation: ``R_d`` and ``delta_r`` do not change; the ``"derivative"`` form, the
+        paper's literal discretisation; past the end of the path, where the feedforward is
+        ``d_t(delta)``), ``rate`` is :func:`step_feedforward`'s and ``J`` is
+        ``deviation.jacobian`` itself. Otherwise both come from one
+        :func:`~bfr_qp.deviation.compute_deviation` at the nominal of ``t + dt`` (a
+        swing-twist twist unwrapped against this step's): ``rate = (delta(q, t + dt) -
+        delta) / dt`` and ``J`` its Jacobian.
 
     """
     t_next = t + dt
@@ -143,7 +145,8 @@ def step_jacobian(
         or t_next > duration + _END_TOLERANCE
         or isinstance(path.orientation, FixedOrientation)
     ):
-        return deviation.jacobian
+        return step_feedforward(deviation, path, t, dt, form), deviation.jacobian
     nominal_next = path.sample(t_next if t_next < duration else duration)
     reference = float(deviation.delta[5]) if deviation.chart == "swing_twist" else None
-    return compute_deviation(frame, data, nominal_next, deviation.chart, reference).jacobian
+    later = compute_deviation(frame, data, nominal_next, deviation.chart, reference)
+    return (later.delta - deviation.delta) / dt, later.jacobian

@@ -44,7 +44,7 @@ from .dead_zone import (
 )
 from .deviation import Deviation
 from .exceptions import DeadZoneError, InvalidParameterError, NumericalError
-from .feedforward import check_feedforward, step_feedforward
+from .feedforward import check_feedforward
 from .objectives.base import SecondaryObjective
 from .paths import NominalPath
 from .pseudo_inverse import leading_pinv, pinv_matrix
@@ -370,16 +370,20 @@ class AnalyticController(DeviationController):
 
     def _feedforward(
         self, q: np.ndarray, t: float, dt: float, dev: Deviation
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The step feedforward ``ff`` and the ``applied`` one (plus the drift correction)."""
-        ff = step_feedforward(dev, self.path, t, dt, self.feedforward)
+    ) -> tuple[np.ndarray, np.ndarray, Deviation]:
+        """``(ff, applied, step)``: the step feedforward, plus the drift correction, and ``dev``.
+
+        ``step`` is ``dev`` with the step's Jacobian
+        (:meth:`~bfr_qp.controller.DeviationController.step_model`).
+        """
+        ff, step = self.step_model(dev, t, dt, self.feedforward)
         applied = ff
         if self.drift_correction:
             error = self.prediction_error(q, t, dev.delta)
             if error is not None:
                 applied = ff + error / dt
             self.forget_prediction()
-        return ff, applied
+        return ff, applied, step
 
     def _coordinate_limits(
         self, coords: BoundedCoordinates, t: float, dt: float
@@ -474,8 +478,8 @@ class AnalyticController(DeviationController):
         nominal, dev, bounds = self.evaluate(q, t)
         n_A, m = self._row_counts
         qn = self.secondary_velocity(q, dt)
-        ff, applied = self._feedforward(q, t, dt, dev)
-        reported, dev = dev, self.step_deviation(dev, t, dt, self.feedforward)
+        reported = dev
+        ff, applied, dev = self._feedforward(q, t, dt, dev)
         coords, J, x, rate, limits = self._rows(dev, applied, bounds, t, dt)
         acting = self._acting_rows(x, limits[3])
         if m:

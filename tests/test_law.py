@@ -139,7 +139,7 @@ def test_xdot_A_is_eq9(panda) -> None:
     controller = AnalyticController(panda, circle_path(panda), region, damping=0.0)
     q = panda.home + np.array([0.1, -0.2, 0.3, 0.2, -0.1, 0.2, 0.4])
     step = controller.step(q, 3.0, DT)
-    # The law's rows take J_delta at (q, t + dt), where its step lands (step_jacobian).
+    # The law's rows take J_delta at (q, t + dt), where its step lands (step_linearisation).
     J_next = (
         DeviationController(panda, circle_path(panda), region).evaluate(q, 3.0 + DT)[1].jacobian
     )

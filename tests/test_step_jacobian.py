@@ -1,4 +1,4 @@
-"""The step Jacobian (bfr_qp.feedforward.step_jacobian, docs/theory.md "The step Jacobian").
+"""The step Jacobian (bfr_qp.feedforward.step_linearisation, docs/theory.md "The step Jacobian").
 
 The step form predicts where a step lands as ``delta(q, t + dt) + J dq``. Its error is
 second order in ``dq`` only with ``J = J_delta(q, t + dt)``; with ``J_delta(q, t)`` it is
@@ -26,7 +26,7 @@ from bfr_qp import (
 from bfr_qp.controller import DeviationController
 from bfr_qp.coordinates import coordinate_excess
 from bfr_qp.deviation import pose_deviation
-from bfr_qp.feedforward import step_feedforward, step_jacobian
+from bfr_qp.feedforward import step_feedforward, step_linearisation
 from bfr_qp.qp import QPController
 
 DT = 0.004
@@ -62,7 +62,9 @@ def test_step_jacobian_is_the_jacobian_at_the_end_of_the_step(iiwa14, chart) -> 
     ctrl = DeviationController(iiwa14, path, region)
     t = 0.2
     _, dev, _ = ctrl.evaluate(q, t)
-    J = step_jacobian(dev, path, t, DT, "step", ctrl.frame, ctrl.configuration.data)
+    rate, J = step_linearisation(dev, path, t, DT, "step", ctrl.frame, ctrl.configuration.data)
+    # Its rate is the step feedforward, from the same evaluation at t + dt.
+    assert np.abs(rate - step_feedforward(dev, path, t, DT)).max() < 1e-12
     _, later, _ = DeviationController(iiwa14, path, region).evaluate(q, t + DT)
     assert np.abs(J - later.jacobian).max() < 1e-12
     # The nominal turns ~0.06 rad in the step: the Jacobian at t is not the one at t + dt.
@@ -91,7 +93,7 @@ def test_step_jacobian_is_the_deviations_own_where_it_does_not_change(iiwa14) ->
                           (spin, 0.5, "step")):  # fmt: skip
         ctrl = DeviationController(iiwa14, path, region)
         _, dev, _ = ctrl.evaluate(q, t)
-        J = step_jacobian(dev, path, t, DT, form, ctrl.frame, ctrl.configuration.data)
+        J = step_linearisation(dev, path, t, DT, form, ctrl.frame, ctrl.configuration.data)[1]
         assert J is dev.jacobian, (t, form)
 
 
@@ -104,7 +106,7 @@ def test_step_prediction_error_is_second_order_only_with_the_step_jacobian(iiwa1
     ctrl = DeviationController(iiwa14, path, region)
     t = 0.25
     _, dev, _ = ctrl.evaluate(q, t)
-    J_step = step_jacobian(dev, path, t, DT, "step", ctrl.frame, ctrl.configuration.data)
+    J_step = step_linearisation(dev, path, t, DT, "step", ctrl.frame, ctrl.configuration.data)[1]
     ff = step_feedforward(dev, path, t, DT)
     direction = np.random.default_rng(5).normal(size=iiwa14.nv)
     direction *= 0.01 / np.linalg.norm(direction)

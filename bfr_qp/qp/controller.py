@@ -422,8 +422,8 @@ class QPController(DeviationController):
         correction = self.prediction_error(q, t, dev.delta)
         self.memory.observe(correction)
         self._set_pieces(t, dt, correction)
-        ff = self.cache.feedforward_of(dev, t, dt, self.feedforward)
-        reported, dev = dev, self.step_deviation(dev, t, dt, self.feedforward)
+        reported = dev
+        ff, dev = self.step_model(dev, t, dt, self.feedforward)
         state = _StepState(q, t, dt, nominal, dev, bounds, self.region_limit.bounds_after(dt), ff)
         state.reported = reported
         region = self._region_rows(state, dev, correction)

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..deviation import Deviation, Frame, compute_deviation
 from ..exceptions import InvalidParameterError
-from ..feedforward import step_feedforward, step_jacobian
+from ..feedforward import step_linearisation
 from ..paths import NominalPath, NominalPose
 from ..swing_twist import TwistMemory
 
@@ -55,8 +55,7 @@ class DeviationCache:
         self._t: float | None = None
         self._nominal: NominalPose | None = None
         self._deviation: Deviation | None = None
-        self._feedforward: tuple[Deviation, float, float, str, np.ndarray] | None = None
-        self._step: tuple[Deviation, float, float, str, Deviation] | None = None
+        self._step: tuple[Deviation, float, float, str, tuple[np.ndarray, Deviation]] | None = None
         self._twist = TwistMemory()  # swing-twist chart: the twist of the last evaluation
 
     def store(
@@ -135,12 +134,7 @@ class DeviationCache:
         For a caller that holds the deviation it stored (:meth:`store`): the same memo,
         without comparing the configuration again.
         """
-        memo = self._feedforward
-        if memo is not None and memo[0] is deviation and memo[1:4] == (t, dt, form):
-            return memo[4]
-        rate = step_feedforward(deviation, self.path, t, dt, form)
-        self._feedforward = (deviation, t, dt, form, rate)
-        return rate
+        return self._step_of(deviation, t, dt, form)[0]
 
     def step_deviation(
         self,
@@ -153,17 +147,26 @@ class DeviationCache:
         """The deviation at ``(q, t)`` with the Jacobian of its step's prediction.
 
         :meth:`get`'s deviation with ``J_delta(q, t + dt)``
-        (:func:`bfr_qp.feedforward.step_jacobian`): what the rows of a step of length
-        ``dt`` take. Computed at most once per deviation, step length and form.
+        (:func:`bfr_qp.feedforward.step_linearisation`): what the rows of a step of
+        length ``dt`` take. Computed with the feedforward, at most once per deviation,
+        step length and form.
         """
         _, deviation = self.get(configuration, t, chart)
+        return self._step_of(deviation, t, dt, form)[1]
+
+    def _step_of(
+        self, deviation: Deviation, t: float, dt: float, form: str
+    ) -> tuple[np.ndarray, Deviation]:
+        """``(feedforward, step deviation)`` of the stored ``deviation``, memoised."""
         memo = self._step
         if memo is not None and memo[0] is deviation and memo[1:4] == (t, dt, form):
             return memo[4]
-        J = step_jacobian(deviation, self.path, t, dt, form, self.frame, configuration.data)
+        assert self._configuration is not None  # set with the deviation (get or store)
+        data = self._configuration.data
+        rate, J = step_linearisation(deviation, self.path, t, dt, form, self.frame, data)
         step = deviation if J is deviation.jacobian else deviation._replace(jacobian=J)
-        self._step = (deviation, t, dt, form, step)
-        return step
+        self._step = (deviation, t, dt, form, (rate, step))
+        return rate, step
 
     @property
     def last_deviation(self) -> Deviation | None:
@@ -177,7 +180,6 @@ class DeviationCache:
         self._t = None
         self._nominal = None
         self._deviation = None
-        self._feedforward = None
         self._step = None
 
 

@@ -203,12 +203,12 @@ class TrackingTask(mink.Task):
         """``J_A = J_delta[A]``, the rate of the tracked deviation (docs/conventions.md, section 1).
 
         After :meth:`set_dt`, ``J_delta`` at ``(q, t + dt)``: the Jacobian the step
-        form's prediction pairs with (:func:`bfr_qp.feedforward.step_jacobian`).
+        form's prediction pairs with (:func:`bfr_qp.feedforward.step_linearisation`).
         """
         chart = self.region.rotation
         if self.dt is None:
             _, dev = self.cache.get(configuration, self.t, chart)
-        else:  # the Jacobian of the step's prediction (bfr_qp.feedforward.step_jacobian)
+        else:  # the Jacobian of the step's prediction (bfr_qp.feedforward.step_linearisation)
             dev = self.cache.step_deviation(configuration, self.t, self.dt, self.feedforward, chart)
         return dev.jacobian[self.axes]
 
