@@ -19,7 +19,13 @@ import numpy as np
 
 from ._validation import as_finite_array, as_gain_vector, as_nonnegative_float, as_positive_float
 from .coordinates import coordinate_excess
-from .deviation import Deviation, Frame, compute_deviation, pose_deviation
+from .deviation import (
+    Deviation,
+    Frame,
+    compute_deviation,
+    pose_deviation,
+    rotation_vector_pose_deviation,
+)
 from .exceptions import InvalidParameterError, InvalidRegionError
 from .feedforward import step_linearisation
 from .joint_limits import JointLimitPotential
@@ -245,9 +251,8 @@ class DeviationController:
         itself where the Jacobian does not change over the step. Call it right after
         :meth:`evaluate` (it reads the same kinematic state).
         """
-        rate, J = step_linearisation(
-            deviation, self.path, t, dt, form, self.frame, self.configuration.data
-        )
+        data = self._kinematics[1]  # self.configuration.data
+        rate, J = step_linearisation(deviation, self.path, t, dt, form, self.frame, data)
         if J is deviation.jacobian:
             return rate, deviation
         if self._holds_joints:
@@ -257,7 +262,7 @@ class DeviationController:
     def _forward_kinematics(self, q: np.ndarray) -> None:
         """``self.configuration.update(q)``: the same MuJoCo calls, without its lookups."""
         model, data, qpos, constrained = self._kinematics
-        qpos[:] = q
+        qpos[...] = q  # (faster than qpos[:] = q: no slice object)
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         if constrained:
@@ -270,8 +275,8 @@ class DeviationController:
         else the last step's displacement; ``None`` at the start of a run.
         """
         landing, self._landing = self._landing, None
-        if landing is not None and landing[1] == t and np.array_equal(landing[0], q):
-            return landing[2]
+        if landing is not None and landing[1] == t and landing[0].tolist() == q.tolist():
+            return landing[2] - landing[0]  # the checked step's displacement
         last = self._evaluated
         if last is not None and last[1] < t and last[0].shape == q.shape:
             return q - last[0]
@@ -311,17 +316,19 @@ class DeviationController:
             frame = Frame(*self._frame_args)
             probe = self._probe = (model, data, data.qpos, *frame._pose_views(data))
         model, data, qpos, R, p = probe
-        qpos[:] = q
+        qpos[...] = q
         mujoco.mj_kinematics(model, data)
         path = self.path
         duration = path.timing.duration
         R_d, p_d = path.pose(t if t < duration else duration)
-        chart = self.region.rotation
-        twist = self._twist.twist if chart == "swing_twist" else None
-        delta = pose_deviation(R, p, R_d, p_d, chart, twist)
+        if self.region.rotation == "swing_twist":
+            delta = pose_deviation(R, p, R_d, p_d, "swing_twist", self._twist.twist)
+        else:
+            delta = rotation_vector_pose_deviation(R, p, R_d, p_d)
         evaluated = self._evaluated
         if evaluated is not None and evaluated[0].shape == np.shape(q):
-            self._landing = (evaluated[0], evaluated[1], q - evaluated[0])
+            # (evaluated q, t, where the step lands): _step_guess forms the step if read.
+            self._landing = (evaluated[0], evaluated[1], np.array(q, dtype=float))
         return delta
 
     def reset_twist(self) -> None:

@@ -185,8 +185,14 @@ def position_deviation(Rd: np.ndarray, p: np.ndarray, p_d: np.ndarray) -> so3.Ve
 
 
 @kernel
-def _pose_deviation(R: np.ndarray, p: np.ndarray, Rd: np.ndarray, p_d: np.ndarray) -> np.ndarray:
-    """``[R_d^T (p - p_d); log(R_d^T R)]``: :func:`deviation_from_pose`'s rotation-vector chart."""
+def rotation_vector_pose_deviation(
+    R: np.ndarray, p: np.ndarray, Rd: np.ndarray, p_d: np.ndarray
+) -> np.ndarray:
+    """``[R_d^T (p - p_d); log(R_d^T R)]``: :func:`pose_deviation`'s rotation-vector chart (kernel).
+
+    The arrays as they are (float64, ``R`` and ``Rd`` 3x3, ``p`` and ``p_d`` of 3), a new
+    array of 6 out.
+    """
     x, y, z = position_deviation(Rd, p, p_d)
     phi = so3.log9(so3.mat_t_mul(so3.entries9(Rd), so3.entries9(R)))
     return np.array((x, y, z, phi[0], phi[1], phi[2]))
@@ -218,7 +224,7 @@ def pose_deviation(
 ) -> np.ndarray:
     """:func:`deviation_from_pose` of a nominal pose given as ``(R_d, p_d)`` alone."""
     if chart != "swing_twist":
-        return _pose_deviation(R, p, R_d, p_d)
+        return rotation_vector_pose_deviation(R, p, R_d, p_d)
     delta_p = position_deviation(R_d, p, p_d)
     delta_r, _ = _rotation_part(so3.mat_t_mul(so3.mat9(R_d), so3.mat9(R)), chart, twist_reference)
     return np.array([*delta_p, *delta_r])

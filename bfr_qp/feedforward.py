@@ -84,17 +84,26 @@ def step_feedforward(
     t_end = t_next if t_next < duration else duration
     orientation = path.orientation
     if deviation.chart == "rotation_vector" and isinstance(orientation, FixedOrientation):
-        # delta_r = log(R_d^T R) is the same at t + dt, from the same numbers: its change
-        # is exactly 0, and only the position's is computed, from p_d(s(t + dt)) (the
-        # pose is kept for the landing check at t + dt; no velocities needed).
-        _, p_next = path.pose(t_end)
-        return position_step_rate(orientation.rotation, deviation.p, p_next, deviation.delta, dt)
+        return _fixed_orientation_rate(orientation, deviation, path, t_end, dt)
     nominal_next = path.sample(t_end)
     # The swing-twist chart's twist at t + dt is unwrapped against this step's twist.
     delta_next = deviation_from_pose(
         deviation.R, deviation.p, nominal_next, deviation.chart, float(deviation.delta[5])
     )
     return (delta_next - deviation.delta) / dt
+
+
+def _fixed_orientation_rate(
+    orientation: FixedOrientation, deviation: Deviation, path: NominalPath, t_end: float, dt: float
+) -> np.ndarray:
+    """The step form under a fixed orientation (rotation-vector chart), to ``t_end``.
+
+    ``delta_r = log(R_d^T R)`` is the same at ``t + dt``, from the same numbers: its
+    change is exactly 0, and only the position's is computed, from ``p_d(s(t + dt))``
+    (the pose is kept for the landing check at ``t + dt``; no velocities needed).
+    """
+    _, p_next = path.pose(t_end)
+    return position_step_rate(orientation.rotation, deviation.p, p_next, deviation.delta, dt)
 
 
 @kernel
@@ -139,14 +148,17 @@ def step_linearisation(
 
     """
     t_next = t + dt
-    duration = path.duration
-    if (
-        form == "derivative"
-        or t_next > duration + _END_TOLERANCE
-        or isinstance(path.orientation, FixedOrientation)
-    ):
+    duration = path.timing.duration
+    if form == "derivative" or t_next > duration + _END_TOLERANCE:
+        return deviation.time_derivative, deviation.jacobian  # step_feedforward's
+    t_end = t_next if t_next < duration else duration
+    orientation = path.orientation
+    if isinstance(orientation, FixedOrientation):
+        if deviation.chart == "rotation_vector":  # step_feedforward's, without its checks
+            rate = _fixed_orientation_rate(orientation, deviation, path, t_end, dt)
+            return rate, deviation.jacobian
         return step_feedforward(deviation, path, t, dt, form), deviation.jacobian
-    nominal_next = path.sample(t_next if t_next < duration else duration)
+    nominal_next = path.sample(t_end)
     reference = float(deviation.delta[5]) if deviation.chart == "swing_twist" else None
     later = compute_deviation(frame, data, nominal_next, deviation.chart, reference)
     return (later.delta - deviation.delta) / dt, later.jacobian

@@ -121,6 +121,19 @@ class PositionCurve(abc.ABC):
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(p_d(s), dp_d/ds)``."""
 
+    def sample(self, s: float, sdot: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(p_d(s), dp_d/ds * sdot)``, read-only: the position and its velocity.
+
+        :meth:`evaluate`'s numbers (``dp_d/ds * sdot`` entry by entry); a curve may
+        compute them more directly (:class:`Line`).
+        """
+        p, dp = self.evaluate(s)
+        return _shared(p), _scaled(dp, sdot)
+
+    def position_at(self, s: float) -> np.ndarray:
+        """Return ``p_d(s)``, read-only (:meth:`evaluate`'s, without the derivative)."""
+        return _shared(self.evaluate(s)[0])
+
 
 class OrientationCurve(abc.ABC):
     """Orientation ``R_d(s)`` of the nominal frame, ``s`` in ``[0, 1]``."""
@@ -128,6 +141,19 @@ class OrientationCurve(abc.ABC):
     @abc.abstractmethod
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(R_d(s), w_s)`` with ``w_s`` the world angular velocity per unit ``s``."""
+
+    def sample(self, s: float, sdot: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(R_d(s), w_s * sdot)``, read-only: the rotation and its world angular velocity.
+
+        :meth:`evaluate`'s numbers (``w_s * sdot`` entry by entry; a ``w_s`` that is the
+        shared zero vector as it is).
+        """
+        R, w_s = self.evaluate(s)
+        return _shared(R), w_s if w_s is _ZERO3 else _scaled(w_s, sdot)
+
+    def rotation_at(self, s: float) -> np.ndarray:
+        """Return ``R_d(s)``, read-only (:meth:`evaluate`'s, without the angular velocity)."""
+        return _shared(self.evaluate(s)[0])
 
 
 class FixedPoint(PositionCurve):
@@ -152,8 +178,17 @@ class Line(PositionCurve):
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(p_d(s), dp_d/ds)`` (read-only; ``dp_d/ds`` shared between calls)."""
-        x, y, z, dx, dy, dz = self._scalars  # start + s d, in scalar arithmetic
-        return _frozen3(x + s * dx, y + s * dy, z + s * dz), self._d
+        return self.position_at(s), self._d
+
+    def sample(self, s: float, sdot: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(p_d(s), (end - start) * sdot)``, read-only (entry by entry in floats)."""
+        _, _, _, dx, dy, dz = self._scalars
+        return self.position_at(s), _FROM_BYTES(_PACK3(dx * sdot, dy * sdot, dz * sdot))
+
+    def position_at(self, s: float) -> np.ndarray:
+        """Return ``p_d(s) = start + s (end - start)``, read-only, in scalar arithmetic."""
+        x, y, z, dx, dy, dz = self._scalars
+        return _FROM_BYTES(_PACK3(x + s * dx, y + s * dy, z + s * dz))
 
 
 class Circle(PositionCurve):
@@ -246,6 +281,14 @@ class FixedOrientation(OrientationCurve):
         """Return ``(R_d(s), w_s)`` (read-only arrays, shared between calls)."""
         return self.rotation, _ZERO3
 
+    def sample(self, s: float, sdot: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(R_d, 0)`` (read-only arrays, shared between calls)."""
+        return self.rotation, _ZERO3
+
+    def rotation_at(self, s: float) -> np.ndarray:
+        """Return ``R_d`` (read-only, shared between calls)."""
+        return self.rotation
+
 
 class RotationAboutAxis(OrientationCurve):
     """Orientation turning by ``angle * s`` about a fixed axis.
@@ -301,6 +344,11 @@ class NominalPath:
         self.position = position
         self.orientation = orientation
         self.timing = timing
+        # The curves' sample and pose methods, where they agree with their evaluate.
+        self._position_sample = _paired(position, "sample", PositionCurve)
+        self._position_at = _paired(position, "position_at", PositionCurve)
+        self._orientation_sample = _paired(orientation, "sample", OrientationCurve)
+        self._rotation_at = _paired(orientation, "rotation_at", OrientationCurve)
         self._last_sample: NominalPose | None = None  # sample's one-entry memo
         self._last_pose: tuple[float, np.ndarray, np.ndarray] | None = None  # pose's
 
@@ -341,9 +389,7 @@ class NominalPath:
         if kept is not None and kept[0] == t:
             return kept[1], kept[2]
         s, _ = self.parameter(t)
-        p, _ = self.position.evaluate(s)
-        R, _ = self.orientation.evaluate(s)
-        R, p = _shared(R), _shared(p)
+        R, p = self._rotation_at(s), self._position_at(s)
         self._last_pose = (t, R, p)
         return R, p
 
@@ -357,12 +403,27 @@ class NominalPath:
         if last is not None and last.t == t:
             return last
         s, sdot = self.parameter(t)
-        p, dp = self.position.evaluate(s)
-        R, w_s = self.orientation.evaluate(s)
-        w = w_s if w_s is _ZERO3 else _scaled(w_s, sdot)  # a fixed orientation: w_d = 0
-        pose = _new_pose(NominalPose, (float(t), s, _shared(R), _shared(p), _scaled(dp, sdot), w))
+        p, v = self._position_sample(s, sdot)
+        R, w = self._orientation_sample(s, sdot)
+        pose = _new_pose(NominalPose, (float(t), s, R, p, v, w))
         self._last_sample = pose
         return pose
+
+
+def _paired(curve: object, name: str, base: type) -> Any:
+    """``curve``'s method ``name`` if it agrees with its ``evaluate``, else ``base``'s.
+
+    A curve's own ``sample`` (or ``position_at``, ``rotation_at``) computes
+    :meth:`~PositionCurve.evaluate`'s numbers more directly; a subclass that overrides
+    ``evaluate`` alone (a user's curve derived from :class:`Line`) gets the base class's
+    method, which calls its ``evaluate``. Returns a bound method.
+    """
+    mro = type(curve).__mro__
+    own = next(k for k in mro if name in k.__dict__)
+    evaluates = next(k for k in mro if "evaluate" in k.__dict__)
+    if issubclass(own, evaluates):
+        return getattr(curve, name)
+    return getattr(base, name).__get__(curve)
 
 
 def _unit(v: Sequence[float] | np.ndarray, name: str) -> np.ndarray:

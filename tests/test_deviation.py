@@ -202,7 +202,7 @@ def test_deviation_kernels_compiled_equal_numpy_path(robot_name: str) -> None:
         nominal = moving_path(R, p, phi, 1.0).sample(1.0)
         args = (R, p, nominal.R, nominal.p, nominal.v, nominal.w, jac)
         for kernel, kargs in (
-            (deviation._pose_deviation, args[:4]),
+            (deviation.rotation_vector_pose_deviation, args[:4]),
             (deviation.position_deviation, (nominal.R, p, nominal.p)),
         ):
             fast, slow = kernel(*kargs), numpy_path(kernel)(*kargs)
@@ -228,4 +228,6 @@ def test_deviation_kernels_compiled_equal_numpy_path(robot_name: str) -> None:
         np.testing.assert_allclose(filled[12:].reshape(6, -1), block @ jac, atol=1e-12)
         # Independent reference: delta = [R_d^T (p - p_d); log(R_d^T R)] in numpy.
         expected = np.concatenate((nominal.R.T @ (p - nominal.p), phi))
-        np.testing.assert_allclose(deviation._pose_deviation(*args[:4]), expected, atol=1e-10)
+        np.testing.assert_allclose(
+            deviation.rotation_vector_pose_deviation(*args[:4]), expected, atol=1e-10
+        )

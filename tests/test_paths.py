@@ -223,3 +223,42 @@ def test_a_curves_own_array_is_copied_not_frozen() -> None:
     pose = NominalPath(curve, FixedOrientation(R0), LinearTiming(2.0)).sample(1.0)
     assert curve.point.flags.writeable and not pose.p.flags.writeable
     assert pose.p.tolist() == [0.5, 0.0, 0.0]
+
+
+@pytest.mark.parametrize("position", POSITIONS)
+@pytest.mark.parametrize("orientation", ORIENTATIONS)
+def test_curve_sample_is_evaluate_scaled_bit_for_bit(position: str, orientation: str) -> None:
+    """A curve's sample / position_at / rotation_at give evaluate's numbers exactly."""
+    pos, ori = POSITIONS[position](), ORIENTATIONS[orientation]()
+    for s, sdot in ((0.0, 0.7), (0.37, 1.3), (1.0, 0.0), (0.81, -0.4)):
+        p, dp = pos.evaluate(s)
+        p2, v = pos.sample(s, sdot)
+        assert p2.tolist() == p.tolist() and v.tolist() == [x * sdot for x in dp.tolist()]
+        assert pos.position_at(s).tolist() == p.tolist()
+        R, w_s = ori.evaluate(s)
+        R2, w = ori.sample(s, sdot)
+        assert R2.tolist() == R.tolist() and w.tolist() == [x * sdot for x in w_s.tolist()]
+        assert ori.rotation_at(s).tolist() == R.tolist()
+        for arr in (p2, v, R2, w, pos.position_at(s), ori.rotation_at(s)):
+            assert not arr.flags.writeable
+
+
+def test_a_subclass_overriding_evaluate_alone_is_sampled_through_it() -> None:
+    """A Line subclass with its own evaluate: sample and pose use that evaluate."""
+
+    class Shifted(Line):
+        def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+            return np.array([s, 1.0, 2.0]), np.array([1.0, 0.0, 0.0])
+
+    class Turned(FixedOrientation):
+        def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+            return so3.exp(np.array([0.0, 0.0, s])), np.array([0.0, 0.0, 1.0])
+
+    path = NominalPath(Shifted([0.0] * 3, [1.0, 1.0, 1.0]), Turned(R0), LinearTiming(2.0))
+    pose = path.sample(1.0)
+    assert pose.p.tolist() == [0.5, 1.0, 2.0] and pose.v.tolist() == [0.5, 0.0, 0.0]
+    np.testing.assert_array_equal(pose.R, so3.exp(np.array([0.0, 0.0, 0.5])))
+    assert pose.w.tolist() == [0.0, 0.0, 0.5]
+    R, p = path.pose(0.5)
+    assert p.tolist() == [0.25, 1.0, 2.0]
+    np.testing.assert_array_equal(R, so3.exp(np.array([0.0, 0.0, 0.25])))
