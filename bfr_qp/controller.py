@@ -212,13 +212,15 @@ class DeviationController:
         With the swing-twist chart the twist is unwrapped against the previous
         evaluation's (re-evaluating the same ``(q, t)`` gives the same twist); a new run
         (``t`` going back) or a jump restarts it (:class:`~bfr_qp.swing_twist.TwistMemory`).
+        The deviation carries a :attr:`~bfr_qp.deviation.Deviation.step_guess` where a
+        bounded coordinate reads it (a tilt cone), else ``None``.
         """
         if type(q) is not np.ndarray or q.dtype is not _FLOAT:
             q = np.asarray(q, dtype=float)
         self._forward_kinematics(q)
         nominal = self.path.sample(t)
-        guess = self._step_guess(q, t)
         region = self.region
+        guess = None if region.tilt_cone is None else self._step_guess(q, t)
         if region.rotation == "swing_twist":
             twist = self._twist
             deviation = compute_deviation(
@@ -305,9 +307,10 @@ class DeviationController:
         Uses a second kinematic state, so the controller's own configuration (and what
         its tasks cached) stays as it is. A swing-twist twist is unwrapped against the
         current step's (the last :meth:`evaluate`), as the step feedforward's is. The
-        step ``q - q_evaluated`` from the last evaluated state is remembered: if that
-        state is evaluated again (the step is solved again), its
-        :class:`~bfr_qp.deviation.Deviation` carries it as ``step_guess``.
+        step ``q - q_evaluated`` from the last evaluated state is remembered (for a
+        region with a tilt cone, the one reader): if that state is evaluated again (the
+        step is solved again), its :class:`~bfr_qp.deviation.Deviation` carries it as
+        ``step_guess`` (:meth:`_step_guess` forms it then).
         """
         probe = self._probe
         if probe is None:  # the pose needs mj_kinematics alone (no mj_comPos)
@@ -326,9 +329,9 @@ class DeviationController:
         else:
             delta = rotation_vector_pose_deviation(R, p, R_d, p_d)
         evaluated = self._evaluated
-        if evaluated is not None and evaluated[0].shape == np.shape(q):
-            # (evaluated q, t, where the step lands): _step_guess forms the step if read.
-            self._landing = (evaluated[0], evaluated[1], np.array(q, dtype=float))
+        if self.region.tilt_cone is not None and evaluated is not None:
+            if evaluated[0].shape == np.shape(q):  # (evaluated q, t, where the step lands):
+                self._landing = (evaluated[0], evaluated[1], np.array(q, dtype=float))
         return delta
 
     def reset_twist(self) -> None:

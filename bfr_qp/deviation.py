@@ -88,7 +88,8 @@ class Deviation(NamedTuple):
             or, when a step checked by forward kinematics is solved again, that step's:
             :meth:`~bfr_qp.controller.DeviationController.evaluate`); ``None`` at the
             start of a run. Nonlinear bounded coordinates (a tilt cone) are linearised
-            where it lands.
+            where it lands; for a region without them nothing reads it, and ``evaluate``
+            leaves it ``None``.
 
     """
 

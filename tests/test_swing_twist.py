@@ -456,3 +456,25 @@ def test_re_solved_step_linearises_the_tilt_at_its_landing():
     # Time going back (a new run): no guess.
     _, fresh, _ = ctrl.evaluate(q, 0.0)
     assert fresh.step_guess is None
+
+
+def test_a_box_region_gets_no_step_guess_and_the_same_step():
+    """Without a tilt cone nothing reads step_guess: evaluate leaves it None, and the
+    deviation is the same as with a guess (the guess enters only the cone's row)."""
+    robot = load_robot("panda")
+    q = robot.home + 0.1
+    frame = Frame(robot.model, robot.frame_name, robot.frame_type)
+    R, p = frame.pose(_kinematics(robot.model, q))
+    path = _spinning_path(R, p, np.array([0.2, 0.0, 1.0]), 0.0)
+    box = Region.from_axes(
+        tracked=["x", "y"], bounded={"z": (-0.01, 0.01), "rx": (-0.2, 0.2)}, free=["ry", "rz"]
+    )
+    ctrl = DeviationController(robot, path, box)
+    _, first, _ = ctrl.evaluate(q, 0.0)
+    dq = np.full(robot.nv, 1e-3)
+    ctrl.delta_at(q + dq, 0.004)
+    _, again, _ = ctrl.evaluate(q, 0.0)  # the re-solve's state
+    _, nxt, _ = ctrl.evaluate(q + dq, 0.004)  # the next step's
+    assert first.step_guess is None and again.step_guess is None and nxt.step_guess is None
+    np.testing.assert_array_equal(again.delta, first.delta)
+    np.testing.assert_array_equal(again.jacobian, first.jacobian)
