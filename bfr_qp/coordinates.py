@@ -131,8 +131,12 @@ class _Layout:
         for seen, cached in self._recent:
             if seen is bounds:
                 return cached
-        lo, hi = _coordinate_bounds(region, bounds)
-        cached = (_read_only(lo), _read_only(hi), _read_only(_widths(lo, hi)))
+        if region.tilt_cone is None:  # one kernel call: the rows lo, hi, width
+            rows = _read_only(box_bound_rows(bounds.lo, bounds.hi, region.bounded))
+            cached = (rows[0], rows[1], rows[2])  # read-only views
+        else:
+            lo, hi = _coordinate_bounds(region, bounds)
+            cached = (_read_only(lo), _read_only(hi), _read_only(_widths(lo, hi)))
         if len(self._recent) == _RECENT:
             del self._recent[0]
         self._recent.append((bounds, cached))
@@ -140,6 +144,9 @@ class _Layout:
 
 
 _RECENT = 3  # bounds whose coordinate bounds a _Layout keeps
+
+
+_FLOAT = np.dtype(np.float64)
 
 
 def _layout(region: Region) -> _Layout:
@@ -451,11 +458,45 @@ def excess_in_widths(value: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.nd
 
 
 def _widths(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Bound widths: ``hi - lo``, or the finite bound's distance from 0 (one-sided)."""
-    width = hi - lo
-    if width.ndim == 1 and all(-math.inf < w < math.inf for w in width.tolist()):
-        return width  # both sides finite everywhere: np.where would return width
-    return np.where(np.isfinite(width), width, np.where(np.isfinite(hi), hi, -lo))
+    """Bound widths (:func:`widths_of`) of broadcast ``lo``, ``hi`` of any shape."""
+    if type(lo) is np.ndarray and type(hi) is np.ndarray and lo.ndim == 1 == hi.ndim:
+        if lo.shape == hi.shape and lo.dtype == _FLOAT == hi.dtype:
+            return widths_of(lo, hi)
+    lo, hi = np.broadcast_arrays(np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
+    flat = [np.ascontiguousarray(a).ravel() for a in (lo, hi)]
+    return widths_of(*flat).reshape(lo.shape)
+
+
+@kernel
+def widths_of(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Bound widths: ``hi - lo``, or the finite bound's distance from 0 (one-sided).
+
+    1-D arrays of one size; where ``hi - lo`` is not finite the width is ``hi`` if
+    that is finite, else ``-lo``.
+    """
+    out = np.empty(lo.size)
+    for i in range(lo.size):
+        width = hi[i] - lo[i]
+        if not np.isfinite(width):
+            width = hi[i] if np.isfinite(hi[i]) else -lo[i]
+        out[i] = width
+    return out
+
+
+@kernel
+def box_bound_rows(lo: np.ndarray, hi: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """``[lo; hi; width]`` of the bounded axes ``axes`` of a box region, shape (3, m).
+
+    ``lo`` and ``hi`` are a :class:`~bfr_qp.region.RegionBounds`' six entries; the
+    widths are :func:`widths_of`'s.
+    """
+    m = axes.size
+    out = np.empty((3, m))
+    for i in range(m):
+        out[0, i] = lo[axes[i]]
+        out[1, i] = hi[axes[i]]
+    out[2] = widths_of(out[0], out[1])
+    return out
 
 
 def _excess(value: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: np.ndarray) -> np.ndarray:

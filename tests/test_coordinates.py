@@ -11,6 +11,7 @@ from bfr_qp.coordinates import (
     coordinate_bounds,
     coordinate_excess,
     coordinate_values,
+    excess_in_widths,
 )
 
 REGION = Region.from_axes(
@@ -80,3 +81,28 @@ def test_coordinate_kernels_compiled_equal_numpy_and_the_formulas():
         py = numpy_path(excess_of)(value, lo, hi, width)
         np.testing.assert_array_equal(py, excess_of(value, lo, hi, width))
         np.testing.assert_array_equal(py, np.abs(value - np.clip(value, lo, hi)) / width)
+
+
+def test_bound_width_kernels_compiled_equal_numpy_and_the_formula():
+    """widths_of and box_bound_rows: compiled = numpy path (bit for bit), and the
+    width rule: hi - lo, else the finite bound's distance from 0 (one-sided), else inf."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.coordinates import box_bound_rows, widths_of
+
+    rng = np.random.default_rng(5)
+    inf = np.inf
+    for _ in range(40):
+        lo, hi = -rng.uniform(0.1, 1.0, 6), rng.uniform(0.1, 1.0, 6)
+        lo[rng.random(6) < 0.3] = -inf
+        hi[rng.random(6) < 0.3] = inf
+        ref = np.where(np.isfinite(hi - lo), hi - lo, np.where(np.isfinite(hi), hi, -lo))
+        for kernel in (widths_of, numpy_path(widths_of)):
+            np.testing.assert_array_equal(kernel(lo, hi), ref)
+        axes = np.flatnonzero(rng.random(6) < 0.6)
+        rows = box_bound_rows(lo, hi, axes)
+        np.testing.assert_array_equal(rows, numpy_path(box_bound_rows)(lo, hi, axes))
+        np.testing.assert_array_equal(rows, np.stack([lo[axes], hi[axes], ref[axes]]))
+    # excess_in_widths broadcasts (a recorded run against one set of bounds).
+    lo, hi = np.array([-0.1, -inf]), np.array([0.3, 0.2])
+    got = excess_in_widths(np.array([[0.5, 0.0], [0.0, 0.6]]), lo, hi)
+    np.testing.assert_allclose(got, [[0.5, 0.0], [0.0, 2.0]], rtol=1e-15)
