@@ -102,7 +102,7 @@ def test_active_constraints_are_named_only_when_read():
 
 
 def _random_stage(rng, n=7, mineq=8, meq=2):
-    """A stage as direct_stage fills it: H, and DaqpBuffers holding its rows."""
+    """A stage as FallbackChain.direct fills it: H, and DaqpBuffers holding its rows."""
     from bfr_qp.qp.backends import DaqpBuffers
     from bfr_qp.qp.fallback import velocity_rows
 

@@ -133,7 +133,7 @@ def test_solver_failing_at_every_stage_raises_and_controller_recovers(monkeypatc
 
 
 def test_direct_daqp_stage_failing_is_solved_again_and_says_why(monkeypatch):
-    # The direct DAQP stage (fallback.direct_stage) leaves any failure to solve_stage,
+    # The direct DAQP stage (FallbackChain.direct) leaves any failure to solve_stage,
     # which records it: a crash of the direct call, then DAQP as usual (daqp.solve).
     import bfr_qp.qp.backends as backends
 
@@ -151,7 +151,7 @@ def test_direct_daqp_stage_failing_is_solved_again_and_says_why(monkeypatch):
         raise RuntimeError("daqp crashed")
 
     monkeypatch.setattr(backends._daqp, "solve", counted)
-    monkeypatch.setattr(qp.backend, "solve_filled", crash)
+    monkeypatch.setattr(qp.backend, "solve_in_place", crash)
     step = qp.step(robot.home, 0.0, 1e-3)
     assert step.info["status"] == "optimal" and step.info["fallback"] is None
     assert step.info["tried"] == [("optimal", "solved")]

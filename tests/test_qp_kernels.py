@@ -15,7 +15,7 @@ import pytest
 from bfr_qp.compiled import numpy_path
 from bfr_qp.qp.assembly import UNBOUNDED, box_intersection, joint_box
 from bfr_qp.qp.backends import DaqpBuffers, daqp_rows
-from bfr_qp.qp.controller import accepted_step
+from bfr_qp.qp.controller import accepted_step, checked_step
 from bfr_qp.qp.fallback import rows_satisfied, stacked_satisfied, velocity_rows, velocity_units
 from bfr_qp.qp.memory import (
     clear_of_bounds,
@@ -306,6 +306,34 @@ def test_velocity_rows_and_stacked_satisfied(seed: int) -> None:
             if bb is not None:
                 ok &= np.all(np.abs(AA @ x - b_v) <= tol * (1 + np.abs(b_v)))
             assert bool(ok) == expected
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_checked_step(seed: int) -> None:
+    """The direct stage's check and projection in one call: stacked_satisfied, then accepted_step."""
+    rng = np.random.default_rng(seed)
+    n, m, e, dt = 7, 4, 2, 4e-3
+    c, lb, ub = rng.normal(size=n), -rng.uniform(0, 1e-3, n), rng.uniform(0, 1e-3, n)
+    x0 = rng.uniform(lb, ub) / dt  # a velocity inside the box, on the equalities, below G
+    G, A = rng.normal(size=(m, n)), rng.normal(size=(e, n))
+    h, b = (G @ x0 + rng.uniform(0, 1e-3, m)) * dt, (A @ x0) * dt
+    q, delta, J = rng.normal(size=n), rng.normal(size=6), rng.normal(size=(6, n))
+    ff = rng.normal(size=6)
+    buf = DaqpBuffers(n, m, e, n)
+    velocity_rows(buf.rows, buf.vectors, buf.sense, 1.0 / dt, c, lb, ub, G, h, A, b)
+    verdicts = set()
+    for scale in (0.0, 1e-9, 1e-3, 1.0):
+        x = x0 + rng.normal(size=n) * scale
+        args = (x, buf.rows, buf.vectors, m, 1e-6, lb, ub, dt, q, delta, J, ff)
+        py, nb = _both(checked_step, *args)
+        ok = stacked_satisfied(x, buf.rows, buf.vectors, m, 1e-6)
+        verdicts.add(ok)
+        if ok:
+            np.testing.assert_array_equal(py, accepted_step(x, lb, ub, dt, q, delta, J, ff))
+            np.testing.assert_allclose(nb, py, rtol=RTOL)
+        else:
+            assert py.size == nb.size == 0
+    assert verdicts == {True, False}
 
 
 def _recovery_reference(d, gd, value, lo, hi, lo_next, hi_next, k, sign, rate, gain, band, dt):

@@ -35,18 +35,18 @@ def _run(controller: QPController, scenario, steps: int, monkeypatch) -> tuple[i
     """Closed-loop steps; returns (deviation evaluations, solves)."""
     counts = {"deviation": 0, "solve": 0}
     compute = base.compute_deviation
-    run = controller.chain.run
+    direct = controller.chain.direct  # every solve with DAQP starts with its direct stage
 
     def counting_compute(*args, **kwargs):
         counts["deviation"] += 1
         return compute(*args, **kwargs)
 
-    def counting_run(problem):
+    def counting_direct(problem):
         counts["solve"] += 1
-        return run(problem)
+        return direct(problem)
 
     monkeypatch.setattr(base, "compute_deviation", counting_compute)
-    monkeypatch.setattr(controller.chain, "run", counting_run)
+    monkeypatch.setattr(controller.chain, "direct", counting_direct)
     q = scenario.start.copy()
     dt = scenario.dt
     for k in range(steps):

@@ -286,6 +286,16 @@ class DaqpBackend(SolverBackend):
         either way. Returns the solution (a new array) or ``None`` unless DAQP's exit
         flag is positive.
         """
+        x = self.solve_in_place(H, buffers)
+        return x.copy() if x is buffers.x else x
+
+    def solve_in_place(self, H: np.ndarray, buffers: DaqpBuffers) -> np.ndarray | None:
+        """:meth:`solve_filled` without the copy: the C call's solution is ``buffers.x``.
+
+        That array is overwritten by the next solve on the same buffers: the caller
+        reads it before (the fallback chain's first stage forms the accepted step from
+        it, :func:`~bfr_qp.qp.controller.checked_step`).
+        """
         buf = buffers
         if self.options != self._c_options:  # options changed since: settings again
             self._set_c_call()
@@ -297,7 +307,7 @@ class DaqpBackend(SolverBackend):
         if H is not buf.H:
             buf.point_at(H)
         self._c_call[0](*buf.addresses, self._settings_address)
-        return buf.x.copy() if buf.result.exitflag > 0 else None
+        return buf.x if buf.result.exitflag > 0 else None
 
     def buffers(self, ms: int, mineq: int, meq: int, n: int) -> DaqpBuffers:
         """The :class:`DaqpBuffers` of this problem shape (kept, the last 17 shapes)."""

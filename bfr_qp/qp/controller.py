@@ -62,7 +62,7 @@ from .acceleration_limit import AccelerationLimit
 from .assembly import JointBox, ProblemAssembler, StepProblem
 from .backends import SolverBackend, make_backend
 from .diagnostics import ActiveConstraints
-from .fallback import CHECK_TOLERANCE, STATUSES, ChainResult, FallbackChain
+from .fallback import CHECK_TOLERANCE, STATUSES, FallbackChain, stacked_satisfied
 from .kinematics import DeviationCache
 from .memory import LANDING_TOLERANCE, CurvatureEstimate, clear_of_bounds, lands_within
 from .region_limit import RegionLimit, check_gain
@@ -504,34 +504,61 @@ class QPController(DeviationController):
     def _solve(
         self, state: _StepState, dev: Deviation, correction: np.ndarray | None
     ) -> ControlStep:
-        """Run the fallback chain on ``state.problem``; the step and its prediction."""
+        """Run the fallback chain on ``state.problem``; the step and its prediction.
+
+        The common case, stage 1 solved by DAQP directly, is checked and projected by
+        one :func:`checked_step`; anything else goes through
+        :meth:`~bfr_qp.qp.fallback.FallbackChain.run` and :func:`accepted_step`.
+        """
         problem = state.problem
         assert problem is not None
-        t, dt = state.t, state.dt
+        t, dt, q, ff = state.t, state.dt, state.q, state.feedforward
         self.memory.applied_correction = correction
         self.forget_prediction()
         self.last_qdot = None
-        chain = self.chain.run(problem)
-        if chain.v is None:
-            raise InfeasibleError(
-                f"QP step at t={t} failed at every stage: "
-                + "; ".join(f"{stage}: {outcome}" for stage, outcome in chain.tried)
-            )
-        # The box holds exactly (solver tolerances would show as 1e-5 of a_max dt).
+        chain = self.chain
         box = problem.box
-        n = chain.v.size
-        step = accepted_step(
-            chain.v, box.lb, box.ub, dt, state.q, dev.delta, dev.jacobian, state.feedforward
-        )
-        chain.v, x = step[:n], step[n : 2 * n]
-        info = self._info(chain, problem, x, state)
+        found = chain.direct(problem)
+        step = None
+        if found is not None:
+            x, buf, mineq = found
+            tol = chain.check_tolerance
+            step = checked_step(
+                x,
+                buf.rows,
+                buf.vectors,
+                mineq,
+                tol,
+                box.lb,
+                box.ub,
+                dt,
+                q,
+                dev.delta,
+                dev.jacobian,
+                ff,
+            )
+        if step is not None and step.size:
+            status, tried, slack = "optimal", [("optimal", "solved")], None
+        else:
+            result = chain.run(problem, direct=False)
+            if result.v is None:
+                raise InfeasibleError(
+                    f"QP step at t={t} failed at every stage: "
+                    + "; ".join(f"{stage}: {outcome}" for stage, outcome in result.tried)
+                )
+            # The box holds exactly (solver tolerances would show as 1e-5 of a_max dt).
+            step = accepted_step(result.v, box.lb, box.ub, dt, q, dev.delta, dev.jacobian, ff)
+            status, tried, slack = result.status, result.tried, result.slack
+        n = problem.c.size
+        v, x = step[:n], step[n : 2 * n]
+        info = self._info(status, tried, slack, problem, x, state)
         if self.curvature_correction:
             self.remember_prediction(step[2 * n : 3 * n], t + dt, step[3 * n : -1])
             self.memory.record_step(x, float(step[-1]))
-        self.last_qdot = chain.v
+        self.last_qdot = v
         if state.reported is not None and state.reported is not state.deviation:
             dev = dev._replace(jacobian=state.reported.jacobian)  # J_delta at (q, t)
-        return ControlStep(chain.v, dev, state.nominal, state.bounds, info)
+        return ControlStep(v, dev, state.nominal, state.bounds, info)
 
     def _set_pieces(self, t: float, dt: float, correction: np.ndarray | None) -> None:
         """Set the pieces' time, step length and prediction correction."""
@@ -551,16 +578,26 @@ class QPController(DeviationController):
             self.tracking_task.set_prediction_error(correction)
 
     def _info(
-        self, chain: ChainResult, problem: StepProblem, x: np.ndarray, state: _StepState
+        self,
+        status: str,
+        tried: list[tuple[str, str]],
+        slack: np.ndarray | None,
+        problem: StepProblem,
+        x: np.ndarray,
+        state: _StepState,
     ) -> dict[str, Any]:
-        """The step's ``info`` (active constraints computed when read), with ``state``'s."""
+        """The step's ``info`` (active constraints computed when read), with ``state``'s.
+
+        ``status``, ``tried`` and ``slack`` are the fallback chain's
+        (:class:`~bfr_qp.qp.fallback.ChainResult`), ``x`` the accepted displacement.
+        """
         G = h = None
         if problem.n_region:
             G, h = problem.blocks[0].G, problem.blocks[0].h
-        tried, box = chain.tried, problem.box
+        box = problem.box
         assert state.info is not None
         info: dict[str, Any] = {
-            "status": chain.status,
+            "status": status,
             "fallback": None if len(tried) == 1 else _describe_fallback(tried),
             "tried": tried,
             "solver": self.backend.name,
@@ -568,7 +605,7 @@ class QPController(DeviationController):
                 x,
                 G,
                 h,
-                chain.slack,
+                slack,
                 _LazyRowNames(self.region_limit),
                 box,
                 self.joint_names,
@@ -576,8 +613,8 @@ class QPController(DeviationController):
             ),
             **state.info,
         }
-        if chain.slack is not None:
-            info["slack"] = chain.slack
+        if slack is not None:
+            info["slack"] = slack
         if self.acceleration_limit is not None:
             clipped, names = box.clipped, self.joint_names
             info["joint_box_clipped"] = [names[j] for j in clipped.tolist()] if clipped.size else []
@@ -660,6 +697,36 @@ def accepted_step(
     out[3 * n : 3 * n + m] = delta + np.dot(jacobian, dq) + feedforward * dt
     out[3 * n + m] = np.dot(dq, dq)
     return out
+
+
+@kernel
+def checked_step(
+    x: np.ndarray,
+    rows: np.ndarray,
+    vectors: np.ndarray,
+    mineq: int,
+    tolerance: float,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    dt: float,
+    q: np.ndarray,
+    delta: np.ndarray,
+    jacobian: np.ndarray,
+    feedforward: np.ndarray,
+) -> np.ndarray:
+    """:func:`accepted_step` of DAQP's stage-1 solution ``x``, if it passes the stage's check.
+
+    The check is :func:`~bfr_qp.qp.fallback.stacked_satisfied` on the rows DAQP solved
+    (``rows``, ``vectors``, ``mineq`` of :meth:`~bfr_qp.qp.fallback.FallbackChain.direct`);
+    the rest are :func:`accepted_step`'s arguments. One call instead of two.
+
+    Returns:
+        :func:`accepted_step`'s array, or an empty array when ``x`` fails the check.
+
+    """
+    if not stacked_satisfied(x, rows, vectors, mineq, tolerance):
+        return np.empty(0)
+    return accepted_step(x, lb, ub, dt, q, delta, jacobian, feedforward)
 
 
 def _finite_floats(value: object) -> bool:

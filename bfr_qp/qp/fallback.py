@@ -28,7 +28,7 @@ import numpy as np
 
 from ..compiled import kernel
 from .assembly import UNBOUNDED, StepProblem
-from .backends import DaqpBackend, QPProblem, SolverBackend, daqp_rows
+from .backends import DaqpBackend, DaqpBuffers, QPProblem, SolverBackend, daqp_rows
 
 CHECK_TOLERANCE = 1e-6
 """Default relative tolerance of the solution check (see the module docstring)."""
@@ -244,40 +244,6 @@ def stacked_satisfied(
     )
 
 
-def direct_stage(
-    backend: DaqpBackend,
-    H: np.ndarray,
-    inv: float,
-    step_arrays: tuple[np.ndarray, ...],
-    G: np.ndarray | None,
-    h: np.ndarray | None,
-    A: np.ndarray | None,
-    b: np.ndarray | None,
-    tolerance: float,
-) -> np.ndarray | None:
-    """A stage's checked solution by DAQP on its own arrays, or ``None`` (any failure).
-
-    The same numbers as :func:`solve_stage` on the stage's velocity-unit
-    :class:`~bfr_qp.qp.backends.QPProblem` (:func:`velocity_rows` fills DAQP's arrays
-    with them, :meth:`~bfr_qp.qp.backends.DaqpBackend.solve_filled` solves them,
-    :func:`stacked_satisfied` is the same check), without the problem's objects;
-    ``step_arrays`` is ``(c, lb, ub)`` in displacement units, with ``lb``, ``ub`` of
-    the problem's size (the box is square). A failure is left to :func:`solve_stage`,
-    which solves again and says why.
-    """
-    c, lb, ub = step_arrays
-    mineq = 0 if h is None else h.size
-    buf = backend.buffers(ub.size, mineq, 0 if b is None else b.size, c.size)
-    velocity_rows(buf.rows, buf.vectors, buf.sense, inv, c, lb, ub, G, h, A, b)
-    try:
-        x = backend.solve_filled(H, buf)
-    except Exception:  # noqa: BLE001 - solve_stage records it
-        return None
-    if x is None or not stacked_satisfied(x, buf.rows, buf.vectors, mineq, tolerance):
-        return None
-    return x
-
-
 class FallbackChain:
     """Runs the stages of the module docstring on a :class:`StepProblem`.
 
@@ -304,29 +270,54 @@ class FallbackChain:
         self.tracking_weight = tracking_weight
         self.slack_weight = slack_weight
 
-    def run(self, step: StepProblem) -> ChainResult:
+    def direct(self, step: StepProblem) -> tuple[np.ndarray, DaqpBuffers, int] | None:
+        """Stage 1 by DAQP on its own arrays, when that applies; the solution unchecked.
+
+        With a :class:`~bfr_qp.qp.backends.DaqpBackend` and stage 1's rows (the tracked
+        rows as equalities, or none): :func:`velocity_rows` fills DAQP's arrays with the
+        stage's velocity-unit problem (the numbers :func:`solve_stage` would hand it as a
+        :class:`~bfr_qp.qp.backends.QPProblem`, without the problem's objects) and
+        :meth:`~bfr_qp.qp.backends.DaqpBackend.solve_in_place` solves them.
+
+        Returns:
+            ``(x, buffers, mineq)``: the solution (``buffers.x`` itself, overwritten by
+            the next solve), the filled buffers and the number of inequality rows, for
+            :func:`stacked_satisfied`, the check every stage's solution passes; ``None``
+            when this does not apply or DAQP failed (then :meth:`run` with
+            ``direct=False`` solves the stage again, the general way, and says why).
+
+        """
+        backend = self.backend
+        if not isinstance(backend, DaqpBackend) or (step.A is not None and not self.hard_tracking):
+            return None
+        G, h = step.stacked_inequalities()
+        c, lb, ub, b = step.c, step.box.lb, step.box.ub, step.b
+        mineq = 0 if h is None else h.size
+        buf = backend.buffers(ub.size, mineq, 0 if b is None else b.size, c.size)
+        velocity_rows(buf.rows, buf.vectors, buf.sense, 1.0 / step.dt, c, lb, ub, G, h, step.A, b)
+        try:
+            x = backend.solve_in_place(step.H, buf)
+        except Exception:  # noqa: BLE001 - solve_stage records it
+            return None
+        return None if x is None else (x, buf, mineq)
+
+    def run(self, step: StepProblem, direct: bool = True) -> ChainResult:
         """Try the stages in order; the first solution found is the result.
 
         ``step``'s arrays are only read; the stages' velocity-unit arrays come from one
-        :func:`velocity_units` call.
+        :func:`velocity_units` call. With ``direct`` (and DAQP), stage 1 is first tried
+        by :meth:`direct` and checked by :func:`stacked_satisfied`; a failure there is
+        solved again the general way (by :func:`solve_stage`, which says why).
         """
+        if direct:
+            found = self.direct(step)
+            if found is not None:
+                x, buf, mineq = found
+                if stacked_satisfied(x, buf.rows, buf.vectors, mineq, self.check_tolerance):
+                    return ChainResult(x.copy(), "optimal", [("optimal", "solved")])
         inv = 1.0 / step.dt
         G, h = step.stacked_inequalities()
         hard = step.A is not None and self.hard_tracking
-        if isinstance(self.backend, DaqpBackend) and (hard or step.A is None):
-            v = direct_stage(
-                self.backend,
-                step.H,
-                inv,
-                (step.c, step.box.lb, step.box.ub),
-                G,
-                h,
-                step.A,
-                step.b,
-                self.check_tolerance,
-            )
-            if v is not None:  # the common case: stage 1 solved and checked
-                return ChainResult(v, "optimal", [("optimal", "solved")])
         n = step.c.size
         units = velocity_units(inv, step.c, step.box.lb, step.box.ub, h, step.b)
         c_v, lb_v, ub_v = units[:n], units[n : 2 * n], units[2 * n : 3 * n]
