@@ -198,7 +198,11 @@ class DaqpBuffers:
             address(self.bupper), address(self.blower), address(self.sense), None, 0, 0,
         )  # fmt: skip
         self.result = _DaqpResult(address(self.x), address(self.lam))
-        self.addresses = (ctypes.addressof(self.result), ctypes.addressof(self.problem))
+        # The C call's pointer arguments, built once (converting ints costs every call).
+        self.addresses = (
+            c_void_p(ctypes.addressof(self.result)),
+            c_void_p(ctypes.addressof(self.problem)),
+        )
         self.H: np.ndarray | None = None  # the Hessian the problem struct points at
         self._H_data: np.ndarray | None = None
 
@@ -248,7 +252,7 @@ class DaqpBackend(SolverBackend):
         self._c_options = dict(self.options)
         self._c_call = _daqp_c_call(self._c_options)
         settings = None if self._c_call is None else self._c_call[1]
-        self._settings_address = 0 if settings is None else ctypes.addressof(settings)
+        self._settings_address = c_void_p(0 if settings is None else ctypes.addressof(settings))
 
     @property
     def calls_c(self) -> bool:

@@ -47,7 +47,6 @@ class ActiveConstraints(Mapping[str, list[str]]):
     ):
         self._args = (dq, region_G, region_h, slack, region_names, box, joint_names, tolerance)
         self._names: dict[str, list[str]] | None = None
-        self._keys = ("region", *box.parts)
 
     def _computed(self) -> dict[str, list[str]]:
         if self._names is None:
@@ -57,11 +56,15 @@ class ActiveConstraints(Mapping[str, list[str]]):
     def __getitem__(self, key: str) -> list[str]:
         return self._computed()[key]
 
+    def _keys(self) -> tuple[str, ...]:
+        """``"region"`` and the box's parts (read when asked for, as the names)."""
+        return ("region", *self._args[5].parts)
+
     def __iter__(self) -> Iterator[str]:
-        return iter(self._keys)
+        return iter(self._keys())
 
     def __len__(self) -> int:
-        return len(self._keys)
+        return len(self._keys())
 
     def __repr__(self) -> str:
         return f"ActiveConstraints({self._computed()!r})"
