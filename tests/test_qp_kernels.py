@@ -175,11 +175,17 @@ def test_landing_kernels(seed: int) -> None:
         for margin in (None, margin_py):
             ref = _within_reference(value, lo, hi, margin, tol)
             assert _both(coordinates_within, value, lo, hi, margin, tol) == (ref, ref)
-        ref = _within_reference(value, lo, hi, margin_py, tol)
-        assert _both(clear_of_bounds, dq, kappa, miss, delta, axes, False, lo, hi, tol) == (
-            ref,
-            ref,
-        )
+        q = rng.normal(size=nv)
+        q_next = q + dq
+        margin = 2.0 * (kappa * ((q_next - q) @ (q_next - q)) + miss)
+        ref = _within_reference(value, lo, hi, margin, tol)
+        args = (q, q_next, kappa, miss, delta, None, axes, False, lo, hi, tol)
+        assert _both(clear_of_bounds, *args) == (ref, ref)
+        # the rows held the prediction plus the correction fed into them
+        correction = rng.normal(scale=1e-3, size=6)
+        ref = _within_reference((delta + correction)[axes], lo, hi, margin, tol)
+        args = (q, q_next, kappa, miss, delta, correction, axes, False, lo, hi, tol)
+        assert _both(clear_of_bounds, *args) == (ref, ref)
         ref = _within_reference(value, lo, hi, None, tol)
         assert _both(lands_within, delta, axes, False, lo, hi, tol) == (ref, ref)
 

@@ -359,16 +359,15 @@ class QPController(DeviationController):
         memory = self.memory
         if memory.kappa is None or memory.last_error is None or memory.miss is None:
             return False
-        held = predicted
-        if memory.applied_correction is not None:
-            held = predicted + memory.applied_correction
         coordinates = self.region_limit.last_coordinates
         assert coordinates is not None
         return clear_of_bounds(
-            q_next - q,
+            q,
+            q_next,
             memory.kappa,
             memory.miss,
-            held,
+            predicted,
+            memory.applied_correction,
             memory.axes,
             memory.tilt,
             coordinates.lo_next,
@@ -556,8 +555,11 @@ class QPController(DeviationController):
             self.remember_prediction(step[2 * n : 3 * n], t + dt, step[3 * n : -1])
             self.memory.record_step(x, float(step[-1]))
         self.last_qdot = v
-        if state.reported is not None and state.reported is not state.deviation:
-            dev = dev._replace(jacobian=state.reported.jacobian)  # J_delta at (q, t)
+        reported = state.reported  # the deviation at (q, t), J_delta at t (the step's)
+        if reported is not None and reported is not state.deviation:
+            # dev is reported with the step Jacobian (and a re-solve's guess): reported.
+            same = dev.step_guess is reported.step_guess
+            dev = reported if same else reported._replace(step_guess=dev.step_guess)
         return ControlStep(v, dev, state.nominal, state.bounds, info)
 
     def _set_pieces(self, t: float, dt: float, correction: np.ndarray | None) -> None:

@@ -119,23 +119,27 @@ def landing_margins(dq: np.ndarray, kappa: np.ndarray, miss: np.ndarray) -> np.n
 
 @kernel
 def clear_of_bounds(
-    dq: np.ndarray,
+    q: np.ndarray,
+    q_next: np.ndarray,
     kappa: np.ndarray,
     miss: np.ndarray,
-    held: np.ndarray,
+    predicted: np.ndarray,
+    correction: np.ndarray | None,
     axes: np.ndarray,
     tilt: bool,
     lo: np.ndarray,
     hi: np.ndarray,
     tolerance: float,
 ) -> bool:
-    """Whether the deviation ``held`` stays :func:`landing_margins` inside every bound.
+    """Whether the deviation a step's rows held stays :func:`landing_margins` inside every bound.
 
-    ``held`` (shape (6,)) is what a step's rows held; its coordinates
+    The step is ``dq = q_next - q``; its rows held ``predicted + correction`` (shape
+    (6,); ``predicted`` alone without a correction), whose coordinates
     (:func:`~bfr_qp.coordinates.coordinate_rows`) are compared with ``[lo, hi]`` by
     :func:`coordinates_within`.
     """
-    margin = landing_margins(dq, kappa, miss)
+    margin = landing_margins(q_next - q, kappa, miss)
+    held = predicted if correction is None else predicted + correction
     values = coordinate_rows(held.reshape(1, held.size), axes, tilt)[0]
     return coordinates_within(values, lo, hi, margin, tolerance)
 
