@@ -198,7 +198,11 @@ class DaqpBuffers:
             address(self.bupper), address(self.blower), address(self.sense), None, 0, 0,
         )  # fmt: skip
         self.result = _DaqpResult(address(self.x), address(self.lam))
-        self.addresses = (ctypes.addressof(self.result), ctypes.addressof(self.problem))
+        # The C call's pointer arguments, built once (converting ints costs every call).
+        self.addresses = (
+            c_void_p(ctypes.addressof(self.result)),
+            c_void_p(ctypes.addressof(self.problem)),
+        )
         self.H: np.ndarray | None = None  # the Hessian the problem struct points at
         self._H_data: np.ndarray | None = None
 
@@ -248,7 +252,7 @@ class DaqpBackend(SolverBackend):
         self._c_options = dict(self.options)
         self._c_call = _daqp_c_call(self._c_options)
         settings = None if self._c_call is None else self._c_call[1]
-        self._settings_address = 0 if settings is None else ctypes.addressof(settings)
+        self._settings_address = c_void_p(0 if settings is None else ctypes.addressof(settings))
 
     @property
     def calls_c(self) -> bool:
@@ -286,6 +290,16 @@ class DaqpBackend(SolverBackend):
         either way. Returns the solution (a new array) or ``None`` unless DAQP's exit
         flag is positive.
         """
+        x = self.solve_in_place(H, buffers)
+        return x.copy() if x is buffers.x else x
+
+    def solve_in_place(self, H: np.ndarray, buffers: DaqpBuffers) -> np.ndarray | None:
+        """:meth:`solve_filled` without the copy: the C call's solution is ``buffers.x``.
+
+        That array is overwritten by the next solve on the same buffers: the caller
+        reads it before (the fallback chain's first stage forms the accepted step from
+        it, :func:`~bfr_qp.qp.controller.checked_step`).
+        """
         buf = buffers
         if self.options != self._c_options:  # options changed since: settings again
             self._set_c_call()
@@ -297,7 +311,7 @@ class DaqpBackend(SolverBackend):
         if H is not buf.H:
             buf.point_at(H)
         self._c_call[0](*buf.addresses, self._settings_address)
-        return buf.x.copy() if buf.result.exitflag > 0 else None
+        return buf.x if buf.result.exitflag > 0 else None
 
     def buffers(self, ms: int, mineq: int, meq: int, n: int) -> DaqpBuffers:
         """The :class:`DaqpBuffers` of this problem shape (kept, the last 17 shapes)."""
