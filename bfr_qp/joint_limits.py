@@ -12,7 +12,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .exceptions import InvalidModelError
+from .compiled import kernel
+from .exceptions import InvalidModelError, InvalidParameterError
+
+_FLOAT = np.dtype(np.float64)
 
 
 class JointLimitPotential:
@@ -48,8 +51,8 @@ class JointLimitPotential:
         # is exact), in one operation.
         self._half_width_squared = 0.5 * widths**2
         self.nv = model.nv
-        # Every joint limited, in qpos order: no scatter into a zero vector needed.
-        self._all_joints = bool(np.array_equal(self.indices, np.arange(model.nv)))
+        self._ones = np.ones(model.nv)  # the unit gain of gradient (read, never written)
+        self._shape = (model.nq,)
 
     def value(self, q: np.ndarray) -> float:
         """``H(q)``."""
@@ -62,14 +65,50 @@ class JointLimitPotential:
         return np.einsum("ij,ij->i", z, z)
 
     def gradient(self, q: np.ndarray) -> np.ndarray:
-        """``grad H(q)``, shape (nv,), a new array; zero on unlimited joints."""
-        if self._all_joints:
-            g = q - self.middle
-            g /= self._half_width_squared
-            return g
-        g = np.zeros(self.nv)
-        g[self.indices] = (q[self.indices] - self.middle) / self._half_width_squared
-        return g
+        """``grad H(q)``, shape (nv,), a new array; zero on unlimited joints.
+
+        :meth:`scaled_gradient` with ``gain = 1``, ``dt = 1`` (exact products).
+
+        Raises:
+            InvalidParameterError: ``q`` of the wrong shape.
+        """
+        if not (type(q) is np.ndarray and q.dtype == _FLOAT and q.shape == self._shape):
+            q = self._checked(q, "q")
+        out = np.empty(self.nv)
+        joint_limit_gradient(
+            q, self.indices, self.middle, self._half_width_squared, self._ones, 1.0, out
+        )
+        return out
+
+    def scaled_gradient(self, q: np.ndarray, gain: float | np.ndarray, dt: float) -> np.ndarray:
+        """``grad H(q) * gain * dt`` entry by entry, shape (nv,), a new array.
+
+        ``gain`` is a scalar or one entry per dof (e.g. ``k_n`` per joint); the products
+        are taken in that order, so ``gain = 1``, ``dt = 1`` is :meth:`gradient` exactly
+        (and ``gain * gradient(q)`` is ``scaled_gradient(q, gain, 1.0)`` bit for bit). One
+        kernel call (:func:`joint_limit_gradient`).
+
+        Raises:
+            InvalidParameterError: ``q`` or ``gain`` of the wrong shape.
+        """
+        if not (type(q) is np.ndarray and q.dtype == _FLOAT and q.shape == self._shape):
+            q = self._checked(q, "q")
+        if not (type(gain) is np.ndarray and gain.dtype == _FLOAT and gain.shape == self._shape):
+            gain = self._checked(gain, "gain")
+        out = np.empty(self.nv)
+        joint_limit_gradient(
+            q, self.indices, self.middle, self._half_width_squared, gain, float(dt), out
+        )
+        return out
+
+    def _checked(self, value: object, name: str) -> np.ndarray:
+        """``value`` as a float array of shape (nv,) (``nq == nv``; a scalar is repeated)."""
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim == 0:
+            arr = np.full(self._shape, arr)
+        if arr.shape != self._shape:
+            raise InvalidParameterError(f"{name} must have shape {self._shape}, got {arr.shape}")
+        return arr
 
     def secondary_velocity(self, q: np.ndarray, gain: float | np.ndarray) -> np.ndarray:
         """``qdot_n = -k_n grad H(q)`` (``gain``: ``k_n``, or one gain per joint)."""
@@ -91,3 +130,27 @@ class JointLimitPotential:
         """
         qj = q[..., self.indices]
         return np.maximum(np.maximum(self.lower - qj, qj - self.upper), 0.0)
+
+
+@kernel
+def joint_limit_gradient(
+    q: np.ndarray,
+    indices: np.ndarray,
+    middle: np.ndarray,
+    half_width_squared: np.ndarray,
+    gain: np.ndarray,
+    dt: float,
+    out: np.ndarray,
+) -> None:
+    """``grad H(q) * gain * dt`` into ``out``, shape (nv,) (a kernel).
+
+    ``grad H`` is ``(q_j - m_j) / (w_j^2 / 2)`` on the limited joints (``indices``, their
+    qpos addresses, which are their dofs as ``nq == nv``; ``middle``, ``half_width_squared``
+    per limited joint), 0 on the others (the module docstring). Each entry is
+    ``((q_j - m_j) / (w_j^2 / 2)) * gain_j * dt``, in that order.
+    """
+    for j in range(out.size):
+        out[j] = 0.0
+    for k in range(indices.size):
+        j = indices[k]
+        out[j] = (q[j] - middle[k]) / half_width_squared[k] * gain[j] * dt

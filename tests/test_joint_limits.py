@@ -6,8 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from bfr_qp.exceptions import InvalidModelError
-from bfr_qp.joint_limits import JointLimitPotential
+from bfr_qp.compiled import numpy_path
+from bfr_qp.exceptions import InvalidModelError, InvalidParameterError
+from bfr_qp.joint_limits import JointLimitPotential, joint_limit_gradient
 from bfr_qp.robots import load_robot
 
 # Three hinges and a slide; the middle hinge "spin" has no limits.
@@ -88,6 +89,40 @@ def test_unlimited_joint_contributes_nothing(tiny: JointLimitPotential) -> None:
         assert tiny.secondary_velocity(q2, 5.0)[1] == 0.0
     assert tiny.margins(q).shape == (3,)
     assert tiny.violation(q).shape == (3,)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_gradient_kernel_paths_and_formula(tiny: JointLimitPotential, seed: int) -> None:
+    """The kernel's numpy path and the library's call agree to 1e-15 relative (one product
+    chain per entry: in practice bit for bit) and equal the formula
+    ``2 (q - m) / w^2 * gain * dt`` on the limited joints, 0 elsewhere."""
+    rng = np.random.default_rng(seed)
+    for pot, nq in ((tiny, 4), (JointLimitPotential(load_robot("panda").model), 7)):
+        q = rng.uniform(-3.0, 3.0, size=nq)
+        gain, dt = rng.uniform(0.0, 20.0, size=nq), float(rng.uniform(1e-4, 1e-2))
+        args = (q, pot.indices, pot.middle, pot._half_width_squared, gain, dt)
+        outs = []
+        for kernel in (numpy_path(joint_limit_gradient), joint_limit_gradient):
+            out = np.full(nq, np.nan)
+            kernel(*args, out)
+            outs.append(out)
+        np.testing.assert_allclose(outs[0], outs[1], rtol=1e-15, atol=0.0)
+        expected = np.zeros(nq)
+        idx = pot.indices
+        expected[idx] = 2.0 * (q[idx] - pot.middle) / pot.width**2 * gain[idx] * dt
+        np.testing.assert_allclose(outs[1], expected, rtol=1e-14, atol=0.0)
+        # The public forms: gradient is the unit gain and step, exactly.
+        assert np.array_equal(pot.scaled_gradient(q, np.ones(nq), 1.0), pot.gradient(q))
+        assert np.array_equal(pot.scaled_gradient(q, gain, dt), outs[1])
+
+
+def test_gradient_refuses_wrong_shapes(tiny: JointLimitPotential) -> None:
+    with pytest.raises(InvalidParameterError, match="q must have shape"):
+        tiny.gradient(np.zeros(3))
+    with pytest.raises(InvalidParameterError, match="gain must have shape"):
+        tiny.scaled_gradient(np.zeros(4), np.ones(2), 0.01)
+    # Array-likes of the right shape are taken as floats.
+    assert np.array_equal(tiny.gradient([0, 0, 0, 0]), tiny.gradient(np.zeros(4)))
 
 
 def test_secondary_velocity(tiny: JointLimitPotential) -> None:

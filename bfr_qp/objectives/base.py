@@ -18,6 +18,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..exceptions import InvalidParameterError
+from ..joint_limits import JointLimitPotential
 
 
 @runtime_checkable
@@ -74,4 +75,7 @@ def secondary_velocity(
             length): the same product without negating ``gain`` every step.
 
     """
-    return (-gain if negative_gain is None else negative_gain) * objective.gradient(q)
+    scale = -gain if negative_gain is None else negative_gain
+    if type(objective) is JointLimitPotential:  # one kernel call, the same products
+        return objective.scaled_gradient(q, scale, 1.0)
+    return scale * objective.gradient(q)

@@ -99,8 +99,9 @@ class JointLimitObjective(mink.tasks.BaseTask):
         """``-qdot_n dt`` at ``q``: :meth:`target_displacement` negated, the same numbers.
 
         ``k_n grad H dt`` (a sign change is exact), without the two negations; the
-        objective's linear term ``c`` when ``W = I``. For the joint-limit potential, whose
-        gradient is a new array, the products are taken in place (the same numbers).
+        objective's linear term ``c`` when ``W = I``. For the joint-limit potential the
+        products are its :meth:`~bfr_qp.joint_limits.JointLimitPotential.scaled_gradient`
+        (one kernel call; the same numbers).
 
         Raises:
             InvalidParameterError: :meth:`set_dt` was never called.
@@ -109,11 +110,8 @@ class JointLimitObjective(mink.tasks.BaseTask):
         if self.dt is None:
             raise InvalidParameterError("JointLimitObjective needs set_dt(dt) before it is used")
         gain = self.kn if self.gains is None else self.gains
-        if type(self.potential) is JointLimitPotential:  # its gradient is a new array
-            g = self.potential.gradient(q)
-            g *= gain  # in place: the same products as gain * g, then * dt
-            g *= self.dt
-            return g
+        if type(self.potential) is JointLimitPotential:  # one kernel call
+            return self.potential.scaled_gradient(q, gain, self.dt)
         return secondary_velocity(self.potential, q, gain, gain) * self.dt
 
     def compute_qp_objective(self, configuration: mink.Configuration) -> mink.tasks.Objective:
