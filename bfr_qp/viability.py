@@ -476,11 +476,11 @@ def _held_decelerations(
     Y, Linv, ok = _orthonormal_rows(M)
     if not ok:
         return np.empty(0), False
-    W = np.ascontiguousarray(Linv[:, JA.shape[0] :].T).dot(Y)  # the held rows of G^-1 M
+    W = _lower_transposed_times(Linv, JA.shape[0], Y)  # the held rows of G^-1 M
     residual = _deceleration_of_residuals(W, a)
     if h == J.shape[0]:  # every row held
         return _shared(residual, rows, share), True
-    alpha = _deceleration_along(J - J.dot(Y.T).dot(Y), a)
+    alpha = _deceleration_along(_projected_off(J, Y), a)
     alpha[rows] = residual
     return _shared(alpha, rows, share), True
 
@@ -497,7 +497,7 @@ def _orthonormal_rows(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
     (``trace(G^{-1}) = |L^{-1}|^2``). NaN also gives ``ok`` false. The factorisation
     and ``L^{-1}`` of the few rows are written out (no LAPACK call).
     """
-    G = M.dot(M.T)
+    G = _gram(M)
     p = G.shape[0]
     L = np.zeros((p, p))
     trace = 0.0
@@ -527,8 +527,77 @@ def _orthonormal_rows(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
             Linv[i, j] = -t / L[i, i]
             inverse_trace += Linv[i, j] * Linv[i, j]
     if trace * inverse_trace <= _GRAM_LIMIT:
-        return Linv.dot(M), Linv, True
+        return _lower_times(Linv, M), Linv, True
     return M, L, False
+
+
+# The small products of the Gram kernels, as loops over the few rows (numba's ``dot``
+# calls BLAS, which costs more than these sums on a 2-by-7 or 7-by-7 matrix).
+
+
+@kernel
+def _gram(M: np.ndarray) -> np.ndarray:
+    """``M M^T`` (a kernel; each entry summed over the columns in order, symmetric)."""
+    p, n = M.shape
+    G = np.empty((p, p))
+    for i in range(p):
+        for j in range(i + 1):
+            t = 0.0
+            for k in range(n):
+                t += M[i, k] * M[j, k]
+            G[i, j] = t
+            G[j, i] = t
+    return G
+
+
+@kernel
+def _lower_times(L: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``L M`` for a lower-triangular ``L`` (a kernel; the zeros above its diagonal skipped)."""
+    p, n = M.shape
+    out = np.empty((p, n))
+    for i in range(p):
+        for j in range(n):
+            t = 0.0
+            for k in range(i + 1):
+                t += L[i, k] * M[k, j]
+            out[i, j] = t
+    return out
+
+
+@kernel
+def _lower_transposed_times(L: np.ndarray, first: int, Y: np.ndarray) -> np.ndarray:
+    """``L[:, first:]^T Y`` for a lower-triangular ``L`` (a kernel; its zeros skipped)."""
+    p, n = Y.shape
+    out = np.empty((p - first, n))
+    for i in range(first, p):
+        for j in range(n):
+            t = 0.0
+            for k in range(i, p):
+                t += L[k, i] * Y[k, j]
+            out[i - first, j] = t
+    return out
+
+
+@kernel
+def _projected_off(J: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """``J - (J Y^T) Y``: the rows of ``J`` less their part in the span of ``Y``'s orthonormal rows (a kernel)."""
+    m, n = J.shape
+    p = Y.shape[0]
+    C = np.empty((m, p))
+    for i in range(m):
+        for r in range(p):
+            t = 0.0
+            for k in range(n):
+                t += J[i, k] * Y[r, k]
+            C[i, r] = t
+    out = np.empty((m, n))
+    for i in range(m):
+        for j in range(n):
+            t = 0.0
+            for r in range(p):
+                t += C[i, r] * Y[r, j]
+            out[i, j] = J[i, j] - t
+    return out
 
 
 def _null_space_rows_pinv(J: np.ndarray, JA: np.ndarray | None, held: np.ndarray) -> np.ndarray:
@@ -610,7 +679,21 @@ def _joint_decelerations(JA: np.ndarray, a: np.ndarray, share: float) -> tuple[n
     Y, _, ok = _orthonormal_rows(JA)
     if not ok:
         return np.empty(0), False
-    return _capped_along(np.eye(a.size) - Y.T.dot(Y), a, share), True
+    return _capped_along(_null_space_projector(Y), a, share), True
+
+
+@kernel
+def _null_space_projector(Y: np.ndarray) -> np.ndarray:
+    """``I - Y^T Y`` for orthonormal rows ``Y`` (a kernel; symmetric, summed over the rows)."""
+    p, n = Y.shape
+    N = np.empty((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            t = 0.0
+            for k in range(p):
+                t += Y[k, i] * Y[k, j]
+            N[i, j] = N[j, i] = (1.0 if i == j else 0.0) - t
+    return N
 
 
 @kernel

@@ -573,3 +573,32 @@ def test_orthonormal_rows_against_numpy_cholesky():
     # A zero row and a duplicate row: no factorisation.
     assert not _orthonormal_rows(np.vstack([M[:2], np.zeros(7)]))[2]
     assert not _orthonormal_rows(np.vstack([M[:2], M[1]]))[2]
+
+
+def test_product_kernels_equal_their_numpy_functions_and_numpy_products():
+    """The Gram kernels' small products (loops, not BLAS): the numpy path and the
+    compiled one agree to ``KERNEL_RTOL``, and both equal numpy's products to 1e-13 of
+    the operands' scale (the sums are taken in another order than BLAS's)."""
+    from bfr_qp import viability as v
+
+    rng = np.random.default_rng(24)
+    for _ in range(60):
+        p = int(rng.integers(1, 6))
+        n = p + int(rng.integers(1, 9))
+        M = rng.standard_normal((p, n))
+        L = np.tril(rng.standard_normal((p, p)))
+        J = rng.standard_normal((int(rng.integers(1, 5)), n))
+        Y = np.linalg.qr(M.T)[0].T  # orthonormal rows
+        first = int(rng.integers(0, p + 1))
+        cases = (
+            (v._gram, (M,), M @ M.T),
+            (v._lower_times, (L, M), L @ M),
+            (v._lower_transposed_times, (L, first, M), L[:, first:].T @ M),
+            (v._projected_off, (J, Y), J - (J @ Y.T) @ Y),
+            (v._null_space_projector, (Y,), np.eye(n) - Y.T @ Y),
+        )
+        for k, args, expected in cases:
+            ref, got = _both(k, *args)
+            _assert_same(got, ref, k.__name__)
+            scale = max(np.abs(expected).max(initial=0.0), 1.0)
+            np.testing.assert_allclose(got, expected, rtol=0.0, atol=1e-13 * scale)
