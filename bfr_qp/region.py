@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .compiled import kernel
 from .deviation import check_chart
 from .exceptions import InvalidRegionError
 
@@ -53,6 +54,7 @@ BoundsRateFunction = Callable[
 RATE_STEP = 1e-5
 
 _RECENT = 4  # evaluations of a bounds function kept (Region.bounds)
+_NO_BOUNDS = np.zeros(0)  # a value that is not six bounds (Region._call)
 
 
 class AxisKind(enum.Enum):
@@ -195,7 +197,13 @@ def _call_bounds(
     function: BoundsFunction, t: float, s: float, kinds: Sequence[AxisKind] | None = None
 ) -> RegionBounds:
     """Evaluate a ``bounds(t, s)`` function and validate what it returns."""
-    value = function(t, s)
+    return _checked_value(function(t, s), t, s, kinds)
+
+
+def _checked_value(
+    value: Any, t: float, s: float, kinds: Sequence[AxisKind] | None = None
+) -> RegionBounds:
+    """What a ``bounds(t, s)`` function returned, validated (:func:`validate_bounds`)."""
     try:
         lo, hi = value
     except (TypeError, ValueError) as exc:
@@ -203,6 +211,39 @@ def _call_bounds(
             f"bounds(t={t}, s={s}) must return a (lo, hi) pair, got {value!r}"
         ) from exc
     return validate_bounds(lo, hi, kinds=kinds)
+
+
+_KIND_CODES = {AxisKind.TRACKED: 0, AxisKind.BOUNDED: 1, AxisKind.FREE: 2}
+
+
+@kernel
+def bounds_hold(lo: np.ndarray, hi: np.ndarray, kinds: np.ndarray) -> bool:
+    """Whether ``[lo, hi]`` (shape (6,) each) passes :func:`validate_bounds` with ``kinds`` (a kernel).
+
+    ``kinds`` codes each axis: 0 tracked, 1 bounded, 2 free. True when every axis has
+    ``lo <= 0 <= hi`` (no NaN) and is of its kind: ``lo = hi = 0`` tracked,
+    ``lo = -inf, hi = inf`` free, else bounded (which then has ``lo < hi``: the
+    module docstring). False: :func:`validate_bounds` finds and names what is wrong.
+    """
+    for i in range(6):
+        a, b = lo[i], hi[i]
+        if not (a <= 0.0 <= b):
+            return False
+        code = 1
+        if a == 0.0 and b == 0.0:
+            code = 0
+        elif a == -math.inf and b == math.inf:
+            code = 2
+        if code != kinds[i]:
+            return False
+    return True
+
+
+def _bounds_of(lo: np.ndarray, hi: np.ndarray) -> RegionBounds:
+    """``RegionBounds(lo, hi)`` of checked arrays, without the frozen dataclass's ``__init__``."""
+    out = object.__new__(RegionBounds)
+    out.__dict__.update(lo=lo, hi=hi)
+    return out
 
 
 class Region:
@@ -286,6 +327,12 @@ class Region:
         self._bounded_list = [k is AxisKind.BOUNDED for k in self.kinds]
         self._bounded_flags = np.array(self._bounded_list)
         self._bounded_flags.setflags(write=False)
+        # The kinds a bounds function's values must have (bounds_hold's codes): those of
+        # the region, with a tilt cone's rx, ry free (the cone's box is set after).
+        codes = [_KIND_CODES[k] for k in self.kinds]
+        if self.tilt_cone is not None:
+            codes[3] = codes[4] = _KIND_CODES[AxisKind.FREE]
+        self._function_kinds = np.array(codes, dtype=np.int64)
         # The last few evaluations of the bounds function, by (t, s): a step asks for the
         # bounds at t several times (and for those at t + dt, the next step's t).
         self._recent: list[tuple[float, float, RegionBounds]] = []
@@ -310,11 +357,26 @@ class Region:
         return lo_a, hi_a
 
     def _call(self, t: float, s: float, kinds: Sequence[AxisKind] | None) -> RegionBounds:
-        """Evaluate the bounds function (with the cone's box on ``rx``, ``ry``)."""
+        """Evaluate the bounds function (with the cone's box on ``rx``, ``ry``), validated.
+
+        With ``kinds`` (every evaluation after the first) the usual case, six floats per
+        side that hold, is checked by one kernel call (:func:`bounds_hold`); anything
+        else goes through :func:`validate_bounds`, which names what is wrong.
+        """
         assert self._function is not None
+        value = self._function(t, s)
+        if kinds is not None and type(value) in (tuple, list) and len(value) == 2:
+            try:
+                lo, hi = np.array(value[0], dtype=float), np.array(value[1], dtype=float)
+            except (TypeError, ValueError):
+                lo = hi = _NO_BOUNDS  # validate_bounds names the argument
+            if lo.shape == hi.shape == (6,) and bounds_hold(lo, hi, self._function_kinds):
+                if self.tilt_cone is not None:
+                    lo[3:5], hi[3:5] = -self.tilt_cone, self.tilt_cone
+                return _bounds_of(lo, hi)
         if self.tilt_cone is None:
-            return _call_bounds(self._function, t, s, kinds)
-        raw = _call_bounds(self._function, t, s)
+            return _checked_value(value, t, s, kinds)
+        raw = _checked_value(value, t, s)
         lo, hi = self._cone_box(raw.lo, raw.hi, f"bounds(t={t}, s={s})")
         return validate_bounds(lo, hi, kinds=kinds)
 

@@ -5,8 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from bfr_qp.compiled import numpy_path
 from bfr_qp.exceptions import InvalidRegionError
-from bfr_qp.region import AXIS_NAMES, AxisKind, Region, axis_index, validate_bounds
+from bfr_qp.region import (
+    _KIND_CODES,
+    AXIS_NAMES,
+    AxisKind,
+    Region,
+    axis_index,
+    bounds_hold,
+    validate_bounds,
+)
 
 INF = np.inf
 
@@ -108,6 +117,49 @@ def test_time_varying_axis_changing_kind_raises() -> None:
 
     with pytest.raises(InvalidRegionError, match="axis 'rx'.*changed from bounded to free"):
         Region(bounds=to_free).bounds(2.0, 0.5)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_bounds_hold_kernel_is_validate_bounds_verdict(seed: int) -> None:
+    """The evaluation check (one kernel call) passes exactly the bounds validate_bounds
+    accepts with the same kinds; its numpy path and the compiled one agree exactly."""
+    rng = np.random.default_rng(seed)
+    values = np.array([0.0, -0.0, 0.1, -0.1, 1e-300, -1e-300, INF, -INF, np.nan])
+    kinds = (AxisKind.TRACKED, AxisKind.BOUNDED, AxisKind.BOUNDED, AxisKind.FREE) + tuple(
+        rng.choice(list(AxisKind), 2)
+    )
+    codes = np.array([_KIND_CODES[k] for k in kinds], dtype=np.int64)
+    for _ in range(300):
+        lo, hi = rng.choice(values, 6), rng.choice(values, 6)
+        if rng.random() < 0.5:  # mostly valid: each axis of its kind, one entry changed
+            lo, hi = np.where(codes == 2, -INF, -0.1), np.where(codes == 2, INF, 0.1)
+            lo[codes == 0] = hi[codes == 0] = 0.0
+            i = rng.integers(6)
+            lo[i], hi[i] = rng.choice(values), rng.choice(values)
+        try:
+            validate_bounds(lo, hi, kinds)
+            expected = True
+        except InvalidRegionError:
+            expected = False
+        assert numpy_path(bounds_hold)(lo, hi, codes) is expected, (lo, hi)
+        assert bool(bounds_hold(lo, hi, codes)) is expected, (lo, hi)
+
+
+def test_time_varying_tilt_cone_checked_at_every_evaluation() -> None:
+    """A bounds function of a tilt-cone region must give rx, ry free at every (t, s)."""
+
+    def bounds(t: float, s: float):
+        lo, hi = [0, 0, -0.01, -INF, -INF, -INF], [0, 0, 0.01, INF, INF, INF]
+        if t > 1.0:
+            lo[3] = -0.1
+        return lo, hi
+
+    region = Region(bounds=bounds, rotation="swing_twist", tilt_cone=0.2)
+    b = region.bounds(0.5, 0.1)
+    assert b.lo.tolist() == [0, 0, -0.01, -0.2, -0.2, -INF]
+    assert b.hi.tolist() == [0, 0, 0.01, 0.2, 0.2, INF]
+    with pytest.raises(InvalidRegionError, match="axis 'rx'.*must give them as free"):
+        region.bounds(2.0, 0.5)
 
 
 def test_time_varying_invalid_later_raises() -> None:
