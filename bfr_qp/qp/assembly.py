@@ -44,7 +44,7 @@ _NONE_CLIPPED = np.zeros(0, dtype=int)  # Box.clipped of a box no clip rule move
 _NONE_CLIPPED.setflags(write=False)
 
 
-@dataclass
+@dataclass(slots=True)
 class RowBlock:
     """Named rows ``G dq <= h`` of one limit (``name`` as in active-constraint reports)."""
 
@@ -53,7 +53,7 @@ class RowBlock:
     h: np.ndarray
 
 
-@dataclass
+@dataclass(slots=True)
 class Box:
     """``lb <= dq <= ub`` and the named parts it was intersected from."""
 
@@ -64,7 +64,7 @@ class Box:
     """Joints whose box the acceleration limit's clip rule moved (see :class:`JointBox`)."""
 
 
-@dataclass
+@dataclass(slots=True)
 class StepProblem:
     """One step's QP in displacement units: ``min 1/2 dq'H dq + c'dq`` subject to the rows.
 
@@ -341,6 +341,7 @@ class _JointBoxParts(Mapping[str, tuple[np.ndarray, np.ndarray]]):
     gives it).
     """
 
+    __slots__ = ("_rows", "_velocity", "_keys")
     _ROWS = {"joint_position": 2, "joint_velocity": -1, "joint_viability": 4}
     _KEYS = ("joint_position", "joint_velocity", "joint_viability", "joint_acceleration")
 

@@ -90,6 +90,14 @@ def _row_list(idx: np.ndarray, sign: np.ndarray) -> list[tuple[int, int]]:
     return [(int(i), int(sg)) for i, sg in zip(idx, sign, strict=True)]
 
 
+def _constraint(G: np.ndarray, h: np.ndarray) -> mink.Constraint:
+    """``mink.Constraint(G, h)``, built by ``tuple.__new__`` (the same tuple, faster)."""
+    return _NEW_TUPLE(mink.Constraint, (G, h))
+
+
+_NEW_TUPLE = tuple.__new__
+
+
 class _RowLayout(NamedTuple):
     """Which rows the bounded coordinates give: ``hi`` rows first, then ``lo`` rows."""
 
@@ -700,10 +708,10 @@ class RegionLimit(mink.Limit):
                 c.value, c.feedforward, c.lo_next, c.hi_next, J, k, sign, gain, float(dt), G, parts
             )
             if not (rows.rate.size and d_min < 0.0):
-                return mink.Constraint(G, parts[3])
+                return _constraint(G, parts[3])
             args = (c.value, c.lo, c.hi, c.lo_next, c.hi_next, k, sign, rows.rate)
             h = _recovered(parts, *args, gain, self.recovery_band, float(dt))
-            return mink.Constraint(G, h - parts[2])
+            return _constraint(G, h - parts[2])
         if tracked_jacobian is None:
             tracked_jacobian = self._tracked_jacobian
         JA = _tracked(tracked_jacobian, nv)
@@ -738,7 +746,7 @@ class RegionLimit(mink.Limit):
             caps = _checked_viable_rows(coordinates, alpha, dt)
             out[0:2] = _capped_rows(out[2], out[3], caps, rows.k, rows.sign)
         self._braking = out[1]
-        return mink.Constraint(G, out[0])
+        return _constraint(G, out[0])
 
     @property
     def last_braking(self) -> np.ndarray:
