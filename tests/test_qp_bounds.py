@@ -129,3 +129,33 @@ def test_regression_short_accelerating_line_on_iiwa_holds_the_bound(feedforward)
             worst = max(worst, max(x - hi, lo - x, 0.0) / (hi - lo))
             q = q + step.qdot * dt
     assert worst <= 1e-8, worst  # 1.3e-9 (step) and 9.6e-10 (derivative) measured
+
+
+def test_region_rows_follow_a_changing_pattern_of_finite_bounds():
+    """A time-varying region whose z side turns infinite and finite again: the rows of
+    each constraint are those of the finite bounds at t + dt (the layout is kept per
+    pattern, and an all-finite pattern is recognised without comparing it)."""
+    from bfr_qp import Line, LinearTiming, NominalPath, Region, load_robot
+    from bfr_qp.deviation import Frame
+    from bfr_qp.paths import FixedOrientation
+    from bfr_qp.qp import RegionLimit
+
+    robot = load_robot("panda")
+    frame = Frame(robot.model, robot.frame_name, robot.frame_type)
+    configuration = mink.Configuration(robot.model, robot.home)
+    R0, p0 = frame.pose(configuration.data)
+    path = NominalPath(Line(p0, p0 + [0.1, 0.0, 0.0]), FixedOrientation(R0), LinearTiming(1.0))
+
+    def bounds(t: float, s: float):
+        hi_z = np.inf if 0.3 <= t < 0.6 else 0.01
+        return [0, 0, -0.01, -0.1, -0.1, -np.inf], [0, 0, hi_z, 0.1, 0.1, np.inf]
+
+    limit = RegionLimit(frame, path, Region(bounds=bounds))
+    expected = {True: [(0, 1), (1, 1), (2, 1), (0, -1), (1, -1), (2, -1)]}
+    expected[False] = [(1, 1), (2, 1), (0, -1), (1, -1), (2, -1)]
+    for t in (0.1, 0.2, 0.4, 0.5, 0.7, 0.8, 0.45, 0.1):
+        limit.set_time(t)
+        constraint = limit.compute_qp_inequalities(configuration, 0.01)
+        finite = not 0.3 <= t + 0.01 < 0.6
+        assert limit.last_rows == expected[finite], t
+        assert constraint.G is not None and constraint.G.shape[0] == len(expected[finite])

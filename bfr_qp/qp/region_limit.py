@@ -405,7 +405,8 @@ class RegionLimit(mink.Limit):
         self.last_coordinates: BoundedCoordinates | None = None
         # Which rows there are (constant region: once; else per pattern of finite bounds).
         self._rows: _RowLayout | None = None
-        self._layout_memo: tuple[tuple, _RowLayout] | None = None
+        # (names and pattern of finite bounds, rows, whether that pattern is all finite)
+        self._layout_memo: tuple[tuple, _RowLayout, bool] | None = None
         if not region.is_time_varying:
             lo, hi = coordinate_bounds(region, region.bounds())
             self._rows = self._make_rows(lo, hi, coordinate_axes(region))
@@ -427,11 +428,16 @@ class RegionLimit(mink.Limit):
         if self._rows is not None:
             return self._rows
         lo, hi = coordinates.lo_next.tolist(), coordinates.hi_next.tolist()
-        key = (tuple(map(math.isfinite, lo)), tuple(map(math.isfinite, hi)), coordinates.names)
         memo = self._layout_memo
+        # Every bound finite (a finite sum; an overflow only takes the long way), as in
+        # the memo: the same rows. Else the pattern of finite bounds is compared.
+        if memo is not None and memo[2] and math.isfinite(sum(lo) + sum(hi)):
+            if memo[0][0] == coordinates.names:
+                return memo[1]
+        key = (coordinates.names, tuple(map(math.isfinite, lo)), tuple(map(math.isfinite, hi)))
         if memo is None or memo[0] != key:
             rows = self._make_rows(coordinates.lo_next, coordinates.hi_next, coordinates.axes)
-            memo = self._layout_memo = (key, rows)
+            memo = self._layout_memo = (key, rows, all(key[1]) and all(key[2]))
         return memo[1]
 
     def set_last_integration(self, velocity: np.ndarray, dt: float) -> None:
