@@ -503,8 +503,12 @@ class ProblemAssembler:
 
         """
         H, c = self.objective_terms(configuration)
-        blocks = self.row_blocks(configuration, dt, region)
-        n_region = blocks[0].h.size if blocks and blocks[0].name == "region" else 0
+        if region is not None and region.G is not None and not self.extra_limits:
+            assert region.h is not None  # the region rows alone (row_blocks' result)
+            blocks, n_region = [RowBlock("region", region.G, region.h)], region.h.size
+        else:
+            blocks = self.row_blocks(configuration, dt, region)
+            n_region = blocks[0].h.size if blocks and blocks[0].name == "region" else 0
         A = b = None
         if tracked is not None:
             A, b = tracked
