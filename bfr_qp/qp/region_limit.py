@@ -90,6 +90,14 @@ def _row_list(idx: np.ndarray, sign: np.ndarray) -> list[tuple[int, int]]:
     return [(int(i), int(sg)) for i, sg in zip(idx, sign, strict=True)]
 
 
+def _constraint(G: np.ndarray, h: np.ndarray) -> mink.Constraint:
+    """``mink.Constraint(G, h)``, built by ``tuple.__new__`` (the same tuple, faster)."""
+    return _NEW_TUPLE(mink.Constraint, (G, h))
+
+
+_NEW_TUPLE = tuple.__new__
+
+
 class _RowLayout(NamedTuple):
     """Which rows the bounded coordinates give: ``hi`` rows first, then ``lo`` rows."""
 
@@ -397,7 +405,8 @@ class RegionLimit(mink.Limit):
         self.last_coordinates: BoundedCoordinates | None = None
         # Which rows there are (constant region: once; else per pattern of finite bounds).
         self._rows: _RowLayout | None = None
-        self._layout_memo: tuple[tuple, _RowLayout] | None = None
+        # (names and pattern of finite bounds, rows, whether that pattern is all finite)
+        self._layout_memo: tuple[tuple, _RowLayout, bool] | None = None
         if not region.is_time_varying:
             lo, hi = coordinate_bounds(region, region.bounds())
             self._rows = self._make_rows(lo, hi, coordinate_axes(region))
@@ -419,11 +428,16 @@ class RegionLimit(mink.Limit):
         if self._rows is not None:
             return self._rows
         lo, hi = coordinates.lo_next.tolist(), coordinates.hi_next.tolist()
-        key = (tuple(map(math.isfinite, lo)), tuple(map(math.isfinite, hi)), coordinates.names)
         memo = self._layout_memo
+        # Every bound finite (a finite sum; an overflow only takes the long way), as in
+        # the memo: the same rows. Else the pattern of finite bounds is compared.
+        if memo is not None and memo[2] and math.isfinite(sum(lo) + sum(hi)):
+            if memo[0][0] == coordinates.names:
+                return memo[1]
+        key = (coordinates.names, tuple(map(math.isfinite, lo)), tuple(map(math.isfinite, hi)))
         if memo is None or memo[0] != key:
             rows = self._make_rows(coordinates.lo_next, coordinates.hi_next, coordinates.axes)
-            memo = self._layout_memo = (key, rows)
+            memo = self._layout_memo = (key, rows, all(key[1]) and all(key[2]))
         return memo[1]
 
     def set_last_integration(self, velocity: np.ndarray, dt: float) -> None:
@@ -700,10 +714,10 @@ class RegionLimit(mink.Limit):
                 c.value, c.feedforward, c.lo_next, c.hi_next, J, k, sign, gain, float(dt), G, parts
             )
             if not (rows.rate.size and d_min < 0.0):
-                return mink.Constraint(G, parts[3])
+                return _constraint(G, parts[3])
             args = (c.value, c.lo, c.hi, c.lo_next, c.hi_next, k, sign, rows.rate)
             h = _recovered(parts, *args, gain, self.recovery_band, float(dt))
-            return mink.Constraint(G, h - parts[2])
+            return _constraint(G, h - parts[2])
         if tracked_jacobian is None:
             tracked_jacobian = self._tracked_jacobian
         JA = _tracked(tracked_jacobian, nv)
@@ -738,7 +752,7 @@ class RegionLimit(mink.Limit):
             caps = _checked_viable_rows(coordinates, alpha, dt)
             out[0:2] = _capped_rows(out[2], out[3], caps, rows.k, rows.sign)
         self._braking = out[1]
-        return mink.Constraint(G, out[0])
+        return _constraint(G, out[0])
 
     @property
     def last_braking(self) -> np.ndarray:
