@@ -22,7 +22,6 @@ Example:
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any, cast
@@ -30,10 +29,13 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .compiled import kernel
 from .exceptions import InvalidRegionError
 from .region import AXIS_NAMES, Region, axis_index, validate_bounds
 
 INTERPOLATIONS = ("linear", "smooth")
+_ZERO6 = np.zeros(6)
+_ZERO6.setflags(write=False)
 
 
 class KnotBounds:
@@ -81,29 +83,43 @@ class KnotBounds:
             base_lo[i], base_hi[i] = lk[0], hk[0]
         base = validate_bounds(base_lo, base_hi)
         self.lo, self.hi = base.lo, base.hi
-        # The knots as floats: evaluated per step in scalar arithmetic (the same numbers).
-        self._tables = [
-            (i, sk.tolist(), lk.tolist(), hk.tolist()) for i, (sk, lk, hk) in self._knots.items()
-        ]
+        # The knots packed for knot_values: rows s, lo, hi of every knotted axis one
+        # after the other; per axis (index, first column, end column).
+        self._base = np.stack([self.lo, self.hi])
+        self._packed = np.concatenate([np.stack(table) for table in self._knots.values()], axis=1)
+        ends = np.cumsum([table[0].size for table in self._knots.values()])
+        self._layout = np.array(
+            [[i, end - sk.size, end] for (i, (sk, _, _)), end in zip(self._knots.items(), ends)],
+            dtype=np.int64,
+        ).reshape(-1, 3)
         self._smooth = interpolation == "smooth"
+        self._last: tuple[float, np.ndarray] | None = None  # (s, knot_values at s)
+
+    def _values(self, s: float) -> np.ndarray:
+        """:func:`knot_values` at ``s`` (read-only); the last ``s`` is not evaluated again."""
+        last = self._last
+        if last is not None and last[0] == s:
+            return last[1]
+        values = knot_values(float(s), self._base, self._packed, self._layout, self._smooth)
+        values.setflags(write=False)
+        self._last = (s, values)
+        return values
 
     def __call__(self, t: float, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds ``(lo, hi)`` at path parameter ``s`` (any ``t``)."""
-        lo, hi = self.lo.tolist(), self.hi.tolist()
-        for i, sk, lk, hk in self._tables:
-            seg = self._segment(s, sk)
-            lo[i], hi[i] = self._interpolate(s, seg, sk, lk), self._interpolate(s, seg, sk, hk)
-        return np.array(lo), np.array(hi)
+        """Bounds ``(lo, hi)`` at path parameter ``s`` (any ``t``), read-only arrays."""
+        values = self._values(s)
+        return values[0], values[1]
 
     def rate(
         self, t: float, s: float
     ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
-        """Partial derivatives ``((d_t lo, d_t hi), (d_s lo, d_s hi))`` (``bounds_rate``)."""
-        d_lo, d_hi = [0.0] * 6, [0.0] * 6
-        for i, sk, lk, hk in self._tables:
-            seg = self._segment(s, sk)
-            d_lo[i], d_hi[i] = self._slope(seg, sk, lk), self._slope(seg, sk, hk)
-        return (np.zeros(6), np.zeros(6)), (np.array(d_lo), np.array(d_hi))
+        """Partial derivatives ``((d_t lo, d_t hi), (d_s lo, d_s hi))`` (``bounds_rate``).
+
+        The ``d_s`` pair comes from the same evaluation of the knots as the bounds at
+        ``s`` (read-only arrays).
+        """
+        values = self._values(s)
+        return (_ZERO6, _ZERO6), (values[2], values[3])
 
     def region(self, rotation: str = "rotation_vector", tilt_cone: float | None = None) -> Region:
         """The :class:`~bfr_qp.region.Region` with these bounds and their exact rates.
@@ -114,33 +130,45 @@ class KnotBounds:
         """
         return Region(bounds=self, bounds_rate=self.rate, rotation=rotation, tilt_cone=tilt_cone)
 
-    @staticmethod
-    def _segment(s: float, sk: list[float]) -> tuple[int, float] | None:
-        """Segment index and ``u`` in ``[0, 1)`` of ``s``, ``None`` outside the knots."""
-        if s < sk[0] or s >= sk[-1]:
-            return None
-        k = bisect.bisect_right(sk, s) - 1
-        return k, (s - sk[k]) / (sk[k + 1] - sk[k])
 
-    def _interpolate(
-        self, s: float, seg: tuple[int, float] | None, sk: list[float], values: list[float]
-    ) -> float:
-        first = values[0]
-        if first == math.inf or first == -math.inf:
-            return first
-        if seg is None:
-            return first if s < sk[0] else values[-1]
-        k, u = seg
-        w = u * u * (3.0 - 2.0 * u) if self._smooth else u
-        return values[k] + (values[k + 1] - values[k]) * w
+@kernel
+def knot_values(
+    s: float, base: np.ndarray, packed: np.ndarray, layout: np.ndarray, smooth: bool
+) -> np.ndarray:
+    """Bounds and their ``d_s`` at ``s`` from knots (a kernel): rows lo, hi, d_s lo, d_s hi.
 
-    def _slope(self, seg: tuple[int, float] | None, sk: list[float], values: list[float]) -> float:
-        first = values[0]
-        if first == math.inf or first == -math.inf or seg is None:
-            return 0.0
-        k, u = seg
-        dw = 6.0 * u * (1.0 - u) if self._smooth else 1.0
-        return (values[k + 1] - values[k]) * dw / (sk[k + 1] - sk[k])
+    ``base`` (2, 6) holds the bounds of the axes without knots; ``packed`` (3, n) the
+    knots ``s``, ``lo``, ``hi`` of every knotted axis, axis ``a`` in the columns
+    ``layout[a, 1]`` to ``layout[a, 2]`` of ``packed`` for the axis index ``layout[a, 0]``.
+    Between neighbouring knots ``s_k <= s < s_k+1``, with ``u = (s - s_k) / (s_k+1 - s_k)``,
+    a value is ``v_k + (v_k+1 - v_k) w`` with ``w = u`` (linear) or ``u^2 (3 - 2 u)``
+    (smooth), its slope ``(v_k+1 - v_k) w' / (s_k+1 - s_k)``; outside the knots the end
+    values hold with slope 0, and an infinite side stays infinite with slope 0 (the
+    module docstring).
+    """
+    out = np.zeros((4, 6))
+    out[0, :] = base[0]
+    out[1, :] = base[1]
+    for a in range(layout.shape[0]):
+        i, first, end = layout[a, 0], layout[a, 1], layout[a, 2]
+        inside = packed[0, first] <= s < packed[0, end - 1]
+        k = first
+        while inside and packed[0, k + 1] <= s:
+            k += 1
+        width = packed[0, k + 1] - packed[0, k]
+        u = (s - packed[0, k]) / width
+        w = u * u * (3.0 - 2.0 * u) if smooth else u
+        dw = 6.0 * u * (1.0 - u) if smooth else 1.0
+        for side in range(2):
+            v = packed[1 + side]
+            if v[first] == math.inf or v[first] == -math.inf:
+                out[side, i] = v[first]
+            elif not inside:
+                out[side, i] = v[first] if s < packed[0, first] else v[end - 1]
+            else:
+                out[side, i] = v[k] + (v[k + 1] - v[k]) * w
+                out[2 + side, i] = (v[k + 1] - v[k]) * dw / width
+    return out
 
 
 def _check_knots(name: str, table: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -125,3 +125,42 @@ def test_mixed_interpolations_are_rejected() -> None:
     data["region"]["bounded"]["rx"]["interpolation"] = "linear"
     with pytest.raises(ScenarioError, match="the same interpolation"):
         parse_scenario(data, "bad")
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "smooth"])
+def test_knot_values_kernel_equals_its_numpy_path_and_the_formula(interpolation: str) -> None:
+    """knot_values compiled = its numpy path (bit for bit) = the interpolation formula."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.knot_bounds import knot_values
+
+    knots = {"z": Z_KNOTS, "ry": ([0.2, 0.8], [-INF, -INF], [0.3, 0.1])}
+    kb = KnotBounds(LO, HI, knots, interpolation)
+    args = (kb._base, kb._packed, kb._layout, kb._smooth)
+    sk, _, hk = Z_KNOTS
+    for s in [*np.linspace(-0.1, 1.1, 241).tolist(), *sk, 0.2, 0.8]:
+        values = knot_values(s, *args)
+        np.testing.assert_array_equal(values, numpy_path(knot_values)(s, *args))
+        np.testing.assert_array_equal(values[:2], np.stack(kb(0.0, s)))
+        np.testing.assert_array_equal(values[2:], np.stack(kb.rate(0.0, s)[1]))
+        k = int(np.searchsorted(sk, s, side="right")) - 1
+        if 0 <= k < len(sk) - 1:  # between knots k and k + 1: the module's formula
+            u = (s - sk[k]) / (sk[k + 1] - sk[k])
+            w, dw = (
+                (u, 1.0) if interpolation == "linear" else (u * u * (3 - 2 * u), 6 * u * (1 - u))
+            )
+            assert values[1, 2] == pytest.approx(hk[k] + (hk[k + 1] - hk[k]) * w, abs=1e-15)
+            slope = (hk[k + 1] - hk[k]) * dw / (sk[k + 1] - sk[k])
+            assert values[3, 2] == pytest.approx(slope, abs=1e-12)
+        else:  # outside the knots: the end values, slope 0
+            assert values[1, 2] == (hk[0] if s < sk[0] else hk[-1]) and values[3, 2] == 0.0
+        assert values[0, 4] == -INF and values[2, 4] == 0.0  # an infinite side stays
+        assert values[1, 5] == INF and values[2:, 5].tolist() == [0.0, 0.0]  # no knots
+
+
+def test_knot_bounds_values_are_read_only_and_fresh_per_s() -> None:
+    kb = KnotBounds(LO, HI, {"z": Z_KNOTS}, "smooth")
+    lo, hi = kb(0.0, 0.45)
+    with pytest.raises(ValueError):
+        hi[2] = 1.0
+    assert kb(0.0, 0.45)[1][2] == hi[2] and kb(0.0, 0.3)[1][2] == 0.004
+    assert kb(3.0, 0.45)[1][2] == hi[2]  # constant in t
