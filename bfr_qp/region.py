@@ -239,6 +239,31 @@ def bounds_hold(lo: np.ndarray, hi: np.ndarray, kinds: np.ndarray) -> bool:
     return True
 
 
+@kernel
+def rates_along(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    d_t: np.ndarray,
+    d_s: np.ndarray,
+    sdot: float,
+    bounded: np.ndarray,
+) -> np.ndarray:
+    """Rates of the bounds along the path, ``d_t b + d_s b sdot`` (a kernel), shape (2, 6).
+
+    Rows lo, hi; ``d_t``, ``d_s`` (2, 6) the partial derivatives (rows lo, hi); 0 where
+    the axis is not ``bounded`` (booleans, shape (6,)) or the bound is infinite
+    (:meth:`Region.bound_rates`).
+    """
+    out = np.zeros((2, 6))
+    for i in range(6):
+        if bounded[i]:
+            if -math.inf < lo[i] < math.inf:
+                out[0, i] = d_t[0, i] + d_s[0, i] * sdot
+            if -math.inf < hi[i] < math.inf:
+                out[1, i] = d_t[1, i] + d_s[1, i] * sdot
+    return out
+
+
 def _bounds_of(lo: np.ndarray, hi: np.ndarray) -> RegionBounds:
     """``RegionBounds(lo, hi)`` of checked arrays, without the frozen dataclass's ``__init__``."""
     out = object.__new__(RegionBounds)
@@ -541,19 +566,14 @@ class Region:
 
     def _given_rates(self, b: RegionBounds, t: float, s: float, sdot: float) -> BoundRates:
         """:meth:`bound_rates` from ``bounds_rate``: ``d_t b + d_s b sdot`` per entry."""
-        (dt_lo, dt_hi), (ds_lo, ds_hi) = self._call_rate(t, s)
-        rates = []
-        for bound, d_t, d_s in ((b.lo, dt_lo, ds_lo), (b.hi, dt_hi, ds_hi)):
-            rates.append(
-                [
-                    a + c * sdot if bounded and -math.inf < x < math.inf else 0.0
-                    for a, c, x, bounded in zip(d_t, d_s, bound.tolist(), self._bounded_list)
-                ]
-            )
-        return BoundRates(b.lo, b.hi, np.array(rates[0]), np.array(rates[1]))
+        d_t, d_s = self._call_rate(t, s)
+        rates = rates_along(b.lo, b.hi, d_t, d_s, sdot, self._bounded_flags)
+        out = object.__new__(BoundRates)
+        out.__dict__.update(lo=b.lo, hi=b.hi, lo_rate=rates[0], hi_rate=rates[1])
+        return out
 
-    def _call_rate(self, t: float, s: float) -> tuple[list[list[float]], list[list[float]]]:
-        """Evaluate ``bounds_rate(t, s)``: ``(d_t, d_s)``, each ``[lo, hi]`` of 6 floats.
+    def _call_rate(self, t: float, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Evaluate ``bounds_rate(t, s)``: ``(d_t, d_s)``, each shape (2, 6): rows lo, hi.
 
         Non-finite entries of axes that are not bounded are replaced by 0.
         """
@@ -583,8 +603,8 @@ class Region:
                         f"bounds_rate(t={t}, s={s}): {which} of {('lo', 'hi')[side]} on axis "
                         f"'{AXIS_NAMES[i]}' must be finite, got {arr[side, i]}"
                     )
-                rows = np.where(np.isfinite(arr), arr, 0.0).tolist()
-            out.append(rows)
+                arr = np.where(np.isfinite(arr), arr, 0.0)
+            out.append(arr)
         return out[0], out[1]
 
     def __repr__(self) -> str:

@@ -249,3 +249,22 @@ def test_constructor_argument_errors() -> None:
         Region(lo=np.zeros(6), hi=np.zeros(6), bounds=lambda t, s: (np.zeros(6), np.zeros(6)))
     with pytest.raises(InvalidRegionError, match="callable"):
         Region(bounds=42)
+
+
+def test_rates_along_kernel_equals_its_numpy_path_and_the_formula() -> None:
+    """rates_along compiled = its numpy path (bit for bit) = d_t + d_s sdot where bounded."""
+    from bfr_qp.region import rates_along
+
+    rng = np.random.default_rng(7)
+    lo = np.array([0.0, -0.1, -np.inf, -0.2, -np.inf, -0.3])
+    hi = np.array([0.0, 0.1, 0.2, np.inf, np.inf, 0.3])
+    bounded = np.array([False, True, True, True, False, True])
+    for _ in range(50):
+        d_t, d_s = rng.normal(size=(2, 6)), rng.normal(size=(2, 6))
+        sdot = float(rng.normal())
+        out = rates_along(lo, hi, d_t, d_s, sdot, bounded)
+        np.testing.assert_array_equal(out, numpy_path(rates_along)(lo, hi, d_t, d_s, sdot, bounded))
+        keep = np.isfinite(np.stack([lo, hi])) & bounded
+        expected = np.where(keep, d_t + d_s * sdot, 0.0)
+        np.testing.assert_allclose(out, expected, rtol=1e-15, atol=0.0)
+        assert out[0, 2] == 0.0 and out[1, 3] == 0.0 and not out[:, [0, 4]].any()
