@@ -165,12 +165,6 @@ class Frame:
         return self._jac
 
 
-def _rotation_part(E: so3.Mat3, chart: str, twist_reference: float | None) -> tuple:
-    """Swing-twist chart: ``delta_r`` of ``E = R_d^T R`` (row-major) and ``M(delta_r)``."""
-    chi = swing_twist.chart(np.array(E).reshape(3, 3), twist_reference)
-    return tuple(chi.tolist()), so3.mat9(swing_twist.rate_matrix(chi))
-
-
 @kernel
 def position_offset(p: np.ndarray, p_d: np.ndarray) -> so3.Vec3:
     """``p - p_d`` as three floats (kernel)."""
@@ -226,9 +220,9 @@ def pose_deviation(
     """:func:`deviation_from_pose` of a nominal pose given as ``(R_d, p_d)`` alone."""
     if chart != "swing_twist":
         return rotation_vector_pose_deviation(R, p, R_d, p_d)
-    delta_p = position_deviation(R_d, p, p_d)
-    delta_r, _ = _rotation_part(so3.mat_t_mul(so3.mat9(R_d), so3.mat9(R)), chart, twist_reference)
-    return np.array([*delta_p, *delta_r])
+    x, y, z = position_deviation(R_d, p, p_d)
+    sx, sy, tau = swing_twist.chart_angles(R_d, R)
+    return np.array((x, y, z, sx, sy, swing_twist.unwrapped(tau, twist_reference)))
 
 
 @kernel
@@ -294,6 +288,29 @@ def _rotation_vector_deviation(
     _deviation_arrays(R, p, Rd, p_d, v_d, w_d, jac, phi, M, out)
 
 
+@kernel
+def _swing_twist_deviation(
+    R: np.ndarray,
+    p: np.ndarray,
+    Rd: np.ndarray,
+    p_d: np.ndarray,
+    v_d: np.ndarray,
+    w_d: np.ndarray,
+    jac: np.ndarray,
+    sx: float,
+    sy: float,
+    tau: float,
+    out: np.ndarray,
+) -> None:
+    """:func:`_deviation_arrays` in the swing-twist chart at ``delta_r = (sx, sy, tau)``.
+
+    ``M`` is the chart's :func:`~bfr_qp.swing_twist.rate_matrix9` (docs/conventions.md,
+    section 9).
+    """
+    M = swing_twist.rate_matrix9(sx, sy, tau)
+    _deviation_arrays(R, p, Rd, p_d, v_d, w_d, jac, (sx, sy, tau), M, out)
+
+
 _new_deviation = tuple.__new__  # Deviation's fields as a tuple: its __new__ without the call
 
 
@@ -326,9 +343,9 @@ def compute_deviation(
     nv = jac.shape[1]
     out = np.empty(12 + 6 * nv)  # delta, d_t(delta), J_delta: one array, three views
     if chart == "swing_twist":
-        E = so3.mat_t_mul(so3.mat9(Rd), so3.mat9(R))
-        delta_r, M = _rotation_part(E, chart, twist_reference)
-        _deviation_arrays(R, p, Rd, p_d, v_d, w_d, jac, delta_r, M, out)
+        sx, sy, tau = swing_twist.chart_angles(Rd, R)
+        tau = swing_twist.unwrapped(tau, twist_reference)
+        _swing_twist_deviation(R, p, Rd, p_d, v_d, w_d, jac, sx, sy, tau, out)
     else:
         _rotation_vector_deviation(R, p, Rd, p_d, v_d, w_d, jac, out)
     fields = (out[:6], out[12:].reshape(6, nv), out[6:12], R.copy(), p.copy(), chart, step_guess)

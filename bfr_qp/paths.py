@@ -19,6 +19,7 @@ import numpy as np
 
 from . import so3
 from ._validation import as_finite_array, as_positive_float, as_rotation_matrix
+from .compiled import kernel
 from .exceptions import InvalidPathError
 
 _TIME_TOLERANCE = 1e-9
@@ -314,12 +315,50 @@ class RotationAboutAxis(OrientationCurve):
         self.frame = frame
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(R_d(s), w_s)`` (``R_d`` read-only)."""
-        turn = so3.exp(self.axis * (self.angle * s))
-        if self.frame == "local":
-            R = self.rotation @ turn
-            return _read_only(R), R @ (self.axis * self.angle)
-        return _read_only(turn @ self.rotation), self.axis * self.angle
+        """Return ``(R_d(s), w_s)`` (``R_d`` read-only; :func:`turned_rotation`)."""
+        values = turned_rotation(self.rotation, self.axis, self.angle, s, self.frame == "local")
+        return _frozen33(values), np.array(values[9:])
+
+    def sample(self, s: float, sdot: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(R_d(s), w_s * sdot)``, read-only (:meth:`evaluate`'s numbers)."""
+        values = turned_rotation(self.rotation, self.axis, self.angle, s, self.frame == "local")
+        return _frozen33(values), _frozen3(values[9] * sdot, values[10] * sdot, values[11] * sdot)
+
+    def rotation_at(self, s: float) -> np.ndarray:
+        """Return ``R_d(s)``, read-only (:meth:`evaluate`'s, without the angular velocity)."""
+        values = turned_rotation(self.rotation, self.axis, self.angle, s, self.frame == "local")
+        return _frozen33(values)
+
+
+_PACK9 = struct.Struct("9d").pack
+
+
+def _frozen33(values: Sequence[float]) -> np.ndarray:
+    """A new read-only 3x3 float array of the first nine ``values``, row-major."""
+    return _FROM_BYTES(_PACK9(*values[:9])).reshape(3, 3)
+
+
+@kernel
+def turned_rotation(
+    R0: np.ndarray, axis: np.ndarray, angle: float, s: float, local: bool
+) -> tuple[float, ...]:
+    """:class:`RotationAboutAxis`'s ``R_d(s)`` (row-major) and ``w_s``: twelve floats (kernel).
+
+    ``turn = exp(axis angle s)``; ``frame="local"``: ``R_d = R0 turn``, ``w_s = R_d axis
+    angle``; ``"world"``: ``R_d = turn R0``, ``w_s = axis angle``.
+    """
+    ax, ay, az = so3.entries3(axis)
+    k = angle * s
+    turn = so3.exp9(ax * k, ay * k, az * k)
+    r0 = so3.entries9(R0)
+    wx, wy, wz = ax * angle, ay * angle, az * angle
+    if local:
+        R = so3.mat_mul(r0, turn)
+        w = so3.mat_vec(R, (wx, wy, wz))
+    else:
+        R = so3.mat_mul(turn, r0)
+        w = (wx, wy, wz)
+    return R + (w[0], w[1], w[2])
 
 
 class NominalPath:

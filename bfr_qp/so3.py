@@ -118,6 +118,24 @@ def mat_t_mul(A: Mat3, B: Mat3) -> tuple[float, ...]:
 
 
 @kernel
+def mat_mul(A: Mat3, B: Mat3) -> tuple[float, ...]:
+    """``A B`` for row-major ``A``, ``B`` (:data:`Mat3`), row-major."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
+    return (
+        a0 * b0 + a1 * b3 + a2 * b6,
+        a0 * b1 + a1 * b4 + a2 * b7,
+        a0 * b2 + a1 * b5 + a2 * b8,
+        a3 * b0 + a4 * b3 + a5 * b6,
+        a3 * b1 + a4 * b4 + a5 * b7,
+        a3 * b2 + a4 * b5 + a5 * b8,
+        a6 * b0 + a7 * b3 + a8 * b6,
+        a6 * b1 + a7 * b4 + a8 * b7,
+        a6 * b2 + a7 * b5 + a8 * b8,
+    )
+
+
+@kernel
 def mat_mul_t(A: Mat3, B: Mat3) -> tuple[float, ...]:
     """``A B^T`` for row-major ``A``, ``B`` (:data:`Mat3`), row-major."""
     a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
@@ -136,8 +154,13 @@ def mat_mul_t(A: Mat3, B: Mat3) -> tuple[float, ...]:
 
 
 def exp(phi: np.ndarray) -> np.ndarray:
-    """Rotation matrix of the rotation vector ``phi`` (Rodrigues' formula)."""
-    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
+    """Rotation matrix of the rotation vector ``phi`` (Rodrigues' formula, :func:`exp9`)."""
+    return np.array(exp9(float(phi[0]), float(phi[1]), float(phi[2]))).reshape(3, 3)
+
+
+@kernel
+def exp9(x: float, y: float, z: float) -> tuple[float, ...]:
+    """:func:`exp` of the rotation vector ``(x, y, z)``, row-major (:data:`Mat3`)."""
     t2 = x * x + y * y + z * z
     if t2 < _SMALL_ANGLE**2:
         a = 1.0 - t2 / 6.0
@@ -146,7 +169,7 @@ def exp(phi: np.ndarray) -> np.ndarray:
         theta = math.sqrt(t2)
         a = math.sin(theta) / theta
         b = (1.0 - math.cos(theta)) / t2
-    return np.array(_identity_plus(a, b, x, y, z)).reshape(3, 3)
+    return _identity_plus(a, b, x, y, z)
 
 
 @kernel

@@ -26,26 +26,61 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 
 from . import so3
+from .compiled import kernel
 
 _SERIES = 1e-3  # tilt below which the series of theta / sin(theta), c1 and c2 are used
 TWIST_JUMP = 0.5 * math.pi
 """A twist that moves more than this between two evaluations is a jump: unwrapping restarts."""
 
 
-def tilt_and_swing(a: np.ndarray) -> tuple[float, np.ndarray]:
-    """Tilt ``theta`` of the unit axis ``a`` from z and the swing vector ``s`` (shape (3,))."""
-    ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+@kernel
+def swing_of_axis(ax: float, ay: float, az: float) -> so3.Vec3:
+    """Tilt ``theta`` of the unit axis ``(ax, ay, az)`` from z and the swing's ``(s_x, s_y)`` (kernel)."""
     sin_t = math.hypot(ax, ay)
     theta = math.atan2(sin_t, az)
     if theta < _SERIES:
         k = 1.0 + theta * theta / 6.0
     else:
         k = theta / sin_t
-    return theta, np.array([-k * ay, k * ax, 0.0])
+    return theta, -k * ay, k * ax
+
+
+def tilt_and_swing(a: np.ndarray) -> tuple[float, np.ndarray]:
+    """Tilt ``theta`` of the unit axis ``a`` from z and the swing vector ``s`` (shape (3,))."""
+    theta, sx, sy = swing_of_axis(float(a[0]), float(a[1]), float(a[2]))
+    return theta, np.array([sx, sy, 0.0])
+
+
+@kernel
+def chart_angles9(E: so3.Mat3) -> so3.Vec3:
+    """``(s_x, s_y, tau)`` of ``E`` given row-major, ``tau`` in ``[-pi, pi]`` (kernel).
+
+    The swing from ``E``'s third column (:func:`swing_of_axis`); the twist from
+    ``E = R_swing Rz(tau)``: with ``E``'s quaternion ``(w, x, y, z)``, ``E_10 - E_01 = 4 w z``
+    and ``E_00 + E_11 = 2 (w^2 - z^2)``, and ``(w, z) = cos(theta / 2) (cos(tau / 2),
+    sin(tau / 2))`` (the swing's axis lies in the xy plane), so ``tau = atan2(E_10 - E_01,
+    E_00 + E_11)`` (0 at tilt ``pi``, where the chart is singular). :func:`chart_of`
+    wraps and unwraps it.
+    """
+    _, sx, sy = swing_of_axis(E[2], E[5], E[8])
+    return sx, sy, math.atan2(E[3] - E[1], E[0] + E[4])
+
+
+@kernel
+def chart_angles(R_d: np.ndarray, R: np.ndarray) -> so3.Vec3:
+    """:func:`chart_angles9` of ``E = R_d^T R`` (kernel: two 3x3 arrays in, three floats out)."""
+    return chart_angles9(so3.mat_t_mul(so3.entries9(R_d), so3.entries9(R)))
+
+
+def unwrapped(tau: float, twist_reference: float | None) -> float:
+    """A twist ``tau`` read in ``(-pi, pi]``, then unwrapped against ``twist_reference`` if given."""
+    tau = so3.wrap_angle(tau)
+    if twist_reference is not None:
+        tau = so3.unwrap_angle(tau, float(twist_reference))
+    return tau
 
 
 def chart(E: np.ndarray, twist_reference: float | None = None) -> np.ndarray:
@@ -58,20 +93,11 @@ def chart(E: np.ndarray, twist_reference: float | None = None) -> np.ndarray:
             ``tau`` in ``(-pi, pi]``.
 
     Returns:
-        ``chi``, shape (3,).
+        ``chi``, shape (3,) (:func:`chart_angles9`, :func:`unwrapped`).
 
     """
-    E = np.ascontiguousarray(E, dtype=float)
-    _, s = tilt_and_swing(E[:, 2])
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, E.reshape(9))
-    # E = q_swing q_twist with q_swing's axis in the xy plane: (w, z) of q is
-    # cos(theta / 2) (cos(tau / 2), sin(tau / 2)).
-    tau = so3.wrap_angle(2.0 * math.atan2(quat[3], quat[0]))
-    if twist_reference is not None:
-        tau = so3.unwrap_angle(tau, float(twist_reference))
-    s[2] = tau
-    return s
+    sx, sy, tau = chart_angles9(so3.mat9(E))
+    return np.array([sx, sy, unwrapped(tau, twist_reference)])
 
 
 def rotation(chi: np.ndarray) -> np.ndarray:
@@ -79,9 +105,9 @@ def rotation(chi: np.ndarray) -> np.ndarray:
     return so3.exp(np.array([chi[0], chi[1], 0.0])) @ so3.rotation_z(float(chi[2]))
 
 
-def rate_matrix(chi: np.ndarray) -> np.ndarray:
-    """``M(chi)`` with ``d chi / dt = M(chi) omega_b`` (module docstring), shape (3, 3)."""
-    sx, sy, tau = float(chi[0]), float(chi[1]), float(chi[2])
+@kernel
+def rate_matrix9(sx: float, sy: float, tau: float) -> tuple[float, ...]:
+    """:func:`rate_matrix` at ``chi = (sx, sy, tau)``, row-major (kernel: floats in and out)."""
     t2 = sx * sx + sy * sy
     if t2 < _SERIES**2:
         c1 = 1.0 / 6.0 + 7.0 * t2 / 360.0
@@ -91,14 +117,19 @@ def rate_matrix(chi: np.ndarray) -> np.ndarray:
         c1 = (theta / math.sin(theta) - 1.0) / t2
         c2 = math.tan(0.5 * theta) / theta
     nx, ny = -sy, sx
-    N = np.array(
-        [
-            [1.0 + c1 * nx * nx, c1 * nx * ny, 0.0],
-            [c1 * nx * ny, 1.0 + c1 * ny * ny, 0.0],
-            [c2 * nx, c2 * ny, 1.0],
-        ]
-    )
-    return N @ so3.rotation_z(tau)
+    a, b, d = 1.0 + c1 * nx * nx, c1 * nx * ny, 1.0 + c1 * ny * ny
+    e, f = c2 * nx, c2 * ny
+    c, s = math.cos(tau), math.sin(tau)  # N Rz(tau), N's third column (0, 0, 1)
+    return (a * c + b * s, b * c - a * s, 0.0, b * c + d * s, d * c - b * s, 0.0,
+            e * c + f * s, f * c - e * s, 1.0)  # fmt: skip
+
+
+def rate_matrix(chi: np.ndarray) -> np.ndarray:
+    """``M(chi)`` with ``d chi / dt = M(chi) omega_b`` (module docstring), shape (3, 3).
+
+    ``M = N Rz(tau)`` with ``N = [[I + c1 n n^T, 0]; [c2 n^T, 1]]`` (:func:`rate_matrix9`).
+    """
+    return np.array(rate_matrix9(float(chi[0]), float(chi[1]), float(chi[2]))).reshape(3, 3)
 
 
 class TwistMemory:

@@ -231,3 +231,27 @@ def test_deviation_kernels_compiled_equal_numpy_path(robot_name: str) -> None:
         np.testing.assert_allclose(
             deviation.rotation_vector_pose_deviation(*args[:4]), expected, atol=1e-10
         )
+
+
+def test_swing_twist_deviation_kernel_compiled_equal_numpy_path() -> None:
+    """The swing-twist chart's fill kernel against its numpy path (rtol 1e-12) and the formula."""
+    from bfr_qp import swing_twist
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.deviation import _swing_twist_deviation
+
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        R, Rd = so3.exp(rng.normal(size=3)), so3.exp(rng.normal(size=3))
+        p, p_d, v_d, w_d = (rng.normal(size=3) for _ in range(4))
+        jac = rng.normal(size=(6, 7))
+        sx, sy, tau = swing_twist.chart_angles(Rd, R)
+        fast, slow = np.empty(54), np.empty(54)
+        _swing_twist_deviation(R, p, Rd, p_d, v_d, w_d, jac, sx, sy, tau, fast)
+        numpy_path(_swing_twist_deviation)(R, p, Rd, p_d, v_d, w_d, jac, sx, sy, tau, slow)
+        np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-14)
+        M = swing_twist.rate_matrix(np.array([sx, sy, tau]))
+        J = np.vstack((Rd.T @ jac[:3], M @ R.T @ jac[3:]))
+        np.testing.assert_allclose(fast[12:].reshape(6, 7), J, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(fast[:6], [*(Rd.T @ (p - p_d)), sx, sy, tau], atol=1e-14)
+        rate = -np.concatenate((Rd.T @ (v_d + np.cross(w_d, p - p_d)), M @ R.T @ w_d))
+        np.testing.assert_allclose(fast[6:12], rate, rtol=1e-10, atol=1e-12)

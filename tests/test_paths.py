@@ -262,3 +262,31 @@ def test_a_subclass_overriding_evaluate_alone_is_sampled_through_it() -> None:
     R, p = path.pose(0.5)
     assert p.tolist() == [0.25, 1.0, 2.0]
     np.testing.assert_array_equal(R, so3.exp(np.array([0.0, 0.0, 0.25])))
+
+
+def test_turned_rotation_kernel_compiled_equal_numpy_path_and_formula() -> None:
+    """RotationAboutAxis's kernel against its numpy path (rtol 1e-12) and R0 exp(...) (1e-12)."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.paths import turned_rotation
+
+    rng = np.random.default_rng(8)
+    for local in (True, False):
+        for _ in range(20):
+            R0 = so3.exp(rng.normal(size=3))
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            angle, s = float(rng.uniform(-10, 10)), float(rng.uniform(0, 1))
+            fast = turned_rotation(R0, axis, angle, s, local)
+            slow = numpy_path(turned_rotation)(R0, axis, angle, s, local)
+            np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-15)
+            turn = so3.exp(axis * (angle * s))
+            R = R0 @ turn if local else turn @ R0
+            w = R @ axis * angle if local else axis * angle
+            np.testing.assert_allclose(np.reshape(fast[:9], (3, 3)), R, atol=1e-12)
+            np.testing.assert_allclose(fast[9:], w, atol=1e-12)
+            curve = RotationAboutAxis(R0, axis, angle, "local" if local else "world")
+            R_s, w_s = curve.sample(s, 0.7)
+            assert not R_s.flags.writeable and not w_s.flags.writeable
+            np.testing.assert_array_equal(R_s, curve.evaluate(s)[0])
+            np.testing.assert_array_equal(w_s, curve.evaluate(s)[1] * 0.7)
+            np.testing.assert_array_equal(curve.rotation_at(s), R_s)

@@ -226,3 +226,28 @@ def test_scalar_kernels_compiled_equal_numpy_path() -> None:
                 kernel(*args), numpy_path(kernel)(*args), rtol=KERNEL_RTOL, atol=1e-15
             )
         np.testing.assert_array_equal(so3.entries9(A), A.ravel())
+
+
+def test_exp9_and_mat_mul_compiled_equal_numpy_path() -> None:
+    """Rodrigues' kernel and the 3x3 product: compiled = numpy path (rtol 1e-12) = numpy's."""
+    from bfr_qp.compiled import numpy_path
+
+    rng = np.random.default_rng(12)
+    for scale in (1e-6, 1e-3, 1.0, 3.0):
+        for _ in range(10):
+            phi = rng.normal(size=3) * scale
+            fast = so3.exp9(*phi.tolist())
+            np.testing.assert_allclose(
+                fast, numpy_path(so3.exp9)(*phi.tolist()), rtol=1e-12, atol=1e-15
+            )
+            R = np.reshape(fast, (3, 3))
+            np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-14)
+            if np.linalg.norm(phi) < 3.0:  # log's angle is in [0, pi]
+                np.testing.assert_allclose(so3.log(R), phi, atol=1e-12)
+            A, B = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+            a9, b9 = tuple(A.ravel().tolist()), tuple(B.ravel().tolist())
+            prod = so3.mat_mul(a9, b9)
+            np.testing.assert_allclose(
+                prod, numpy_path(so3.mat_mul)(a9, b9), rtol=1e-12, atol=1e-15
+            )
+            np.testing.assert_allclose(np.reshape(prod, (3, 3)), A @ B, rtol=1e-12, atol=1e-14)

@@ -478,3 +478,52 @@ def test_a_box_region_gets_no_step_guess_and_the_same_step():
     assert first.step_guess is None and again.step_guess is None and nxt.step_guess is None
     np.testing.assert_array_equal(again.delta, first.delta)
     np.testing.assert_array_equal(again.jacobian, first.jacobian)
+
+
+KERNEL_RTOL = 1e-12  # compiled against numpy path: numba may reorder sums (rounding only)
+
+
+def test_chart_kernels_compiled_equal_numpy_path_and_the_quaternion_twist():
+    from bfr_qp.compiled import numpy_path
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        chi = np.array([*rng.normal(scale=0.8, size=2), rng.uniform(-12.0, 12.0)])
+        if rng.uniform() < 0.2:
+            chi[:2] *= 1e-4  # the series branch of the tilt
+        R_d = so3.exp(rng.normal(size=3))
+        R = R_d @ swing_twist.rotation(chi)
+        E = R_d.T @ R
+        fast = swing_twist.chart_angles(R_d, R)
+        slow = numpy_path(swing_twist.chart_angles)(R_d, R)
+        np.testing.assert_allclose(fast, slow, rtol=KERNEL_RTOL, atol=1e-15)
+        e9 = tuple(E.ravel().tolist())
+        np.testing.assert_allclose(
+            swing_twist.chart_angles9(e9), numpy_path(swing_twist.chart_angles9)(e9), atol=1e-15
+        )
+        # The twist is twice the angle of the quaternion's (w, z), wrapped, to rounding.
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, E.ravel())
+        tau = math.remainder(2.0 * math.atan2(quat[3], quat[0]), 2 * math.pi)
+        assert abs(math.remainder(fast[2] - tau, 2 * math.pi)) < 1e-12
+        assert abs(math.remainder(fast[2] - chi[2], 2 * math.pi)) < 1e-9
+        assert np.abs(np.array(fast[:2]) - chi[:2]).max() < 1e-9
+        M = swing_twist.rate_matrix9(*chi.tolist())
+        np.testing.assert_allclose(
+            M, numpy_path(swing_twist.rate_matrix9)(*chi.tolist()), rtol=KERNEL_RTOL, atol=1e-15
+        )
+        # M = N Rz(tau) of the module docstring, N built from c1 and c2.
+        theta = math.hypot(chi[0], chi[1])
+        c1 = (theta / math.sin(theta) - 1.0) / theta**2 if theta > 1e-8 else 1.0 / 6.0
+        c2 = math.tan(theta / 2) / theta if theta > 1e-8 else 0.5
+        n = np.array([-chi[1], chi[0]])
+        N = np.eye(3)
+        N[:2, :2] += c1 * np.outer(n, n)
+        N[2, :2] = c2 * n
+        np.testing.assert_allclose(
+            np.reshape(M, (3, 3)), N @ so3.rotation_z(chi[2]), rtol=1e-9, atol=1e-12
+        )
+        theta_k, sx, sy = swing_twist.swing_of_axis(*E[:, 2].tolist())
+        slow_axis = numpy_path(swing_twist.swing_of_axis)(*E[:, 2].tolist())
+        np.testing.assert_allclose((theta_k, sx, sy), slow_axis, rtol=KERNEL_RTOL, atol=1e-15)
+        assert abs(theta_k - theta) < 1e-9
