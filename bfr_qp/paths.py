@@ -226,17 +226,37 @@ class Circle(PositionCurve):
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(p_d(s), dp_d/ds)`` (``p_d`` read-only)."""
+        x, y, z, dx, dy, dz = self._point(s)
+        return _frozen3(x, y, z), np.array([dx, dy, dz])
+
+    def sample(self, s: float, sdot: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(p_d(s), dp_d/ds * sdot)``, read-only (:meth:`evaluate`'s, entry by entry)."""
+        x, y, z, dx, dy, dz = self._point(s)
+        return _frozen3(x, y, z), _frozen3(dx * sdot, dy * sdot, dz * sdot)
+
+    def position_at(self, s: float) -> np.ndarray:
+        """Return ``p_d(s)``, read-only (:meth:`evaluate`'s, without the derivative)."""
+        x, y, z, _, _, _ = self._point(s)
+        return _frozen3(x, y, z)
+
+    def _point(self, s: float) -> tuple[float, float, float, float, float, float]:
+        """``p_d(s)`` and ``dp_d/ds`` as six floats, in scalar arithmetic."""
         span = 2.0 * math.pi * self.turns
         a = span * s
         c, si = math.cos(a), math.sin(a)
-        # center + (r c) e1 + (r si) e2 and its derivative, in scalar arithmetic.
+        # center + (r c) e1 + (r si) e2 and its derivative.
         cx, cy, cz, ax, ay, az, bx, by, bz = self._scalars
         rc, rs = self.radius * c, self.radius * si
         k = self.radius * span
         kc, ks = k * c, -k * si
-        p = _frozen3(cx + rc * ax + rs * bx, cy + rc * ay + rs * by, cz + rc * az + rs * bz)
-        dp = np.array([ks * ax + kc * bx, ks * ay + kc * by, ks * az + kc * bz])
-        return p, dp
+        return (
+            cx + rc * ax + rs * bx,
+            cy + rc * ay + rs * by,
+            cz + rc * az + rs * bz,
+            ks * ax + kc * bx,
+            ks * ay + kc * by,
+            ks * az + kc * bz,
+        )
 
 
 class Waypoints(PositionCurve):

@@ -290,3 +290,18 @@ def test_turned_rotation_kernel_compiled_equal_numpy_path_and_formula() -> None:
             np.testing.assert_array_equal(R_s, curve.evaluate(s)[0])
             np.testing.assert_array_equal(w_s, curve.evaluate(s)[1] * 0.7)
             np.testing.assert_array_equal(curve.rotation_at(s), R_s)
+
+
+def test_circle_sample_and_position_are_evaluate_numbers() -> None:
+    """Circle's sample and position_at: evaluate's numbers bit for bit, read-only."""
+    circle = Circle([0.5, 0.0, 0.4], 0.15, normal=[0.2, -0.3, 1.0], turns=-1.5)
+    for s in np.linspace(0.0, 1.0, 17).tolist():
+        p, dp = circle.evaluate(s)
+        p_s, v = circle.sample(s, 0.37)
+        np.testing.assert_array_equal(p_s, p)
+        np.testing.assert_array_equal(v, dp * 0.37)
+        np.testing.assert_array_equal(circle.position_at(s), p)
+        assert not (p_s.flags.writeable or v.flags.writeable)
+        angle = 2 * np.pi * -1.5 * s
+        expected = circle.center + 0.15 * (np.cos(angle) * circle.e1 + np.sin(angle) * circle.e2)
+        np.testing.assert_allclose(p, expected, atol=1e-15)
