@@ -262,3 +262,46 @@ def test_a_subclass_overriding_evaluate_alone_is_sampled_through_it() -> None:
     R, p = path.pose(0.5)
     assert p.tolist() == [0.25, 1.0, 2.0]
     np.testing.assert_array_equal(R, so3.exp(np.array([0.0, 0.0, 0.25])))
+
+
+def test_turned_rotation_kernel_compiled_equal_numpy_path_and_formula() -> None:
+    """RotationAboutAxis's kernel against its numpy path (rtol 1e-12) and R0 exp(...) (1e-12)."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.paths import turned_rotation
+
+    rng = np.random.default_rng(8)
+    for local in (True, False):
+        for _ in range(20):
+            R0 = so3.exp(rng.normal(size=3))
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            angle, s = float(rng.uniform(-10, 10)), float(rng.uniform(0, 1))
+            fast = turned_rotation(R0, axis, angle, s, local)
+            slow = numpy_path(turned_rotation)(R0, axis, angle, s, local)
+            np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-15)
+            turn = so3.exp(axis * (angle * s))
+            R = R0 @ turn if local else turn @ R0
+            w = R @ axis * angle if local else axis * angle
+            np.testing.assert_allclose(np.reshape(fast[:9], (3, 3)), R, atol=1e-12)
+            np.testing.assert_allclose(fast[9:], w, atol=1e-12)
+            curve = RotationAboutAxis(R0, axis, angle, "local" if local else "world")
+            R_s, w_s = curve.sample(s, 0.7)
+            assert not R_s.flags.writeable and not w_s.flags.writeable
+            np.testing.assert_array_equal(R_s, curve.evaluate(s)[0])
+            np.testing.assert_array_equal(w_s, curve.evaluate(s)[1] * 0.7)
+            np.testing.assert_array_equal(curve.rotation_at(s), R_s)
+
+
+def test_circle_sample_and_position_are_evaluate_numbers() -> None:
+    """Circle's sample and position_at: evaluate's numbers bit for bit, read-only."""
+    circle = Circle([0.5, 0.0, 0.4], 0.15, normal=[0.2, -0.3, 1.0], turns=-1.5)
+    for s in np.linspace(0.0, 1.0, 17).tolist():
+        p, dp = circle.evaluate(s)
+        p_s, v = circle.sample(s, 0.37)
+        np.testing.assert_array_equal(p_s, p)
+        np.testing.assert_array_equal(v, dp * 0.37)
+        np.testing.assert_array_equal(circle.position_at(s), p)
+        assert not (p_s.flags.writeable or v.flags.writeable)
+        angle = 2 * np.pi * -1.5 * s
+        expected = circle.center + 0.15 * (np.cos(angle) * circle.e1 + np.sin(angle) * circle.e2)
+        np.testing.assert_allclose(p, expected, atol=1e-15)
