@@ -332,21 +332,22 @@ class QPController(DeviationController):
         rows of the first solve are reused (:meth:`_resolve`).
         """
         result, state = self._solve_step(q, t, dt)
-        if not (self.curvature_correction and self.region.bounded.size and self._last is not None):
-            return result
-        cuts: list[mink.Constraint] = []
-        for attempt in range(_LANDING_SOLVES + 1):
-            q_next, t_next, predicted = self._last
-            if attempt == 0 and self._clear_of_bounds(q, q_next, predicted):
-                return result
-            landed = self.delta_at(q_next, t_next)
-            if attempt == _LANDING_SOLVES or self._landed_inside(landed):
-                return result
-            # Solve again with this step's own curvature error (a fixed-point iteration),
-            # from the third on also held to the rows of the earlier ones (see _resolve).
-            result = self._resolve(state, q_next - state.q, landed - predicted, cuts, attempt >= 2)
-            if self._last is None:
-                return result
+        if self.curvature_correction and self.region.bounded.size and self._last is not None:
+            cuts: list[mink.Constraint] = []
+            for attempt in range(_LANDING_SOLVES + 1):
+                q_next, t_next, predicted = self._last
+                if attempt == 0 and self._clear_of_bounds(q, q_next, predicted):
+                    break
+                landed = self.delta_at(q_next, t_next)
+                if attempt == _LANDING_SOLVES or self._landed_inside(landed):
+                    break
+                # Solve again with this step's own curvature error (a fixed-point iteration),
+                # from the third on also held to the rows of the earlier ones (see _resolve).
+                guess, error = q_next - state.q, landed - predicted
+                result = self._resolve(state, guess, error, cuts, attempt >= 2)
+                if self._last is None:
+                    break
+        result.info = self._finished_info(state)
         return result
 
     def _clear_of_bounds(self, q: np.ndarray, q_next: np.ndarray, predicted: np.ndarray) -> bool:
@@ -402,13 +403,14 @@ class QPController(DeviationController):
             dt: Step length, s (``Kp dt <= 1``).
 
         Returns:
-            The joint velocity ``dq / dt`` with ``info`` keys ``status`` (one of
-            :data:`STATUSES`), ``fallback`` (``None`` or what was given up),
+            The joint velocity ``dq / dt`` (its ``info`` filled by :meth:`_checked_landing`
+            from the step's last solve, :meth:`_finished_info`: keys ``status``, one of
+            :data:`STATUSES`, ``fallback`` (``None`` or what was given up),
             ``tried`` (stage, outcome) pairs, ``active_constraints`` (computed when
             read: ``region``: row names such as ``"z<=hi"``; ``joint_position`` /
             ``joint_velocity``: joint names), ``solver``, ``slack`` (stage 3 only), and
             ``inside`` / ``excess`` (:func:`bfr_qp.controller.region_info`: how far the
-            step's own ``q`` is outside A at ``t``, in bound widths); and the step's
+            step's own ``q`` is outside A at ``t``, in bound widths)); and the step's
             state, for :meth:`_resolve`.
 
         Raises:
@@ -452,7 +454,8 @@ class QPController(DeviationController):
         """Solve ``state``'s problem again with the rows aimed by ``correction``.
 
         ``guess`` is the displacement of the step being corrected: a tilt cone's row is
-        the tangent where that step landed (:attr:`~bfr_qp.deviation.Deviation.step_guess`).
+        the tangent where that step landed (:attr:`~bfr_qp.deviation.Deviation.step_guess`;
+        without a tilt cone nothing reads it and the deviation keeps ``None``).
         ``cuts`` collects the region rows of this step's re-solves (the new ones are
         appended); with ``keep`` the rows of the earlier ones are kept with the new ones.
         At a corner of A, a box row and the cone's tangent (which turns with the
@@ -464,7 +467,9 @@ class QPController(DeviationController):
             InfeasibleError: Every stage of the fallback chain failed.
 
         """
-        dev = state.deviation._replace(step_guess=guess)
+        dev = state.deviation
+        if self.region.tilt_cone is not None:  # its one reader (a tilt cone's row)
+            dev = dev._replace(step_guess=guess)
         self.region_limit.set_prediction_error(correction)
         b = None
         if self.tracking_task is not None:
@@ -550,7 +555,7 @@ class QPController(DeviationController):
             status, tried, slack = result.status, result.tried, result.slack
         n = problem.c.size
         v, x = step[:n], step[n : 2 * n]
-        info = self._info(status, tried, slack, problem, x, state)
+        state.solved = (status, tried, slack, x)
         if self.curvature_correction:
             self.remember_prediction(step[2 * n : 3 * n], t + dt, step[3 * n : -1])
             self.memory.record_step(x, float(step[-1]))
@@ -560,7 +565,7 @@ class QPController(DeviationController):
             # dev is reported with the step Jacobian (and a re-solve's guess): reported.
             same = dev.step_guess is reported.step_guess
             dev = reported if same else reported._replace(step_guess=dev.step_guess)
-        return ControlStep(v, dev, state.nominal, state.bounds, info)
+        return ControlStep(v, dev, state.nominal, state.bounds, {})  # info: _finished_info
 
     def _set_pieces(self, t: float, dt: float, correction: np.ndarray | None) -> None:
         """Set the pieces' time, step length and prediction correction."""
@@ -579,20 +584,17 @@ class QPController(DeviationController):
             self.tracking_task.set_time(t)
             self.tracking_task.set_prediction_error(correction)
 
-    def _info(
-        self,
-        status: str,
-        tried: list[tuple[str, str]],
-        slack: np.ndarray | None,
-        problem: StepProblem,
-        x: np.ndarray,
-        state: _StepState,
-    ) -> dict[str, Any]:
-        """The step's ``info`` (active constraints computed when read), with ``state``'s.
+    def _finished_info(self, state: _StepState) -> dict[str, Any]:
+        """The ``info`` of ``state``'s last solve (active constraints computed when read).
 
-        ``status``, ``tried`` and ``slack`` are the fallback chain's
-        (:class:`~bfr_qp.qp.fallback.ChainResult`), ``x`` the accepted displacement.
+        Built once per step, for the solve the step returns (not for each re-solve):
+        ``state.solved`` holds that solve's ``status``, ``tried`` and ``slack`` (the
+        fallback chain's, :class:`~bfr_qp.qp.fallback.ChainResult`) and ``x``, the
+        accepted displacement; ``state.problem`` is the problem it solved.
         """
+        assert state.solved is not None and state.problem is not None
+        status, tried, slack, x = state.solved
+        problem = state.problem
         G = h = None
         if problem.n_region:
             G, h = problem.blocks[0].G, problem.blocks[0].h
@@ -642,6 +644,8 @@ class _StepState:
     info: dict[str, Any] | None = None
     rate: tuple[np.ndarray, np.ndarray] | None = None  # (correction, corrected feedforward)
     reported: Deviation | None = None  # the deviation at (q, t), J_delta at t (the step's)
+    # The last solve's (status, tried, slack, x), for QPController._finished_info.
+    solved: tuple[str, list[tuple[str, str]], np.ndarray | None, np.ndarray] | None = None
 
 
 class _LazyRowNames(Sequence[str]):
