@@ -127,6 +127,8 @@ class GeomDistances:
         second = geom_ids(model, [p[1] for p in pairs], "pairs (obstacle geom)")
         self.model = model
         self.pairs = np.array(list(zip(first, second)), dtype=int).reshape(-1, 2)
+        body = model.geom_bodyid  # each pair's geom and body ids as Python ints, once
+        self._pair_ids = [(a, b, int(body[a]), int(body[b])) for a, b in zip(first, second)]
         self.distmax = as_positive_float(distmax, "distmax")
         self.nv = model.nv
         self.data = mujoco.MjData(model)
@@ -153,19 +155,21 @@ class GeomDistances:
         grad = np.zeros((P, self.nv))
         points = np.zeros((P, 6))
         fromto = np.zeros(6)
-        for k, (g1, g2) in enumerate(self.pairs):
+        for k, (g1, g2, b1, b2) in enumerate(self._pair_ids):
             fromto[:] = 0.0
-            dk = mujoco.mj_geomDistance(m, d, int(g1), int(g2), self.distmax, fromto)
+            dk = mujoco.mj_geomDistance(m, d, g1, g2, self.distmax, fromto)
             if dk >= self.distmax:
                 continue
             dist[k] = dk
             points[k] = fromto
-            grad[k] = self._distance_gradient(int(g1), int(g2), fromto, dk)
+            grad[k] = self._distance_gradient(g1, g2, b1, b2, fromto, dk)
         self._q, self._result = q.copy(), PairDistances(dist, grad, points)
         return self._result
 
-    def _distance_gradient(self, g1: int, g2: int, fromto: np.ndarray, dist: float) -> np.ndarray:
-        """``(J2 - J1)^T n`` at the witness points (module docstring)."""
+    def _distance_gradient(
+        self, g1: int, g2: int, b1: int, b2: int, fromto: np.ndarray, dist: float
+    ) -> np.ndarray:
+        """``(J2 - J1)^T n`` at the witness points of geoms ``g1``, ``g2`` (bodies ``b1``, ``b2``)."""
         m, d = self.model, self.data
         diff = fromto[3:] - fromto[:3]
         length = float(np.linalg.norm(diff))
@@ -174,6 +178,6 @@ class GeomDistances:
         else:  # Touching: the witness points coincide; use the line between the centres.
             c = d.geom_xpos[g2] - d.geom_xpos[g1]
             n = c / max(float(np.linalg.norm(c)), 1e-12)
-        mujoco.mj_jac(m, d, self._jac1, None, fromto[:3], int(m.geom_bodyid[g1]))
-        mujoco.mj_jac(m, d, self._jac2, None, fromto[3:], int(m.geom_bodyid[g2]))
+        mujoco.mj_jac(m, d, self._jac1, None, fromto[:3], b1)
+        mujoco.mj_jac(m, d, self._jac2, None, fromto[3:], b2)
         return (self._jac2 - self._jac1).T @ n
