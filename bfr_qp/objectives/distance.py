@@ -18,6 +18,7 @@ to both surfaces at the closest points, so it does not change ``d`` to first ord
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -172,7 +173,7 @@ class GeomDistances:
         """``(J2 - J1)^T n`` at the witness points of geoms ``g1``, ``g2`` (bodies ``b1``, ``b2``)."""
         m, d = self.model, self.data
         diff = fromto[3:] - fromto[:3]
-        length = float(np.linalg.norm(diff))
+        length = math.sqrt(diff.dot(diff))  # |diff|, as np.linalg.norm forms it
         if length > 1e-12 and abs(dist) > 1e-12:
             n = diff / dist
         else:  # Touching: the witness points coincide; use the line between the centres.
