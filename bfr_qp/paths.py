@@ -184,12 +184,12 @@ class Line(PositionCurve):
     def sample(self, s: float, sdot: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(p_d(s), (end - start) * sdot)``, read-only (entry by entry in floats)."""
         _, _, _, dx, dy, dz = self._scalars
-        return self.position_at(s), _FROM_BYTES(_PACK3(dx * sdot, dy * sdot, dz * sdot))
+        return self.position_at(s), _frozen3(dx * sdot, dy * sdot, dz * sdot)
 
     def position_at(self, s: float) -> np.ndarray:
         """Return ``p_d(s) = start + s (end - start)``, read-only, in scalar arithmetic."""
         x, y, z, dx, dy, dz = self._scalars
-        return _FROM_BYTES(_PACK3(x + s * dx, y + s * dy, z + s * dz))
+        return _frozen3(x + s * dx, y + s * dy, z + s * dz)
 
 
 class Circle(PositionCurve):

@@ -48,12 +48,6 @@ def swing_of_axis(ax: float, ay: float, az: float) -> so3.Vec3:
     return theta, -k * ay, k * ax
 
 
-def tilt_and_swing(a: np.ndarray) -> tuple[float, np.ndarray]:
-    """Tilt ``theta`` of the unit axis ``a`` from z and the swing vector ``s`` (shape (3,))."""
-    theta, sx, sy = swing_of_axis(float(a[0]), float(a[1]), float(a[2]))
-    return theta, np.array([sx, sy, 0.0])
-
-
 @kernel
 def chart_angles9(E: so3.Mat3) -> so3.Vec3:
     """``(s_x, s_y, tau)`` of ``E`` given row-major, ``tau`` in ``[-pi, pi]`` (kernel).

@@ -685,15 +685,7 @@ def _joint_decelerations(JA: np.ndarray, a: np.ndarray, share: float) -> tuple[n
 @kernel
 def _null_space_projector(Y: np.ndarray) -> np.ndarray:
     """``I - Y^T Y`` for orthonormal rows ``Y`` (a kernel; symmetric, summed over the rows)."""
-    p, n = Y.shape
-    N = np.empty((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            t = 0.0
-            for k in range(p):
-                t += Y[k, i] * Y[k, j]
-            N[i, j] = N[j, i] = (1.0 if i == j else 0.0) - t
-    return N
+    return np.eye(Y.shape[1]) - _gram(Y.T)  # Y^T Y: the Gram matrix of Y's columns
 
 
 @kernel
