@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from bfr_qp.compiled import numpy_path
 from bfr_qp.controller import DeviationController
 from bfr_qp.deviation import Frame
 from bfr_qp.exceptions import InvalidModelError, InvalidParameterError
@@ -28,6 +29,8 @@ from bfr_qp.objectives import (
     body_geoms,
     check_objective,
 )
+from bfr_qp.objectives.clearance import clearance_gradient
+from bfr_qp.objectives.distance import pair_distances
 from bfr_qp.obstacles import Obstacle, robot_with_obstacles
 from bfr_qp.paths import Circle, FixedOrientation, LinearTiming, NominalPath
 from bfr_qp.qp import JointLimitObjective
@@ -95,6 +98,99 @@ def test_distance_is_mujocos_and_points_lie_on_the_surfaces(scene) -> None:
     assert np.linalg.norm(result.points[0, 3:] - result.points[0, :3]) == pytest.approx(
         expected, abs=1e-9
     )
+
+
+def _witnesses(distances: GeomDistances, q: np.ndarray) -> tuple[np.ndarray, ...]:
+    """What MuJoCo gives at ``q``, pair by pair: distances, witness points, ``(J1, J2)``."""
+    model, data = distances.model, mujoco.MjData(distances.model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    P = len(distances.pairs)
+    dist, fromto, jac = np.zeros(P), np.zeros((P, 6)), np.zeros((P, 2, 3, model.nv))
+    for k, (g1, g2) in enumerate(distances.pairs):
+        dist[k] = mujoco.mj_geomDistance(model, data, g1, g2, distances.distmax, fromto[k])
+        for side, (g, point) in enumerate(((g1, fromto[k, :3]), (g2, fromto[k, 3:]))):
+            mujoco.mj_jac(model, data, jac[k, side], None, point, model.geom_bodyid[g])
+    return dist, fromto, jac, data.geom_xpos.copy()
+
+
+def test_pair_distances_kernel_is_its_numpy_path_and_the_formula(scene) -> None:
+    """``grad d = (J2 - J1)^T n``, ``n = (p2 - p1) / d``, capped pairs zero; both paths."""
+    robot, pairs = scene
+    distances = GeomDistances(robot.model, pairs, distmax=0.3)
+    rng = np.random.default_rng(1)
+    capped = computed = 0
+    for _ in range(4):
+        q = robot.home + 0.4 * rng.standard_normal(robot.nq)
+        dist, fromto, jac, xpos = _witnesses(distances, q)
+        outs = []
+        for f in (pair_distances, numpy_path(pair_distances)):
+            out = (np.full(dist.size, np.nan), np.full((dist.size, 7), np.nan))
+            out += (np.full((dist.size, 6), np.nan),)
+            f(dist, fromto, jac, xpos, distances.pairs, 0.3, *out)
+            outs.append(out)
+        for a, b in zip(*outs):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-15)
+        near = dist < 0.3
+        n = (fromto[:, 3:] - fromto[:, :3]) / dist[:, None]
+        expected = np.einsum("kij,ki->kj", jac[:, 1] - jac[:, 0], n)
+        np.testing.assert_allclose(outs[0][1][near], expected[near], rtol=0, atol=1e-14)
+        assert np.all(outs[0][0][~near] == 0.3) and not np.any(outs[0][1][~near])
+        assert not np.any(outs[0][2][~near])
+        np.testing.assert_array_equal(outs[0][2][near], fromto[near])
+        capped, computed = capped + int(np.sum(~near)), computed + int(np.sum(near))
+    assert capped and computed
+    # Touching geoms: coinciding witness points take the direction between the centres.
+    dist, fromto, jac, xpos = _witnesses(distances, robot.home)
+    fromto[0, 3:] = fromto[0, :3]
+    dist[0] = 0.0
+    grad = np.zeros((dist.size, robot.nv))
+    pair_distances(
+        dist,
+        fromto,
+        jac,
+        xpos,
+        distances.pairs,
+        0.2,
+        np.zeros(dist.size),
+        grad,
+        np.zeros((dist.size, 6)),
+    )
+    c = xpos[distances.pairs[0, 1]] - xpos[distances.pairs[0, 0]]
+    expected = (jac[0, 1] - jac[0, 0]).T @ (c / np.linalg.norm(c))
+    np.testing.assert_allclose(grad[0], expected, rtol=0, atol=1e-14)
+
+
+def test_geom_distances_caches_the_last_q_and_never_rewrites_a_result(scene) -> None:
+    robot, pairs = scene
+    distances = GeomDistances(robot.model, pairs)
+    q = robot.home.copy()
+    first = distances.evaluate(q)
+    kept = [first.distance.copy(), first.gradient.copy(), first.points.copy()]
+    assert distances.evaluate(q.copy()) is first  # the same q: the cached result
+    other = distances.evaluate(q + 0.3)
+    assert other is not first and not np.array_equal(other.distance, first.distance)
+    for a, b in zip(kept, (first.distance, first.gradient, first.points)):
+        np.testing.assert_array_equal(a, b)  # the earlier result is left as it was
+    again = GeomDistances(robot.model, pairs).evaluate(q + 0.3)
+    for a, b in zip(
+        (other.distance, other.gradient, other.points),
+        (again.distance, again.gradient, again.points),
+    ):
+        np.testing.assert_array_equal(a, b)  # buffers reused: same numbers as a fresh one
+
+
+def test_clearance_gradient_kernel_is_its_numpy_path_and_the_formula() -> None:
+    rng = np.random.default_rng(5)
+    d = np.array([-0.02, 0.0, 0.03, 0.1, 0.15, 0.4])
+    grad = rng.standard_normal((d.size, 7))
+    slope = -2.0 * np.maximum(0.1 - d, 0.0) / 0.1**2
+    for f in (clearance_gradient, numpy_path(clearance_gradient)):
+        np.testing.assert_allclose(f(d, grad, 0.1), slope @ grad, rtol=0, atol=1e-12)
+    d[2] = np.nan  # a NaN distance shows in the gradient, as np.maximum keeps it
+    for f in (clearance_gradient, numpy_path(clearance_gradient)):
+        assert np.all(np.isnan(f(d, grad, 0.1)))
 
 
 def test_clearance_penalty_and_gradient(scene) -> None:

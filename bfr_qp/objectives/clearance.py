@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from .._validation import as_positive_float
+from ..compiled import kernel
 from .distance import GeomDistances, PairDistances
 
 
@@ -65,5 +66,27 @@ class ClearanceObjective:
     def gradient(self, q: np.ndarray) -> np.ndarray:
         """``sum phi'(d) grad d``, shape (nv,)."""
         result = self.evaluate(q)
-        slope = -2.0 * np.maximum(self.influence - result.distance, 0.0) / self.influence**2
-        return slope @ result.gradient
+        return clearance_gradient(result.distance, result.gradient, self.influence)
+
+
+@kernel
+def clearance_gradient(distance: np.ndarray, gradient: np.ndarray, influence: float) -> np.ndarray:
+    """``grad H = sum_pairs phi'(d) grad d`` (module docstring), a new array of shape (nv,).
+
+    Args:
+        distance: Distance of each pair, shape (P,).
+        gradient: ``grad d`` of each pair, shape (P, nv).
+        influence: ``d_i``, m.
+
+    """
+    P, nv = gradient.shape
+    out = np.zeros(nv)
+    square = influence * influence
+    for k in range(P):
+        excess = influence - distance[k]
+        if excess < 0.0:  # not max(): a NaN distance stays NaN, as np.maximum keeps it
+            excess = 0.0
+        slope = -2.0 * excess / square  # phi'(d)
+        for j in range(nv):
+            out[j] += slope * gradient[k, j]
+    return out

@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 
 from .._validation import as_positive_float
+from ..compiled import kernel
 from ..exceptions import InvalidModelError, InvalidParameterError
 
 #: ``distmax`` of :class:`GeomDistances` when no influence distance is given, m.
@@ -133,52 +134,114 @@ class GeomDistances:
         self.distmax = as_positive_float(distmax, "distmax")
         self.nv = model.nv
         self.data = mujoco.MjData(model)
-        self._q: np.ndarray | None = None
+        self._key: bytes | None = None
         self._result: PairDistances | None = None
-        self._jac1 = np.zeros((3, model.nv))
-        self._jac2 = np.zeros((3, model.nv))
+        # Buffers MuJoCo writes into, with one view per pair made once: the witness
+        # points of each pair and the translational Jacobians at them.
+        P = len(first)
+        self._distances = np.zeros(P)
+        self._fromto = np.zeros((P, 6))
+        self._jacobians = np.zeros((P, 2, 3, model.nv))
+        self._calls = [
+            (a, b, body1, body2, self._fromto[k], self._fromto[k, :3], self._fromto[k, 3:])
+            for k, (a, b, body1, body2) in enumerate(self._pair_ids)
+        ]
+        self._jacobian_views = [(self._jacobians[k, 0], self._jacobians[k, 1]) for k in range(P)]
 
     def labels(self) -> list[tuple[str, str]]:
         """``(robot geom, obstacle geom)`` labels of the pairs (:func:`geom_label`)."""
         return [(geom_label(self.model, a), geom_label(self.model, b)) for a, b in self.pairs]
 
     def evaluate(self, q: np.ndarray) -> PairDistances:
-        """Distances, gradients and witness points at ``q`` (cached for the last ``q``)."""
+        """Distances, gradients and witness points at ``q`` (cached for the last ``q``).
+
+        MuJoCo gives each pair's distance and witness points (``mj_geomDistance``) and,
+        for the pairs within ``distmax``, the Jacobians at those points (``mj_jac``);
+        :func:`pair_distances` forms the gradients (module docstring). Each evaluation
+        returns new arrays: a caller may keep an earlier result.
+        """
         q = np.asarray(q, dtype=float)
-        if self._result is not None and self._q is not None and np.array_equal(q, self._q):
+        key = q.tobytes()
+        if key == self._key and self._result is not None:
             return self._result
         m, d = self.model, self.data
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        P = len(self.pairs)
-        dist = np.full(P, self.distmax)
-        grad = np.zeros((P, self.nv))
-        points = np.zeros((P, 6))
-        fromto = np.zeros(6)
-        for k, (g1, g2, b1, b2) in enumerate(self._pair_ids):
-            fromto[:] = 0.0
-            dk = mujoco.mj_geomDistance(m, d, g1, g2, self.distmax, fromto)
-            if dk >= self.distmax:
-                continue
-            dist[k] = dk
-            points[k] = fromto
-            grad[k] = self._distance_gradient(g1, g2, b1, b2, fromto, dk)
-        self._q, self._result = q.copy(), PairDistances(dist, grad, points)
+        distmax, distances, fromto = self.distmax, self._distances, self._fromto
+        fromto[:] = 0.0
+        for k, (g1, g2, b1, b2, row, p1, p2) in enumerate(self._calls):
+            dk = distances[k] = mujoco.mj_geomDistance(m, d, g1, g2, distmax, row)
+            if not dk >= distmax:  # the pairs pair_distances computes (NaN too)
+                jac1, jac2 = self._jacobian_views[k]
+                mujoco.mj_jac(m, d, jac1, None, p1, b1)
+                mujoco.mj_jac(m, d, jac2, None, p2, b2)
+        P = len(self._calls)
+        dist, grad, points = np.empty(P), np.empty((P, self.nv)), np.empty((P, 6))
+        pair_distances(
+            distances, fromto, self._jacobians, d.geom_xpos, self.pairs, distmax, dist, grad, points
+        )
+        self._key, self._result = key, PairDistances(dist, grad, points)
         return self._result
 
-    def _distance_gradient(
-        self, g1: int, g2: int, b1: int, b2: int, fromto: np.ndarray, dist: float
-    ) -> np.ndarray:
-        """``(J2 - J1)^T n`` at the witness points of geoms ``g1``, ``g2`` (bodies ``b1``, ``b2``)."""
-        m, d = self.model, self.data
-        diff = fromto[3:] - fromto[:3]
-        length = math.sqrt(diff.dot(diff))  # |diff|, as np.linalg.norm forms it
-        if length > 1e-12 and abs(dist) > 1e-12:
-            n = diff / dist
-        else:  # Touching: the witness points coincide; use the line between the centres.
-            c = d.geom_xpos[g2] - d.geom_xpos[g1]
-            n = c / max(float(np.linalg.norm(c)), 1e-12)
-        mujoco.mj_jac(m, d, self._jac1, None, fromto[:3], b1)
-        mujoco.mj_jac(m, d, self._jac2, None, fromto[3:], b2)
-        return (self._jac2 - self._jac1).T @ n
+
+@kernel
+def pair_distances(
+    distances: np.ndarray,
+    fromto: np.ndarray,
+    jacobians: np.ndarray,
+    geom_xpos: np.ndarray,
+    pairs: np.ndarray,
+    distmax: float,
+    dist: np.ndarray,
+    grad: np.ndarray,
+    points: np.ndarray,
+) -> None:
+    """Fill ``dist``, ``grad`` and ``points`` of :class:`PairDistances` (a kernel).
+
+    For a pair with ``d < distmax``: ``dist = d``, ``points = (p1, p2)`` and
+    ``grad = (J2 - J1)^T n`` with ``n = (p2 - p1) / d`` (module docstring); where the
+    witness points coincide (``|p2 - p1|`` or ``|d|`` below ``1e-12``, touching geoms)
+    ``n`` is the unit direction between the geoms' centres instead. Every other pair
+    is capped: ``dist = distmax``, zero gradient and points.
+
+    Args:
+        distances: ``mj_geomDistance`` of each pair, shape (P,).
+        fromto: Its witness points ``(p1, p2)``, shape (P, 6).
+        jacobians: ``(J1, J2)`` at them, shape (P, 2, 3, nv); read for pairs within
+            ``distmax`` only.
+        geom_xpos: MuJoCo's geom centres, shape (ngeom, 3).
+        pairs: Geom ids of each pair, shape (P, 2).
+        distmax: Cap of the distances, m.
+        dist: Output, shape (P,).
+        grad: Output, shape (P, nv).
+        points: Output, shape (P, 6).
+
+    """
+    P, nv = grad.shape
+    for k in range(P):
+        d = distances[k]
+        if d >= distmax:  # beyond distmax (a NaN distance is not capped: it shows)
+            dist[k] = distmax
+            grad[k, :] = 0.0
+            points[k, :] = 0.0
+            continue
+        dist[k] = d
+        points[k, :] = fromto[k]
+        x = fromto[k, 3] - fromto[k, 0]
+        y = fromto[k, 4] - fromto[k, 1]
+        z = fromto[k, 5] - fromto[k, 2]
+        if math.sqrt(x * x + y * y + z * z) > 1e-12 and abs(d) > 1e-12:
+            nx, ny, nz = x / d, y / d, z / d
+        else:  # touching: the witness points coincide; the line between the centres
+            a, b = pairs[k, 0], pairs[k, 1]
+            x = geom_xpos[b, 0] - geom_xpos[a, 0]
+            y = geom_xpos[b, 1] - geom_xpos[a, 1]
+            z = geom_xpos[b, 2] - geom_xpos[a, 2]
+            length = max(math.sqrt(x * x + y * y + z * z), 1e-12)
+            nx, ny, nz = x / length, y / length, z / length
+        J1, J2 = jacobians[k, 0], jacobians[k, 1]
+        for j in range(nv):
+            grad[k, j] = (
+                (J2[0, j] - J1[0, j]) * nx + (J2[1, j] - J1[1, j]) * ny + (J2[2, j] - J1[2, j]) * nz
+            )
