@@ -269,6 +269,12 @@ def test_benchmark_profile_names_no_machine_path(tmp_path):
     closed = doc["closed_loop"]
     assert set(closed["scenarios"]) == set(available_scenarios())
     assert closed["targets"] == {"ratio_to_classic": 1.0, "p99_over_median": 3.0}
+    for row in closed["scenarios"].values():  # the QP's own extra work, beside the ratio
+        extra = row["bfr_qp_median_s"] - row["classic_median_s"]
+        assert row["extra_over_classic_s"] == pytest.approx(extra, rel=1e-12, abs=1e-15)
+        median = row["classic_median_s"] * row["ratio_to_classic"]
+        assert row["bfr_qp_median_s"] == pytest.approx(median, rel=1e-12)
+    assert "| bfr-qp - classic [µs] |" in (tmp_path / "benchmark.md").read_text()
     assert "bfr-qp / classic: target <= 1 x classic: " in proc.stdout
     assert "bfr-qp p99 / median: target <= 3 x median: " in proc.stdout
     # What ran the kernels (bfr_qp.compiled) is on record: numba in CI (the fast extra).

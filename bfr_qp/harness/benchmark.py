@@ -303,8 +303,12 @@ def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict
 
     Returns:
         ``{"duration_s", "targets", "scenarios": {name: {"classic_median_s",
-        "bfr_qp_median_s", "bfr_qp_p99_s", "ratio_to_classic", "p99_over_median",
-        "steps"}}, "worst_ratio_to_classic", "worst_p99_over_median", "meets_targets"}``.
+        "bfr_qp_median_s", "bfr_qp_p99_s", "ratio_to_classic", "extra_over_classic_s",
+        "p99_over_median", "steps"}}, "worst_ratio_to_classic", "worst_p99_over_median",
+        "meets_targets"}``. ``extra_over_classic_s`` is the difference of the medians,
+        the QP's own work a step beyond the law's: work both methods share (forward
+        kinematics, an objective such as obstacle clearance) cancels from it, while the
+        ratio rises when that shared work gets faster.
 
     """
     rows: dict[str, Any] = {}
@@ -323,6 +327,7 @@ def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict
             "bfr_qp_median_s": qp_med,
             "bfr_qp_p99_s": float(np.percentile(qp, 99)),
             "ratio_to_classic": qp_med / float(np.median(classic)),
+            "extra_over_classic_s": qp_med - float(np.median(classic)),
             "p99_over_median": float(np.percentile(qp, 99)) / qp_med,
             "error": runs["bfr-qp"][1] or runs["classic"][1],
         }

@@ -89,14 +89,14 @@ def closed_loop_lines(closed: dict[str, Any] | None) -> list[str]:
         "process.",
         "",
         "| scenario | steps | classic median [µs] | bfr-qp median [µs] | bfr-qp p99 [µs] "
-        "| bfr-qp / classic | bfr-qp p99 / median |",
-        "|---|---|---|---|---|---|---|",
+        "| bfr-qp - classic [µs] | bfr-qp / classic | bfr-qp p99 / median |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in closed["scenarios"].items():
         md.append(
             f"| {name} | {r['steps']} | {r['classic_median_s'] * 1e6:.1f} "
             f"| {r['bfr_qp_median_s'] * 1e6:.1f} | {r['bfr_qp_p99_s'] * 1e6:.1f} "
-            f"| {r['ratio_to_classic']:.2f} | {r['p99_over_median']:.2f} |"
+            f"| {_extra_us(r)} | {r['ratio_to_classic']:.2f} | {r['p99_over_median']:.2f} |"
         )
     ratio = target_words(
         closed["worst_ratio_to_classic"], targets["ratio_to_classic"], "x classic (worst scenario)"
@@ -104,8 +104,22 @@ def closed_loop_lines(closed: dict[str, Any] | None) -> list[str]:
     tail = target_words(
         closed["worst_p99_over_median"], targets["p99_over_median"], "x median (worst scenario)"
     )
-    md += ["", f"- bfr-qp / classic: {ratio}", f"- bfr-qp p99 / median: {tail}", ""]
+    md += [
+        "",
+        f"- bfr-qp / classic: {ratio}",
+        f"- bfr-qp p99 / median: {tail}",
+        "- bfr-qp - classic is the QP's own work a step beyond the law's (difference of the "
+        "medians): work both share, such as the forward kinematics or an obstacle-clearance "
+        "objective, cancels from it, while the ratio rises when that shared work gets faster.",
+        "",
+    ]
     return md
+
+
+def _extra_us(row: dict[str, Any]) -> str:
+    """``bfr-qp - classic`` of a closed-loop row in µs (``-`` for a record without it)."""
+    extra = row.get("extra_over_classic_s")
+    return "-" if extra is None else f"{extra * 1e6:.1f}"
 
 
 def benchmark_summary(result: dict[str, Any]) -> list[str]:
@@ -126,6 +140,7 @@ def benchmark_summary(result: dict[str, Any]) -> list[str]:
         for name, r in closed["scenarios"].items():
             lines.append(
                 f"  {name:24s} bfr-qp / classic {r['ratio_to_classic']:5.2f}   "
+                f"bfr-qp - classic {_extra_us(r):>6s} us   "
                 f"bfr-qp p99 / median {r['p99_over_median']:5.2f}"
             )
         targets = closed["targets"]
