@@ -9,6 +9,9 @@ configurations where pairs overlap, are apart, and lie on both sides of ``d_i``.
 
 from __future__ import annotations
 
+import copy
+import pickle
+
 import mink
 import mujoco
 import numpy as np
@@ -179,6 +182,21 @@ def test_geom_distances_caches_the_last_q_and_never_rewrites_a_result(scene) -> 
         (again.distance, again.gradient, again.points),
     ):
         np.testing.assert_array_equal(a, b)  # buffers reused: same numbers as a fresh one
+
+
+def test_geom_distances_copies_and_pickles_evaluate_as_the_original(scene) -> None:
+    """A copy hands MuJoCo views of its own buffers, not of the original's (or copies)."""
+    robot, pairs = scene
+    distances = GeomDistances(robot.model, pairs)
+    distances.evaluate(robot.home)
+    rng = np.random.default_rng(6)
+    for other in (copy.deepcopy(distances), pickle.loads(pickle.dumps(distances))):
+        for _ in range(3):
+            q = robot.home + 0.4 * rng.standard_normal(robot.nq)
+            a, b = other.evaluate(q), GeomDistances(robot.model, pairs).evaluate(q)
+            assert np.any(a.gradient)
+            for x, y in zip((a.distance, a.gradient, a.points), (b.distance, b.gradient, b.points)):
+                np.testing.assert_array_equal(x, y)
 
 
 def test_clearance_gradient_kernel_is_its_numpy_path_and_the_formula() -> None:

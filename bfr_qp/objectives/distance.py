@@ -136,17 +136,32 @@ class GeomDistances:
         self.data = mujoco.MjData(model)
         self._key: bytes | None = None
         self._result: PairDistances | None = None
-        # Buffers MuJoCo writes into, with one view per pair made once: the witness
-        # points of each pair and the translational Jacobians at them.
+        # Buffers MuJoCo writes into: each pair's witness points and the translational
+        # Jacobians at them, with one view per pair (made again for a copy: __setstate__).
         P = len(first)
         self._distances = np.zeros(P)
         self._fromto = np.zeros((P, 6))
         self._jacobians = np.zeros((P, 2, 3, model.nv))
+        self._make_views()
+
+    def _make_views(self) -> None:
+        """The per-pair views of the buffers that :meth:`evaluate` hands to MuJoCo."""
+        f, J = self._fromto, self._jacobians
         self._calls = [
-            (a, b, body1, body2, self._fromto[k], self._fromto[k, :3], self._fromto[k, 3:])
+            (a, b, body1, body2, f[k], f[k, :3], f[k, 3:], J[k, 0], J[k, 1])
             for k, (a, b, body1, body2) in enumerate(self._pair_ids)
         ]
-        self._jacobian_views = [(self._jacobians[k, 0], self._jacobians[k, 1]) for k in range(P)]
+
+    def __getstate__(self) -> dict:
+        """The state without the views: a copy or a pickle would hold copies of them."""
+        state = self.__dict__.copy()
+        del state["_calls"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        """Restore a copy, with views of its own buffers."""
+        self.__dict__.update(state)
+        self._make_views()
 
     def labels(self) -> list[tuple[str, str]]:
         """``(robot geom, obstacle geom)`` labels of the pairs (:func:`geom_label`)."""
@@ -170,10 +185,9 @@ class GeomDistances:
         mujoco.mj_comPos(m, d)
         distmax, distances, fromto = self.distmax, self._distances, self._fromto
         fromto[:] = 0.0
-        for k, (g1, g2, b1, b2, row, p1, p2) in enumerate(self._calls):
+        for k, (g1, g2, b1, b2, row, p1, p2, jac1, jac2) in enumerate(self._calls):
             dk = distances[k] = mujoco.mj_geomDistance(m, d, g1, g2, distmax, row)
             if not dk >= distmax:  # the pairs pair_distances computes (NaN too)
-                jac1, jac2 = self._jacobian_views[k]
                 mujoco.mj_jac(m, d, jac1, None, p1, b1)
                 mujoco.mj_jac(m, d, jac2, None, p2, b2)
         P = len(self._calls)
