@@ -106,7 +106,9 @@ def test_accepted_step(seed: int) -> None:
         rng.normal(size=(6, nv)),
         rng.normal(size=6),
     )
-    py, nb = _both(accepted_step, v, lb, ub, dt, q, delta, J, ff)
+    py, nb = np.full(3 * nv + 7, np.nan), np.full(3 * nv + 7, np.nan)
+    assert numpy_path(accepted_step)(v, lb, ub, dt, q, delta, J, ff, py) is None
+    accepted_step(v, lb, ub, dt, q, delta, J, ff, nb)
     np.testing.assert_allclose(py, nb, rtol=RTOL)
     vc = np.minimum(np.maximum(v, lb / dt), ub / dt)
     dq = vc * dt
@@ -238,18 +240,20 @@ def test_velocity_units_and_daqp_rows(seed: int) -> None:
                 np.zeros(n + mi + me),
                 np.full(n + mi + me, -1e30),
             )
-            fill(rows, bup, blo, lb, ub, GG, hh, AA, bb)
-            bufs.append((rows, bup, blo))
-        for x, y in zip(*bufs, strict=True):
-            np.testing.assert_array_equal(x, y)
-        rows, bup, blo = bufs[0]
+            for scale in (1.0, inv):
+                fill(rows, bup, blo, lb, ub, GG, hh, AA, bb, scale)
+                bufs.append((rows.copy(), bup.copy(), blo.copy()))
+        for x, y in zip(bufs[:2], bufs[2:], strict=True):
+            for a, b_ in zip(x, y, strict=True):
+                np.testing.assert_array_equal(a, b_)  # elementwise: the same IEEE operations
         parts = [a for a in (GG, AA) if a is not None]
-        np.testing.assert_array_equal(rows, np.vstack(parts))
-        np.testing.assert_array_equal(
-            bup, np.concatenate([ub] + [a for a in (hh, bb) if a is not None])
-        )
-        np.testing.assert_array_equal(blo[:n], lb)
-        assert np.all(blo[n:] == -1e30)
+        for (rows, bup, blo), scale in zip(bufs[:2], (1.0, inv), strict=True):
+            np.testing.assert_array_equal(rows, np.vstack(parts))
+            np.testing.assert_array_equal(
+                bup, np.concatenate([ub] + [a for a in (hh, bb) if a is not None]) * scale
+            )
+            np.testing.assert_array_equal(blo[:n], lb * scale)
+            assert np.all(blo[n:] == -1e30)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -331,14 +335,18 @@ def test_checked_step(seed: int) -> None:
     for scale in (0.0, 1e-9, 1e-3, 1.0):
         x = x0 + rng.normal(size=n) * scale
         args = (x, buf.rows, buf.vectors, m, 1e-6, lb, ub, dt, q, delta, J, ff)
-        py, nb = _both(checked_step, *args)
+        py, nb = np.full(3 * n + 7, np.nan), np.full(3 * n + 7, np.nan)
+        ok_py, ok_nb = numpy_path(checked_step)(*args, py), checked_step(*args, nb)
         ok = stacked_satisfied(x, buf.rows, buf.vectors, m, 1e-6)
+        assert ok_py == ok_nb == ok
         verdicts.add(ok)
         if ok:
-            np.testing.assert_array_equal(py, accepted_step(x, lb, ub, dt, q, delta, J, ff))
+            ref = np.empty(3 * n + 7)
+            numpy_path(accepted_step)(x, lb, ub, dt, q, delta, J, ff, ref)
+            np.testing.assert_array_equal(py, ref)
             np.testing.assert_allclose(nb, py, rtol=RTOL)
         else:
-            assert py.size == nb.size == 0
+            assert np.isnan(py).all() and np.isnan(nb).all()  # not written
     assert verdicts == {True, False}
 
 

@@ -275,7 +275,7 @@ class DaqpBackend(SolverBackend):
         mineq = 0 if p.G is None else p.G.shape[0]
         meq = 0 if p.A is None else p.A.shape[0]
         buf = self.buffers(ms, mineq, meq, p.c.size)
-        daqp_rows(buf.rows, buf.bupper, buf.blower, p.lb, p.ub, p.G, p.h, p.A, p.b)
+        daqp_rows(buf.rows, buf.bupper, buf.blower, p.lb, p.ub, p.G, p.h, p.A, p.b, 1.0)
         # DAQP marks its working set in sense: a fresh copy every call.
         x, _, exitflag, _ = _daqp.solve(
             p.H, p.c, buf.rows, buf.bupper, buf.blower, buf.template.copy(), **self.options
@@ -340,22 +340,29 @@ def daqp_rows(
     h: np.ndarray | None,
     A: np.ndarray | None,
     b: np.ndarray | None,
+    scale: float,
 ) -> None:
     """Fill DAQP's stacked problem in place: the box, then ``G x <= h``, then ``A x = b``.
 
     ``rows`` holds ``[G; A]``; ``bupper`` is ``[ub; h; b]`` and ``blower`` starts with
-    ``lb`` (its entries for the general rows are left as they are: ``-inf``).
+    ``lb`` (its entries for the general rows are left as they are: ``-inf``). The bounds
+    and right-hand sides are written times ``scale`` (entry by entry; 1 writes them as
+    they are, exactly), e.g. ``1 / dt`` for a stage in velocity units
+    (:func:`~bfr_qp.qp.fallback.velocity_rows`).
     """
     ms = ub.size
-    bupper[:ms] = ub
-    blower[:ms] = lb
+    for j in range(ms):
+        bupper[j] = ub[j] * scale
+        blower[j] = lb[j] * scale
     mineq = 0
     if G is not None and h is not None:
         mineq = h.size
-        bupper[ms : ms + mineq] = h
+        for i in range(mineq):
+            bupper[ms + i] = h[i] * scale
         rows[:mineq] = G
     if A is not None and b is not None:
-        bupper[ms + mineq :] = b
+        for i in range(b.size):
+            bupper[ms + mineq + i] = b[i] * scale
         rows[mineq:] = A
 
 

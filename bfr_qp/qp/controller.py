@@ -523,25 +523,23 @@ class QPController(DeviationController):
         chain = self.chain
         box = problem.box
         found = chain.direct(problem)
-        step = None
-        if found is not None:
-            x, buf, mineq = found
-            tol = chain.check_tolerance
-            step = checked_step(
-                x,
-                buf.rows,
-                buf.vectors,
-                mineq,
-                tol,
-                box.lb,
-                box.ub,
-                dt,
-                q,
-                dev.delta,
-                dev.jacobian,
-                ff,
-            )
-        if step is not None and step.size:
+        n = problem.c.size
+        step = np.empty(3 * n + dev.delta.size + 1)  # v, dq, q + dq, predicted, |dq|^2
+        if found is not None and checked_step(
+            found[0],
+            found[1].rows,
+            found[1].vectors,
+            found[2],
+            chain.check_tolerance,
+            box.lb,
+            box.ub,
+            dt,
+            q,
+            dev.delta,
+            dev.jacobian,
+            ff,
+            step,
+        ):
             status, tried, slack = "optimal", [("optimal", "solved")], None
         else:
             result = chain.run(problem, direct=False)
@@ -551,9 +549,8 @@ class QPController(DeviationController):
                     + "; ".join(f"{stage}: {outcome}" for stage, outcome in result.tried)
                 )
             # The box holds exactly (solver tolerances would show as 1e-5 of a_max dt).
-            step = accepted_step(result.v, box.lb, box.ub, dt, q, dev.delta, dev.jacobian, ff)
+            accepted_step(result.v, box.lb, box.ub, dt, q, dev.delta, dev.jacobian, ff, step)
             status, tried, slack = result.status, result.tried, result.slack
-        n = problem.c.size
         v, x = step[:n], step[n : 2 * n]
         state.solved = (status, tried, slack, x)
         if self.curvature_correction:
@@ -682,27 +679,31 @@ def accepted_step(
     delta: np.ndarray,
     jacobian: np.ndarray,
     feedforward: np.ndarray,
-) -> np.ndarray:
+    out: np.ndarray,
+) -> None:
     """The solver's velocity ``v`` clipped into the box, and the step's prediction.
 
-    Returns:
-        One array (a single result is cheaper to hand back than five):
-        ``[v, dq, q + dq, predicted, |dq|^2]`` with ``v`` clipped into
-        ``[lb / dt, ub / dt]`` (the box holds exactly), its displacement ``dq = v dt``,
-        where it lands (a model with ``nq == nv``, as the QP's), and the first-order
-        prediction ``delta + J dq + ff dt`` of the deviation there
-        (docs/conventions.md, section 1).
+    Fills ``out``, shape ``(3 n + m + 1,)`` (one array the caller allocated: cheaper
+    than five, or one handed back): ``[v, dq, q + dq, predicted, |dq|^2]`` with ``v``
+    clipped into ``[lb / dt, ub / dt]`` (the box holds exactly), its displacement
+    ``dq = v dt``, where it lands (a model with ``nq == nv``, as the QP's), and the
+    first-order prediction ``delta + J dq + ff dt`` of the deviation there
+    (docs/conventions.md, section 1). Entry by entry, the operations of
+    ``np.minimum(np.maximum(v, lb / dt), ub / dt)``, ``v dt``, ``q + dq`` and
+    ``delta + J dq + ff dt`` (the same numbers, without temporaries).
 
     """
     n, m = v.size, delta.size
-    out = np.empty(3 * n + m + 1)
-    out[:n] = np.minimum(np.maximum(v, lb / dt), ub / dt)
+    for j in range(n):
+        w = np.minimum(np.maximum(v[j], lb[j] / dt), ub[j] / dt)
+        out[j] = w
+        out[n + j] = w * dt
+        out[2 * n + j] = q[j] + w * dt
     dq = out[n : 2 * n]
-    dq[:] = out[:n] * dt
-    out[2 * n : 3 * n] = q + dq
-    out[3 * n : 3 * n + m] = delta + np.dot(jacobian, dq) + feedforward * dt
+    moved = np.dot(jacobian, dq)
+    for i in range(m):
+        out[3 * n + i] = delta[i] + moved[i] + feedforward[i] * dt
     out[3 * n + m] = np.dot(dq, dq)
-    return out
 
 
 @kernel
@@ -719,7 +720,8 @@ def checked_step(
     delta: np.ndarray,
     jacobian: np.ndarray,
     feedforward: np.ndarray,
-) -> np.ndarray:
+    out: np.ndarray,
+) -> bool:
     """:func:`accepted_step` of DAQP's stage-1 solution ``x``, if it passes the stage's check.
 
     The check is :func:`~bfr_qp.qp.fallback.stacked_satisfied` on the rows DAQP solved
@@ -727,12 +729,14 @@ def checked_step(
     the rest are :func:`accepted_step`'s arguments. One call instead of two.
 
     Returns:
-        :func:`accepted_step`'s array, or an empty array when ``x`` fails the check.
+        Whether ``x`` passed the check (then ``out`` holds :func:`accepted_step`'s
+        entries; else it is not written).
 
     """
     if not stacked_satisfied(x, rows, vectors, mineq, tolerance):
-        return np.empty(0)
-    return accepted_step(x, lb, ub, dt, q, delta, jacobian, feedforward)
+        return False
+    accepted_step(x, lb, ub, dt, q, delta, jacobian, feedforward, out)
+    return True
 
 
 def _finite_floats(value: object) -> bool:

@@ -195,30 +195,20 @@ def velocity_rows(
     :func:`velocity_units` of the displacement problem (``inv = 1 / dt``; ``G, h`` and
     ``A, b`` may be ``None``) written into a :class:`~bfr_qp.qp.backends.DaqpBuffers`'
     arrays: ``vectors = [c / dt; bupper; blower]`` (:func:`~bfr_qp.qp.backends.daqp_rows`
-    fills ``rows``, ``bupper`` and ``blower``'s box part) and ``sense`` set to 0 on the
-    box and ``G``, 5 on ``A``.
+    fills ``rows``, ``bupper`` and ``blower``'s box part, scaled by ``inv``: the same
+    products, entry by entry, without :func:`velocity_units`' array) and ``sense`` set
+    to 0 on the box and ``G``, 5 on ``A``.
     """
-    units = velocity_units(inv, c, lb, ub, h, b)
     n = c.size
     m = (vectors.size - n) // 2
-    e = 0
-    if b is not None:
-        e = b.size
-    mineq = units.size - 3 * n - e
-    vectors[:n] = units[:n]
-    daqp_rows(
-        rows,
-        vectors[n : n + m],
-        vectors[n + m :],
-        units[n : 2 * n],
-        units[2 * n : 3 * n],
-        G,
-        units[3 * n : 3 * n + mineq],
-        A,
-        units[3 * n + mineq :],
-    )
-    sense[: n + mineq] = 0
-    sense[n + mineq :] = 5
+    for j in range(n):
+        vectors[j] = c[j] * inv
+    daqp_rows(rows, vectors[n : n + m], vectors[n + m :], lb, ub, G, h, A, b, inv)
+    mineq = 0
+    if h is not None:
+        mineq = h.size
+    sense[: ub.size + mineq] = 0
+    sense[ub.size + mineq :] = 5
 
 
 @kernel
