@@ -231,6 +231,9 @@ def test_controller_rows_are_the_mink_pieces_own_numbers():
             rate = ff if error is None else ff + error / DT
             b = -tracking.gain * tracking.compute_error(qp.configuration)
             assert np.array_equal(tracking.displacement_at(dev, rate), b)
+            if error is not None:  # the rate and b formed by one kernel call: the same
+                rate_c, b_c = tracking.corrected_displacement(dev, ff, error, DT)
+                assert np.array_equal(rate_c, rate) and np.array_equal(b_c, b)
         H, c = qp.assembler.objective_terms(qp.configuration)
         H_ref, c_ref = qp.objective.compute_qp_objective(qp.configuration)
         H_ref.flat[:: robot.nv + 1] += 1e-6

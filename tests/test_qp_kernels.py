@@ -25,7 +25,7 @@ from bfr_qp.qp.memory import (
     observed_curvature,
 )
 from bfr_qp.qp.region_limit import _capped_rows, _recovered, region_constraint, region_rows
-from bfr_qp.qp.tracking_task import tracked_rows
+from bfr_qp.qp.tracking_task import corrected_rate, corrected_tracked_rows, tracked_rows
 
 RTOL = 1e-12
 SEEDS = range(40)
@@ -269,6 +269,33 @@ def test_tracked_rows(seed: int) -> None:
         tracked_rows(delta, rate, axes, ratio, kp_ref, scale, nb)
         np.testing.assert_array_equal(py, nb)
         np.testing.assert_array_equal(py, scale * (ratio * delta[axes] + rate[axes] / kp_ref))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_corrected_rate_and_tracked_rows(seed: int) -> None:
+    """``ff + e / dt`` entry by entry, and the tracked rows at it, in one call: numpy's numbers."""
+    rng = np.random.default_rng(seed)
+    delta, ff, error = rng.normal(size=6), rng.normal(size=6), rng.normal(scale=1e-6, size=6)
+    axes = np.array([0, 1, 5], dtype=np.int64)
+    kp = rng.uniform(1, 20, 3)
+    ratio, kp_ref, dt = kp / kp.max(), float(kp.max()), 1e-3
+    rates, rows = [], []
+    for rate_fill, rows_fill in (
+        (numpy_path(corrected_rate), numpy_path(corrected_tracked_rows)),
+        (corrected_rate, corrected_tracked_rows),
+    ):
+        rate = np.full(6, np.nan)
+        rate_fill(ff, error, dt, rate)
+        rates.append(rate)
+        both, out = np.full(6, np.nan), np.full(3, np.nan)
+        rows_fill(delta, ff, error, dt, axes, ratio, kp_ref, -kp_ref * dt, both, out)
+        rows.append((both, out))
+    for rate, (both, out) in zip(rates, rows, strict=True):
+        np.testing.assert_array_equal(rate, ff + error / dt)  # elementwise: exact
+        np.testing.assert_array_equal(both, rate)
+        ref = np.empty(3)
+        tracked_rows(delta, rate, axes, ratio, kp_ref, -kp_ref * dt, ref)
+        np.testing.assert_array_equal(out, ref)
 
 
 @pytest.mark.parametrize("seed", SEEDS)

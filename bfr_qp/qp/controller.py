@@ -68,7 +68,7 @@ from .memory import LANDING_TOLERANCE, CurvatureEstimate, clear_of_bounds, lands
 from .region_limit import RegionLimit, check_gain
 from .secondary_task import JointLimitObjective
 from .solver_options import check_solver_options
-from .tracking_task import TrackingTask
+from .tracking_task import TrackingTask, corrected_rate
 
 _LANDING_SOLVES = 4  # Re-solves at most per step when a step lands outside A.
 
@@ -427,11 +427,12 @@ class QPController(DeviationController):
         ff, dev = self.step_model(dev, t, dt, self.feedforward)
         state = _StepState(q, t, dt, nominal, dev, bounds, self.region_limit.bounds_after(dt), ff)
         state.reported = reported
-        region = self._region_rows(state, dev, correction)
+        rate, b = self._corrected(state, correction)
+        region = self.region_limit.rows_at(dev, rate, bounds, state.bounds_next, dt)
         tracked = None
-        if self.tracking_task is not None:
+        if self.tracking_task is not None and b is not None:
             rows = self.tracking_task.row_index  # J_A is read, never written (a view)
-            tracked = (dev.jacobian[rows], self._tracked_b(state, correction))
+            tracked = (dev.jacobian[rows], b)
         state.problem = problem = self.assembler.assemble(self.configuration, dt, region, tracked)
         if self._holds_joints:  # held joints: 0 <= dq_j <= 0 (bfr_qp.joint_selection)
             problem.box.lb = np.where(self.controlled, problem.box.lb, 0.0)
@@ -471,11 +472,12 @@ class QPController(DeviationController):
         if self.region.tilt_cone is not None:  # its one reader (a tilt cone's row)
             dev = dev._replace(step_guess=guess)
         self.region_limit.set_prediction_error(correction)
-        b = None
         if self.tracking_task is not None:
             self.tracking_task.set_prediction_error(correction)
-            b = self._tracked_b(state, correction)
-        region = own = self._region_rows(state, dev, correction)
+        rate, b = self._corrected(state, correction)
+        region = own = self.region_limit.rows_at(
+            dev, rate, state.bounds, state.bounds_next, state.dt
+        )
         if cuts is not None:
             if keep and cuts:
                 region = _stacked([own, *cuts])
@@ -484,26 +486,25 @@ class QPController(DeviationController):
         state.problem = self.assembler.resolved(state.problem, region, b)
         return self._solve(state, dev, correction)
 
-    def _region_rows(
-        self, state: _StepState, dev: Deviation, correction: np.ndarray | None
-    ) -> mink.Constraint:
-        """The region rows at the step's state, the prediction corrected by ``correction``."""
-        rate = self._rate(state, correction)
-        return self.region_limit.rows_at(dev, rate, state.bounds, state.bounds_next, state.dt)
+    def _corrected(
+        self, state: _StepState, correction: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """The rows' rate and the tracked rows' right-hand side, corrected by ``correction``.
 
-    def _tracked_b(self, state: _StepState, correction: np.ndarray | None) -> np.ndarray:
-        """Right-hand side of the tracked rows (eq. 6), the prediction corrected by ``correction``."""
-        assert self.tracking_task is not None
-        return self.tracking_task.displacement_at(state.deviation, self._rate(state, correction))
-
-    @staticmethod
-    def _rate(state: _StepState, correction: np.ndarray | None) -> np.ndarray:
-        """The step's feedforward rate with the prediction error ``correction`` folded in."""
+        The rate is the step's feedforward with the prediction error folded in,
+        ``ff + correction / dt`` (:func:`~bfr_qp.qp.tracking_task.corrected_rate`;
+        ``ff`` itself without a correction); ``b`` is eq. 6's right-hand side at that
+        rate (:meth:`~bfr_qp.qp.TrackingTask.displacement_at`, ``None`` without tracked
+        rows). With both, one kernel call forms them.
+        """
+        task, ff = self.tracking_task, state.feedforward
         if correction is None:
-            return state.feedforward
-        if state.rate is None or state.rate[0] is not correction:
-            state.rate = (correction, state.feedforward + correction / state.dt)
-        return state.rate[1]
+            return ff, None if task is None else task.displacement_at(state.deviation, ff)
+        if task is not None:
+            return task.corrected_displacement(state.deviation, ff, correction, state.dt)
+        rate = np.empty(ff.size)
+        corrected_rate(ff, correction, state.dt, rate)
+        return rate, None
 
     def _solve(
         self, state: _StepState, dev: Deviation, correction: np.ndarray | None
@@ -639,7 +640,6 @@ class _StepState:
     feedforward: np.ndarray
     problem: StepProblem | None = None
     info: dict[str, Any] | None = None
-    rate: tuple[np.ndarray, np.ndarray] | None = None  # (correction, corrected feedforward)
     reported: Deviation | None = None  # the deviation at (q, t), J_delta at t (the step's)
     # The last solve's (status, tried, slack, x), for QPController._finished_info.
     solved: tuple[str, list[tuple[str, str]], np.ndarray | None, np.ndarray] | None = None

@@ -60,6 +60,36 @@ def tracked_rows(
         out[r] = scale * (ratio[r] * delta[i] + rate[i] / kp_ref)
 
 
+@kernel
+def corrected_rate(feedforward: np.ndarray, error: np.ndarray, dt: float, out: np.ndarray) -> None:
+    """``feedforward + error / dt`` into ``out``, entry by entry (the numpy expression's numbers).
+
+    The feedforward rate of ``delta`` with a prediction error folded in
+    (:meth:`TrackingTask.set_prediction_error`): the rows then aim at the corrected
+    prediction.
+    """
+    for i in range(out.size):
+        out[i] = feedforward[i] + error[i] / dt
+
+
+@kernel
+def corrected_tracked_rows(
+    delta: np.ndarray,
+    feedforward: np.ndarray,
+    error: np.ndarray,
+    dt: float,
+    axes: np.ndarray,
+    ratio: np.ndarray,
+    kp_ref: float,
+    scale: float,
+    rate: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """:func:`corrected_rate` into ``rate``, then :func:`tracked_rows` at it into ``out``."""
+    corrected_rate(feedforward, error, dt, rate)
+    tracked_rows(delta, rate, axes, ratio, kp_ref, scale, out)
+
+
 class TrackingTask(mink.Task):
     """Tracking of the nominal pose on the tracked axes of region A (eq. 6).
 
@@ -180,10 +210,15 @@ class TrackingTask(mink.Task):
         rate = self.cache.feedforward(
             configuration, self.t, self.dt, self.feedforward, self.region.rotation
         )
-        if self.prediction_error is not None:
-            rate = rate + self.prediction_error / self.dt
         out = np.empty(self.k)
-        tracked_rows(dev.delta, rate, A, self._kp_ratio, self.kp_ref, 1.0, out)
+        error = self.prediction_error
+        if error is None:
+            tracked_rows(dev.delta, rate, A, self._kp_ratio, self.kp_ref, 1.0, out)
+            return out
+        corrected = np.empty(rate.size)  # rate + error / dt (corrected_rate)
+        corrected_tracked_rows(
+            dev.delta, rate, error, self.dt, A, self._kp_ratio, self.kp_ref, 1.0, corrected, out
+        )
         return out
 
     def displacement_at(self, deviation: Deviation, rate: np.ndarray) -> np.ndarray:
@@ -198,6 +233,33 @@ class TrackingTask(mink.Task):
             deviation.delta, rate, self._axes_int, self._kp_ratio, self.kp_ref, -self.gain, out
         )
         return out
+
+    def corrected_displacement(
+        self, deviation: Deviation, feedforward: np.ndarray, error: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The corrected rate and :meth:`displacement_at` it, in one kernel call.
+
+        The rate is ``feedforward + error / dt`` (:func:`corrected_rate`, the rate
+        :meth:`compute_error` forms with the prediction error ``error``), new arrays both.
+
+        Returns:
+            ``(rate, b)``: the rate (shape (6,)) and the tracked rows' right-hand side.
+
+        """
+        rate, out = np.empty(feedforward.size), np.empty(self.k)
+        corrected_tracked_rows(
+            deviation.delta,
+            feedforward,
+            error,
+            dt,
+            self._axes_int,
+            self._kp_ratio,
+            self.kp_ref,
+            -self.gain,
+            rate,
+            out,
+        )
+        return rate, out
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
         """``J_A = J_delta[A]``, the rate of the tracked deviation (docs/conventions.md, section 1).
