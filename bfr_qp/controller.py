@@ -8,7 +8,6 @@ module: forward kinematics once per step, then the deviation of docs/conventions
 from __future__ import annotations
 
 import math
-import operator
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -18,13 +17,14 @@ import mujoco
 import numpy as np
 
 from ._validation import as_finite_array, as_gain_vector, as_nonnegative_float, as_positive_float
-from .coordinates import coordinate_excess
+from .compiled import kernel
+from .coordinates import excess_within
 from .deviation import (
     Deviation,
     Frame,
     compute_deviation,
     pose_deviation,
-    rotation_vector_pose_deviation,
+    rotation_vector_pose_deviation_into,
 )
 from .exceptions import InvalidParameterError, InvalidRegionError
 from .feedforward import step_linearisation
@@ -65,10 +65,20 @@ def region_info(
         ``<= INSIDE_TOLERANCE``.
 
     """
-    excess = coordinate_excess(region, delta, bounds, values)
-    widths = excess.tolist()  # each >= 0 (or NaN): a small sum bounds every entry
-    inside = sum(widths) <= INSIDE_TOLERANCE or all(e <= INSIDE_TOLERANCE for e in widths)
+    excess, inside = excess_within(region, delta, bounds, INSIDE_TOLERANCE, values)
     return {"inside": inside, "excess": excess}
+
+
+@kernel
+def within_box(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether ``lo_i <= x_i <= hi_i`` for every ``i`` (1-D arrays of one size; a kernel).
+
+    A NaN entry is never within.
+    """
+    for i in range(x.size):
+        if not lo[i] <= x[i] <= hi[i]:
+            return False
+    return True
 
 
 @dataclass
@@ -161,6 +171,7 @@ class DeviationController:
         self.controlled = robot.controlled
         self._lower, self._upper = robot.lower, robot.upper
         self._limit_lists = (np.asarray(robot.lower).tolist(), np.asarray(robot.upper).tolist())
+        self._limit_arrays = tuple(np.array(v, dtype=float) for v in self._limit_lists)
         self._holds_joints = not bool(robot.controlled.all())
         self._gains: tuple[float | None, np.ndarray, np.ndarray] | None = None
         self.secondary_objective: SecondaryObjective = (
@@ -324,12 +335,14 @@ class DeviationController:
         path = self.path
         duration = path.timing.duration
         R_d, p_d = path.pose(t if t < duration else duration)
-        if self.region.rotation == "swing_twist":
+        region = self.region
+        if region.rotation == "swing_twist":
             delta = pose_deviation(R, p, R_d, p_d, "swing_twist", self._twist.twist)
         else:
-            delta = rotation_vector_pose_deviation(R, p, R_d, p_d)
+            delta = np.empty(6)
+            rotation_vector_pose_deviation_into(R, p, R_d, p_d, delta)
         evaluated = self._evaluated
-        if self.region.tilt_cone is not None and evaluated is not None:
+        if region.tilt_cone is not None and evaluated is not None:
             if evaluated[0].shape == np.shape(q):  # (evaluated q, t, where the step lands):
                 self._landing = (evaluated[0], evaluated[1], np.array(q, dtype=float))
         return delta
@@ -408,9 +421,11 @@ class DeviationController:
 
         Every controller's step ``info`` carries it (an empty tuple inside the limits).
         """
+        lower, upper = self._limit_arrays
+        if type(q) is np.ndarray and q.shape == lower.shape and q.dtype is _FLOAT:
+            if within_box(q, lower, upper):
+                return {"joints_beyond_limits": ()}
         limits, values = self._limit_lists, q.tolist()
-        if all(map(operator.le, limits[0], values)) and all(map(operator.le, values, limits[1])):
-            return {"joints_beyond_limits": ()}
         beyond = [j for j, (x, lo, hi) in enumerate(zip(values, *limits)) if x < lo or x > hi]
         if not beyond:
             return {"joints_beyond_limits": ()}

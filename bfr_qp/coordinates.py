@@ -436,15 +436,35 @@ def coordinate_excess(
         Shape (m,), in :func:`bounded_coordinates` order.
 
     """
-    layout = _layout(region)
+    return excess_within(region, delta, bounds, math.inf, values)[0]
+
+
+def excess_within(
+    region: Region,
+    delta: np.ndarray,
+    bounds: RegionBounds,
+    tolerance: float,
+    values: np.ndarray | None = None,
+) -> tuple[np.ndarray, bool]:
+    """:func:`coordinate_excess` and whether every excess is ``<= tolerance`` (no NaN).
+
+    The rows' own values (a float array of the coordinates' shape) take one kernel call,
+    :func:`excess_into`, filling a new array; anything else is broadcast
+    (:func:`excess_in_widths`' rule).
+    """
+    layout = region._coordinates_cache
+    if layout is None:
+        layout = _layout(region)
     if not layout.zero.size:
-        return layout.zero
+        return layout.zero, True
     lo, hi, width = layout.bounds(region, bounds)
     if values is None:
         values = coordinate_values(region, delta)
-    elif type(values) is np.ndarray and values.shape == lo.shape:  # the rows' own values
-        return excess_of(values, lo, hi, width)
-    return _excess(values, lo, hi, width)
+    if type(values) is np.ndarray and values.shape == lo.shape and values.dtype is _FLOAT:
+        out = np.empty(lo.size)
+        return out, excess_into(values, lo, hi, width, tolerance, out)
+    excess = _excess(values, lo, hi, width)
+    return excess, all(e <= tolerance for e in excess.tolist())
 
 
 def excess_in_widths(value: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -512,6 +532,32 @@ def _excess(value: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: np.ndarray
 def excess_of(value: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: np.ndarray) -> np.ndarray:
     """``|value - clip(value, lo, hi)| / width`` entry by entry (1-D arrays of one size).
 
-    A NaN value gives NaN (it is never inside).
+    A NaN value gives NaN (it is never inside). :func:`excess_into` into a new array.
     """
-    return np.abs(value - np.minimum(np.maximum(value, lo), hi)) / width
+    out = np.empty(value.size)
+    excess_into(value, lo, hi, width, math.inf, out)
+    return out
+
+
+@kernel
+def excess_into(
+    value: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    width: np.ndarray,
+    tolerance: float,
+    out: np.ndarray,
+) -> bool:
+    """:func:`excess_of` into ``out``; whether every entry is ``<= tolerance`` (a kernel).
+
+    Entry ``i`` is ``|value_i - min(max(value_i, lo_i), hi_i)| / width_i`` (NaN for a
+    NaN value: never within any tolerance). 1-D arrays of one size.
+    """
+    within = True
+    for i in range(value.size):
+        v = value[i]
+        e = np.abs(v - np.minimum(np.maximum(v, lo[i]), hi[i])) / width[i]
+        out[i] = e
+        if not e <= tolerance:
+            within = False
+    return within

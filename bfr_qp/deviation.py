@@ -186,11 +186,25 @@ def rotation_vector_pose_deviation(
     """``[R_d^T (p - p_d); log(R_d^T R)]``: :func:`pose_deviation`'s rotation-vector chart (kernel).
 
     The arrays as they are (float64, ``R`` and ``Rd`` 3x3, ``p`` and ``p_d`` of 3), a new
-    array of 6 out.
+    array of 6 out (:func:`rotation_vector_pose_deviation_into`'s).
+    """
+    out = np.empty(6)
+    rotation_vector_pose_deviation_into(R, p, Rd, p_d, out)
+    return out
+
+
+@kernel
+def rotation_vector_pose_deviation_into(
+    R: np.ndarray, p: np.ndarray, Rd: np.ndarray, p_d: np.ndarray, out: np.ndarray
+) -> None:
+    """:func:`rotation_vector_pose_deviation` into the caller's ``out`` (6 floats; a kernel).
+
+    Filling an array the caller allocated spares the kernel's boxing of a new one.
     """
     x, y, z = position_deviation(Rd, p, p_d)
     phi = so3.log9(so3.mat_t_mul(so3.entries9(Rd), so3.entries9(R)))
-    return np.array((x, y, z, phi[0], phi[1], phi[2]))
+    out[0], out[1], out[2] = x, y, z
+    out[3], out[4], out[5] = phi[0], phi[1], phi[2]
 
 
 def deviation_from_pose(

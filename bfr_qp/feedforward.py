@@ -103,17 +103,41 @@ def _fixed_orientation_rate(
     (the pose is kept for the landing check at ``t + dt``; no velocities needed).
     """
     _, p_next = path.pose(t_end)
-    return position_step_rate(orientation.rotation, deviation.p, p_next, deviation.delta, dt)
+    rate = np.empty(6)
+    position_step_rate_into(orientation.rotation, deviation.p, p_next, deviation.delta, dt, rate)
+    return rate
 
 
 @kernel
 def position_step_rate(
     R_d: np.ndarray, p: np.ndarray, p_next: np.ndarray, delta: np.ndarray, dt: float
 ) -> np.ndarray:
-    """``[(R_d^T (p - p_next) - delta_p) / dt; 0, 0, 0]``: the fixed orientation's step form."""
+    """``[(R_d^T (p - p_next) - delta_p) / dt; 0, 0, 0]``: the fixed orientation's step form.
+
+    A new array (:func:`position_step_rate_into`'s).
+    """
+    out = np.empty(6)
+    position_step_rate_into(R_d, p, p_next, delta, dt, out)
+    return out
+
+
+@kernel
+def position_step_rate_into(
+    R_d: np.ndarray,
+    p: np.ndarray,
+    p_next: np.ndarray,
+    delta: np.ndarray,
+    dt: float,
+    out: np.ndarray,
+) -> None:
+    """:func:`position_step_rate` into the caller's ``out`` (6 floats; a kernel).
+
+    Filling an array the caller allocated spares the kernel's boxing of a new one.
+    """
     x, y, z = position_deviation(R_d, p, p_next)
     a, b, c = so3.entries3(delta)  # delta_p, the first three entries
-    return np.array(((x - a) / dt, (y - b) / dt, (z - c) / dt, 0.0, 0.0, 0.0))
+    out[0], out[1], out[2] = (x - a) / dt, (y - b) / dt, (z - c) / dt
+    out[3], out[4], out[5] = 0.0, 0.0, 0.0
 
 
 def step_linearisation(

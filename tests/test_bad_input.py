@@ -1075,3 +1075,27 @@ def test_every_table_row_has_a_unique_id() -> None:
     assert len(names) == len(set(names))
     assert mujoco.__version__  # the models compile with this MuJoCo
     assert bfr_qp.__version__
+
+
+def test_within_box_kernel_compiled_equal_numpy_path_and_formula(ctx) -> None:
+    """limits_info's test ``lower <= q <= upper`` (controller.within_box): compiled = numpy
+    path = the formula, a NaN entry never within; limits_info names exactly the joints
+    outside (none for a q on its limits)."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.controller import within_box
+
+    robot = ctx.robot
+    lower, upper = np.asarray(robot.lower, float), np.asarray(robot.upper, float)
+    rng = np.random.default_rng(4)
+    law = AnalyticController(robot, ctx.path, ctx.region)
+    for k in range(60):
+        q = rng.uniform(lower - 0.2, upper + 0.2)
+        if k % 5 == 0:
+            q = np.where(rng.random(q.size) < 0.5, lower, upper)  # on the limits: within
+        if k % 7 == 0:
+            q[rng.integers(q.size)] = np.nan
+        expected = bool(np.all((lower <= q) & (q <= upper)))
+        assert within_box(q, lower, upper) is expected
+        assert numpy_path(within_box)(q, lower, upper) is expected
+        outside = [robot.joint_names[j] for j in np.flatnonzero((q < lower) | (q > upper))]
+        assert law.limits_info(q) == {"joints_beyond_limits": tuple(outside)}

@@ -61,9 +61,9 @@ def test_excess_in_bound_widths():
 
 
 def test_coordinate_kernels_compiled_equal_numpy_and_the_formulas():
-    """coordinate_rows and excess_of: the compiled path is the numpy path (same numbers)."""
+    """coordinate_rows, excess_of, excess_into: compiled = numpy path (same numbers)."""
     from bfr_qp.compiled import numpy_path
-    from bfr_qp.coordinates import coordinate_rows, excess_of
+    from bfr_qp.coordinates import coordinate_rows, excess_into, excess_of
 
     rng = np.random.default_rng(3)
     for _ in range(40):
@@ -81,6 +81,17 @@ def test_coordinate_kernels_compiled_equal_numpy_and_the_formulas():
         py = numpy_path(excess_of)(value, lo, hi, width)
         np.testing.assert_array_equal(py, excess_of(value, lo, hi, width))
         np.testing.assert_array_equal(py, np.abs(value - np.clip(value, lo, hi)) / width)
+        # excess_into: the same entries into the caller's array, and whether all are
+        # within a tolerance (a NaN never is); compiled = numpy path bit for bit.
+        value[rng.random(4) < 0.2] = np.nan
+        ref = np.abs(value - np.clip(value, lo, hi)) / width
+        for tol in (0.0, 0.3, np.inf):
+            fast, slow = np.full(4, -1.0), np.full(4, -1.0)
+            within = excess_into(value, lo, hi, width, tol, fast)
+            assert within is numpy_path(excess_into)(value, lo, hi, width, tol, slow)
+            np.testing.assert_array_equal(fast, slow)
+            np.testing.assert_array_equal(fast, ref)
+            assert within == bool(np.all(ref <= tol))
 
 
 def test_bound_width_kernels_compiled_equal_numpy_and_the_formula():

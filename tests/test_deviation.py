@@ -210,6 +210,12 @@ def test_deviation_kernels_compiled_equal_numpy_path(robot_name: str) -> None:
                 fast, slow = (fast,), (slow,)
             for a, b in zip(fast, slow, strict=True):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+        # The fill form delta_at calls: the same six numbers into the caller's array.
+        filled, slow_filled = np.full(6, np.nan), np.full(6, np.nan)
+        deviation.rotation_vector_pose_deviation_into(*args[:4], filled)
+        numpy_path(deviation.rotation_vector_pose_deviation_into)(*args[:4], slow_filled)
+        np.testing.assert_array_equal(filled, deviation.rotation_vector_pose_deviation(*args[:4]))
+        np.testing.assert_allclose(slow_filled, filled, rtol=1e-12, atol=1e-15)
         # The kernels that fill an output array: delta, d_t(delta), J_delta row-major.
         for kernel, kargs in (
             (deviation._rotation_vector_deviation, args),
