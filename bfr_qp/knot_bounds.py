@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike
 
 from .compiled import kernel
 from .exceptions import InvalidRegionError
-from .region import AXIS_NAMES, Region, axis_index, validate_bounds
+from .region import AXIS_NAMES, Region, axis_index, bounds_hold, validate_bounds
 
 INTERPOLATIONS = ("linear", "smooth")
 _ZERO6 = np.zeros(6)
@@ -100,10 +100,34 @@ class KnotBounds:
         last = self._last
         if last is not None and last[0] == s:
             return last[1]
-        values = knot_values(float(s), self._base, self._packed, self._layout, self._smooth)
+        values = np.empty((4, 6))
+        knot_values_into(float(s), self._base, self._packed, self._layout, self._smooth, values)
         values.setflags(write=False)
         self._last = (s, values)
         return values
+
+    def checked_bounds(
+        self, t: float, s: float, kinds: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The bounds of ``self(t, s)`` if they pass :func:`~bfr_qp.region.bounds_hold` with ``kinds``.
+
+        :class:`~bfr_qp.region.Region` validates every evaluation of its bounds function
+        (docs/conventions.md, section 2); this gives it the same arrays as ``self(t, s)``
+        (read-only, never changed afterwards) and the check's outcome from one kernel
+        call, :func:`knot_bounds_into`. ``None`` when they do not pass: the region then
+        validates ``self(t, s)`` itself, naming what is wrong.
+        """
+        last = self._last
+        if last is not None and last[0] == s:
+            values = last[1]
+            holds = bounds_hold(values[0], values[1], kinds)
+        else:
+            values = np.empty((4, 6))
+            args = (self._base, self._packed, self._layout, self._smooth)
+            holds = knot_bounds_into(float(s), *args, kinds, values)
+            values.setflags(write=False)
+            self._last = (s, values)
+        return (values[0], values[1]) if holds else None
 
     def __call__(self, t: float, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Bounds ``(lo, hi)`` at path parameter ``s`` (any ``t``), read-only arrays."""
@@ -137,6 +161,24 @@ def knot_values(
 ) -> np.ndarray:
     """Bounds and their ``d_s`` at ``s`` from knots (a kernel): rows lo, hi, d_s lo, d_s hi.
 
+    A new (4, 6) array: :func:`knot_values_into`'s.
+    """
+    out = np.empty((4, 6))
+    knot_values_into(s, base, packed, layout, smooth, out)
+    return out
+
+
+@kernel
+def knot_values_into(
+    s: float,
+    base: np.ndarray,
+    packed: np.ndarray,
+    layout: np.ndarray,
+    smooth: bool,
+    out: np.ndarray,
+) -> None:
+    """:func:`knot_values` into the caller's ``out``, shape (4, 6) (a kernel).
+
     ``base`` (2, 6) holds the bounds of the axes without knots; ``packed`` (3, n) the
     knots ``s``, ``lo``, ``hi`` of every knotted axis, axis ``a`` in the columns
     ``layout[a, 1]`` to ``layout[a, 2]`` of ``packed`` for the axis index ``layout[a, 0]``.
@@ -146,7 +188,7 @@ def knot_values(
     values hold with slope 0, and an infinite side stays infinite with slope 0 (the
     module docstring).
     """
-    out = np.zeros((4, 6))
+    out[:, :] = 0.0
     out[0, :] = base[0]
     out[1, :] = base[1]
     for a in range(layout.shape[0]):
@@ -168,7 +210,21 @@ def knot_values(
             else:
                 out[side, i] = v[k] + (v[k + 1] - v[k]) * w
                 out[2 + side, i] = (v[k + 1] - v[k]) * dw / width
-    return out
+
+
+@kernel
+def knot_bounds_into(
+    s: float,
+    base: np.ndarray,
+    packed: np.ndarray,
+    layout: np.ndarray,
+    smooth: bool,
+    kinds: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """:func:`knot_values_into`, then whether its bounds pass :func:`~bfr_qp.region.bounds_hold`."""
+    knot_values_into(s, base, packed, layout, smooth, out)
+    return bounds_hold(out[0], out[1], kinds)
 
 
 def _check_knots(name: str, table: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

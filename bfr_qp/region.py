@@ -267,7 +267,8 @@ def rates_along(
 def _bounds_of(lo: np.ndarray, hi: np.ndarray) -> RegionBounds:
     """``RegionBounds(lo, hi)`` of checked arrays, without the frozen dataclass's ``__init__``."""
     out = object.__new__(RegionBounds)
-    out.__dict__.update(lo=lo, hi=hi)
+    fields = out.__dict__
+    fields["lo"], fields["hi"] = lo, hi
     return out
 
 
@@ -323,6 +324,10 @@ class Region:
         self._rate_function: BoundsRateFunction | None = bounds_rate
         self.rotation = check_chart(rotation)
         self.tilt_cone = _check_tilt_cone(tilt_cone, self.rotation)
+        # A bounds function's own checked evaluation (Region._call), where it has one and
+        # the region sets no cone box into its values.
+        checked = getattr(bounds, "checked_bounds", None) if self.tilt_cone is None else None
+        self._checked: Callable[..., tuple[np.ndarray, np.ndarray] | None] | None = checked
         if self.tilt_cone is not None and bounds is None and lo is not None and hi is not None:
             lo, hi = self._cone_box(lo, hi, "the bounds")
         if bounds is None:
@@ -386,9 +391,18 @@ class Region:
 
         With ``kinds`` (every evaluation after the first) the usual case, six floats per
         side that hold, is checked by one kernel call (:func:`bounds_hold`); anything
-        else goes through :func:`validate_bounds`, which names what is wrong.
+        else goes through :func:`validate_bounds`, which names what is wrong. A function
+        with a ``checked_bounds(t, s, kinds)`` method (a
+        :class:`~bfr_qp.knot_bounds.KnotBounds`) evaluates and checks itself: it returns
+        its bounds (arrays it never changes afterwards) when they pass
+        :func:`bounds_hold` with ``kinds``, else ``None`` (then validated as above).
         """
         assert self._function is not None
+        checked = self._checked
+        if checked is not None and kinds is not None:  # a function that checks itself
+            pair = checked(t, s, self._function_kinds)
+            if pair is not None:
+                return _bounds_of(pair[0], pair[1])
         value = self._function(t, s)
         if kinds is not None and type(value) in (tuple, list) and len(value) == 2:
             try:

@@ -157,6 +157,39 @@ def test_knot_values_kernel_equals_its_numpy_path_and_the_formula(interpolation:
         assert values[1, 5] == INF and values[2:, 5].tolist() == [0.0, 0.0]  # no knots
 
 
+@pytest.mark.parametrize("interpolation", ["linear", "smooth"])
+def test_checked_bounds_kernel_equals_numpy_path_and_the_plain_call(interpolation: str) -> None:
+    """knot_bounds_into compiled = its numpy path (bit for bit), its flag = bounds_hold's;
+    checked_bounds gives the plain call's arrays when they hold, None when they do not."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.knot_bounds import knot_bounds_into, knot_values_into
+    from bfr_qp.region import bounds_hold
+
+    knots = {"z": Z_KNOTS, "ry": ([0.2, 0.8], [-INF, -INF], [0.3, 0.1])}
+    kb = KnotBounds(LO, HI, knots, interpolation)
+    region = kb.region()
+    kinds = region._function_kinds
+    wrong = kinds.copy()
+    wrong[2] = 0  # z claimed tracked: never holds
+    args = (kb._base, kb._packed, kb._layout, kb._smooth)
+    for s in [*np.linspace(-0.1, 1.1, 121).tolist(), *Z_KNOTS[0]]:
+        for codes in (kinds, wrong):
+            fast, slow = np.full((4, 6), np.nan), np.full((4, 6), np.nan)
+            holds = knot_bounds_into(s, *args, codes, fast)
+            assert holds is numpy_path(knot_bounds_into)(s, *args, codes, slow)
+            np.testing.assert_array_equal(fast, slow)
+            plain = np.full((4, 6), np.nan)
+            knot_values_into(s, *args, plain)
+            np.testing.assert_array_equal(fast, plain)
+            assert holds is bounds_hold(fast[0], fast[1], codes) is (codes is kinds)
+        kb._last = None
+        lo, hi = kb.checked_bounds(0.0, s, kinds)
+        np.testing.assert_array_equal(np.stack([lo, hi]), np.stack(kb(0.0, s)))
+        assert kb.checked_bounds(0.0, s, wrong) is None  # the kept values, checked again
+        b = region.bounds(0.5, s)
+        np.testing.assert_array_equal(np.stack([b.lo, b.hi]), np.stack(kb(0.0, s)))
+
+
 def test_knot_bounds_values_are_read_only_and_fresh_per_s() -> None:
     kb = KnotBounds(LO, HI, {"z": Z_KNOTS}, "smooth")
     lo, hi = kb(0.0, 0.45)
