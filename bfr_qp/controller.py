@@ -81,6 +81,18 @@ def within_box(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
     return True
 
 
+@kernel
+def close_to(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
+    """Whether ``|a_i - b_i| <= tolerance`` for every ``i`` (1-D arrays of one size; a kernel).
+
+    A NaN difference is never within.
+    """
+    for i in range(a.size):
+        if not -tolerance <= a[i] - b[i] <= tolerance:
+            return False
+    return True
+
+
 @dataclass
 class ControlStep:
     """Result of one controller step.
@@ -412,8 +424,13 @@ class DeviationController:
         q_next, t_next, predicted = last
         if abs(t - t_next) > 1e-9:
             return None
-        if q is not q_next and not all(-1e-12 <= d <= 1e-12 for d in (q - q_next).tolist()):
-            return None
+        if q is not q_next:
+            if type(q) is np.ndarray and q.shape == q_next.shape and q.dtype is _FLOAT:
+                follows = close_to(q, q_next, 1e-12)
+            else:
+                follows = all(-1e-12 <= d <= 1e-12 for d in (q - q_next).tolist())
+            if not follows:
+                return None
         return delta - predicted
 
     def limits_info(self, q: np.ndarray) -> dict[str, Any]:

@@ -132,7 +132,9 @@ class _Layout:
             if seen is bounds:
                 return cached
         if region.tilt_cone is None:  # one kernel call: the rows lo, hi, width
-            rows = _read_only(box_bound_rows(bounds.lo, bounds.hi, region.bounded))
+            rows = np.empty((3, region.bounded.size))
+            box_bound_rows(bounds.lo, bounds.hi, region.bounded, rows)
+            rows.setflags(write=False)
             cached = (rows[0], rows[1], rows[2])  # read-only views
         else:
             lo, hi = _coordinate_bounds(region, bounds)
@@ -504,19 +506,18 @@ def widths_of(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 @kernel
-def box_bound_rows(lo: np.ndarray, hi: np.ndarray, axes: np.ndarray) -> np.ndarray:
-    """``[lo; hi; width]`` of the bounded axes ``axes`` of a box region, shape (3, m).
+def box_bound_rows(lo: np.ndarray, hi: np.ndarray, axes: np.ndarray, out: np.ndarray) -> None:
+    """``[lo; hi; width]`` of the bounded axes ``axes`` of a box region into ``out`` (3, m).
 
     ``lo`` and ``hi`` are a :class:`~bfr_qp.region.RegionBounds`' six entries; the
-    widths are :func:`widths_of`'s.
+    widths are :func:`widths_of`'s. The caller allocates ``out`` (a kernel filling an
+    array is cheaper to call than one returning a new one).
     """
     m = axes.size
-    out = np.empty((3, m))
     for i in range(m):
         out[0, i] = lo[axes[i]]
         out[1, i] = hi[axes[i]]
     out[2] = widths_of(out[0], out[1])
-    return out
 
 
 def _excess(value: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: np.ndarray) -> np.ndarray:

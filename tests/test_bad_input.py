@@ -1099,3 +1099,21 @@ def test_within_box_kernel_compiled_equal_numpy_path_and_formula(ctx) -> None:
         assert numpy_path(within_box)(q, lower, upper) is expected
         outside = [robot.joint_names[j] for j in np.flatnonzero((q < lower) | (q > upper))]
         assert law.limits_info(q) == {"joints_beyond_limits": tuple(outside)}
+
+
+def test_close_to_kernel_compiled_equal_numpy_path_and_formula() -> None:
+    """prediction_error's test that q follows from the last step (controller.close_to):
+    compiled = numpy path = ``all(|a - b| <= tol)``, a NaN difference never within."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.controller import close_to
+
+    rng = np.random.default_rng(8)
+    for k in range(80):
+        a = rng.normal(size=7)
+        b = a + rng.normal(size=7) * (1e-13, 1e-12, 1e-11)[k % 3]
+        if k % 9 == 0:
+            b[rng.integers(7)] = np.nan
+        for tol in (0.0, 1e-12, 1e-11):
+            expected = bool(np.all(np.abs(a - b) <= tol))
+            assert close_to(a, b, tol) is expected
+            assert numpy_path(close_to)(a, b, tol) is expected

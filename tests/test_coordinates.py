@@ -110,8 +110,10 @@ def test_bound_width_kernels_compiled_equal_numpy_and_the_formula():
         for kernel in (widths_of, numpy_path(widths_of)):
             np.testing.assert_array_equal(kernel(lo, hi), ref)
         axes = np.flatnonzero(rng.random(6) < 0.6)
-        rows = box_bound_rows(lo, hi, axes)
-        np.testing.assert_array_equal(rows, numpy_path(box_bound_rows)(lo, hi, axes))
+        rows, slow = np.full((3, axes.size), np.nan), np.full((3, axes.size), np.nan)
+        box_bound_rows(lo, hi, axes, rows)
+        numpy_path(box_bound_rows)(lo, hi, axes, slow)
+        np.testing.assert_array_equal(rows, slow)
         np.testing.assert_array_equal(rows, np.stack([lo[axes], hi[axes], ref[axes]]))
     # excess_in_widths broadcasts (a recorded run against one set of bounds).
     lo, hi = np.array([-0.1, -inf]), np.array([0.3, 0.2])
