@@ -120,10 +120,6 @@ class _Layout:
         rows = self.rows
         return values[rows].copy() if isinstance(rows, slice) else values[rows]
 
-    def view(self, values: np.ndarray) -> np.ndarray:
-        """The bounded axes' entries (rows) of ``values``: a view where they are consecutive."""
-        return values[self.rows]
-
     def bounds(
         self, region: Region, bounds: RegionBounds
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -156,16 +152,6 @@ def _layout(region: Region) -> _Layout:
     if layout is None:
         layout = region._coordinates_cache = _Layout(region)
     return layout
-
-
-def _coordinates(**fields: object) -> BoundedCoordinates:
-    """A :class:`BoundedCoordinates`, built without the frozen dataclass's ``__setattr__``.
-
-    Several times faster than the generated ``__init__``; the instance is the same.
-    """
-    out = object.__new__(BoundedCoordinates)
-    out.__dict__.update(fields)
-    return out
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:
@@ -201,27 +187,34 @@ def bounded_coordinates(
 
     """
     X = region.bounded
-    layout = _layout(region)
+    layout = region._coordinates_cache
+    if layout is None:
+        layout = _layout(region)
     if not X.size:
         return layout.empty(deviation.jacobian.shape[1])
     if region.tilt_cone is None:
         lo, hi, _ = layout.bounds(region, bounds)
-        lo_next, hi_next = (
-            (lo, hi) if bounds_next is None else layout.bounds(region, bounds_next)[:2]
-        )
-        return _coordinates(
+        if bounds_next is None or bounds_next is bounds:
+            lo_next, hi_next = lo, hi
+        else:
+            lo_next, hi_next, _ = layout.bounds(region, bounds_next)
+        rows = layout.rows  # views of the deviation's and the rate's rows
+        zero = layout.zero
+        out = object.__new__(BoundedCoordinates)  # without the frozen dataclass's __init__
+        out.__dict__.update(
             names=layout.names,
             axes=X,
-            value=layout.view(deviation.delta),
-            jacobian=layout.view(deviation.jacobian),
-            feedforward=layout.view(rate if type(rate) is np.ndarray else np.asarray(rate)),
+            value=deviation.delta[rows],
+            jacobian=deviation.jacobian[rows],
+            feedforward=(rate if type(rate) is np.ndarray else np.asarray(rate))[rows],
             lo=lo,
             hi=hi,
             lo_next=lo_next,
             hi_next=hi_next,
-            lo_rate=layout.zero if rates is None else rates.lo_rate[X],
-            hi_rate=layout.zero if rates is None else rates.hi_rate[X],
+            lo_rate=zero if rates is None else rates.lo_rate[X],
+            hi_rate=zero if rates is None else rates.hi_rate[X],
         )
+        return out
     nxt = bounds if bounds_next is None else bounds_next
     zero = np.zeros(X.size)
     coordinates = BoundedCoordinates(
