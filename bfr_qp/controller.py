@@ -190,7 +190,7 @@ class DeviationController:
             self.potential if objective is None else check_objective(objective, robot.nv)
         )
         self.configuration = mink.Configuration(robot.model)
-        # _forward_kinematics: (model, data, its qpos (a view), whether it has equalities).
+        # evaluate's kinematic state: (model, data, its qpos (a view), whether it has equalities).
         data = self.configuration.data
         self._kinematics = (robot.model, data, data.qpos, robot.model.neq > 0)
         # delta_at's kinematic state: (model, data, its qpos, the frame's R and p in it).
@@ -240,25 +240,24 @@ class DeviationController:
         """
         if type(q) is not np.ndarray or q.dtype is not _FLOAT:
             q = np.asarray(q, dtype=float)
-        self._forward_kinematics(q)
+        # Forward kinematics: self.configuration.update(q)'s MuJoCo calls, without its lookups.
+        model, data, qpos, constrained = self._kinematics
+        qpos[...] = q  # (faster than qpos[:] = q: no slice object)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        if constrained:
+            mujoco.mj_makeConstraint(model, data)
         nominal = self.path.sample(t)
         region = self.region
-        guess = None if region.tilt_cone is None else self._step_guess(q, t)
-        if region.rotation == "swing_twist":
+        if region.rotation == "swing_twist":  # (a tilt cone needs this chart)
+            guess = None if region.tilt_cone is None else self._step_guess(q, t)
             twist = self._twist
             deviation = compute_deviation(
-                self.frame,
-                self.configuration.data,
-                nominal,
-                "swing_twist",
-                twist.reference(t),
-                guess,
+                self.frame, data, nominal, "swing_twist", twist.reference(t), guess
             )
             deviation.delta[3:] = twist.update(t, deviation.delta[3:])
         else:
-            deviation = compute_deviation(
-                self.frame, self.configuration.data, nominal, step_guess=guess
-            )
+            deviation = compute_deviation(self.frame, data, nominal, "rotation_vector", None, None)
         self._evaluated = (q.copy(), t)
         if self._holds_joints:  # held joints: zero Jacobian columns (bfr_qp.joint_selection)
             deviation = deviation._replace(jacobian=deviation.jacobian * self.controlled)
@@ -283,15 +282,6 @@ class DeviationController:
         if self._holds_joints:
             J = J * self.controlled
         return rate, deviation._replace(jacobian=J)
-
-    def _forward_kinematics(self, q: np.ndarray) -> None:
-        """``self.configuration.update(q)``: the same MuJoCo calls, without its lookups."""
-        model, data, qpos, constrained = self._kinematics
-        qpos[...] = q  # (faster than qpos[:] = q: no slice object)
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        if constrained:
-            mujoco.mj_makeConstraint(model, data)
 
     def _step_guess(self, q: np.ndarray, t: float) -> np.ndarray | None:
         """Where this step will likely go (:attr:`~bfr_qp.deviation.Deviation.step_guess`).
