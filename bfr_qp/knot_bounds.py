@@ -36,6 +36,8 @@ from .region import AXIS_NAMES, Region, axis_index, bounds_hold, validate_bounds
 INTERPOLATIONS = ("linear", "smooth")
 _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
+_ZERO26 = np.zeros((2, 6))
+_ZERO26.setflags(write=False)
 
 
 class KnotBounds:
@@ -144,6 +146,14 @@ class KnotBounds:
         """
         values = self._values(s)
         return (_ZERO6, _ZERO6), (values[2], values[3])
+
+    def partial_derivatives(self, t: float, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`rate` as two read-only (2, 6) arrays, rows lo, hi: ``d_t`` (0) and ``d_s``.
+
+        What :meth:`~bfr_qp.region.Region.bound_rates` takes when :meth:`rate` is the
+        region's ``bounds_rate`` (no conversion of the pairs).
+        """
+        return _ZERO26, self._values(s)[2:]
 
     def region(self, rotation: str = "rotation_vector", tilt_cone: float | None = None) -> Region:
         """The :class:`~bfr_qp.region.Region` with these bounds and their exact rates.

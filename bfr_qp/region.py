@@ -247,21 +247,26 @@ def rates_along(
     d_s: np.ndarray,
     sdot: float,
     bounded: np.ndarray,
-) -> np.ndarray:
-    """Rates of the bounds along the path, ``d_t b + d_s b sdot`` (a kernel), shape (2, 6).
+    out: np.ndarray,
+) -> bool:
+    """Rates of the bounds along the path, ``d_t b + d_s b sdot``, into ``out`` (2, 6) (a kernel).
 
     Rows lo, hi; ``d_t``, ``d_s`` (2, 6) the partial derivatives (rows lo, hi); 0 where
     the axis is not ``bounded`` (booleans, shape (6,)) or the bound is infinite
-    (:meth:`Region.bound_rates`).
+    (:meth:`Region.bound_rates`). Returns whether every rate is finite.
     """
-    out = np.zeros((2, 6))
+    finite = True
     for i in range(6):
+        out[0, i] = 0.0
+        out[1, i] = 0.0
         if bounded[i]:
             if -math.inf < lo[i] < math.inf:
                 out[0, i] = d_t[0, i] + d_s[0, i] * sdot
             if -math.inf < hi[i] < math.inf:
                 out[1, i] = d_t[1, i] + d_s[1, i] * sdot
-    return out
+        if not (math.isfinite(out[0, i]) and math.isfinite(out[1, i])):
+            finite = False
+    return finite
 
 
 def _bounds_of(lo: np.ndarray, hi: np.ndarray) -> RegionBounds:
@@ -322,6 +327,11 @@ class Region:
                     f"(dlo/ds, dhi/ds)), got {bounds_rate!r}"
                 )
         self._rate_function: BoundsRateFunction | None = bounds_rate
+        # The partial derivatives as arrays, where bounds_rate is a KnotBounds' own rate.
+        own = getattr(bounds, "partial_derivatives", None)
+        if own is not None and bounds_rate != getattr(bounds, "rate", None):
+            own = None
+        self._derivatives: Callable[[float, float], tuple[np.ndarray, np.ndarray]] | None = own
         self.rotation = check_chart(rotation)
         self.tilt_cone = _check_tilt_cone(tilt_cone, self.rotation)
         # A bounds function's own checked evaluation (Region._call), where it has one and
@@ -579,9 +589,21 @@ class Region:
         )
 
     def _given_rates(self, b: RegionBounds, t: float, s: float, sdot: float) -> BoundRates:
-        """:meth:`bound_rates` from ``bounds_rate``: ``d_t b + d_s b sdot`` per entry."""
-        d_t, d_s = self._call_rate(t, s)
-        rates = rates_along(b.lo, b.hi, d_t, d_s, sdot, self._bounded_flags)
+        """:meth:`bound_rates` from ``bounds_rate``: ``d_t b + d_s b sdot`` per entry.
+
+        A :class:`~bfr_qp.knot_bounds.KnotBounds`' own rate hands its partial derivatives
+        over as arrays (``partial_derivatives``): taken as they are when every rate comes
+        out finite, else (never for finite knots) ``bounds_rate`` is called and checked.
+        """
+        rates = np.empty((2, 6))
+        derivatives = self._derivatives
+        if derivatives is not None:
+            d_t, d_s = derivatives(t, s)
+            if not rates_along(b.lo, b.hi, d_t, d_s, sdot, self._bounded_flags, rates):
+                derivatives = None
+        if derivatives is None:
+            d_t, d_s = self._call_rate(t, s)
+            rates_along(b.lo, b.hi, d_t, d_s, sdot, self._bounded_flags, rates)
         out = object.__new__(BoundRates)
         out.__dict__.update(lo=b.lo, hi=b.hi, lo_rate=rates[0], hi_rate=rates[1])
         return out

@@ -259,12 +259,34 @@ def test_rates_along_kernel_equals_its_numpy_path_and_the_formula() -> None:
     lo = np.array([0.0, -0.1, -np.inf, -0.2, -np.inf, -0.3])
     hi = np.array([0.0, 0.1, 0.2, np.inf, np.inf, 0.3])
     bounded = np.array([False, True, True, True, False, True])
-    for _ in range(50):
+    for k in range(50):
         d_t, d_s = rng.normal(size=(2, 6)), rng.normal(size=(2, 6))
         sdot = float(rng.normal())
-        out = rates_along(lo, hi, d_t, d_s, sdot, bounded)
-        np.testing.assert_array_equal(out, numpy_path(rates_along)(lo, hi, d_t, d_s, sdot, bounded))
+        if k % 10 == 0:  # an infinite partial derivative: counted where it is used
+            d_s[rng.integers(2), rng.integers(6)] = np.inf
+        out, slow = np.full((2, 6), np.nan), np.full((2, 6), np.nan)
+        finite = rates_along(lo, hi, d_t, d_s, sdot, bounded, out)
+        assert finite is numpy_path(rates_along)(lo, hi, d_t, d_s, sdot, bounded, slow)
+        np.testing.assert_array_equal(out, slow)
+        assert finite is bool(np.all(np.isfinite(out)))
         keep = np.isfinite(np.stack([lo, hi])) & bounded
         expected = np.where(keep, d_t + d_s * sdot, 0.0)
         np.testing.assert_allclose(out, expected, rtol=1e-15, atol=0.0)
         assert out[0, 2] == 0.0 and out[1, 3] == 0.0 and not out[:, [0, 4]].any()
+
+
+def test_knot_region_rates_are_its_rate_functions() -> None:
+    """A KnotBounds region's rates (partial_derivatives, no conversion) = those of the
+    same knots given as a plain bounds_rate callable (converted and checked), bit for bit."""
+    from bfr_qp.knot_bounds import KnotBounds
+
+    lo, hi = [0, 0, -0.004, -0.2, -0.2, -np.inf], [0, 0, 0.004, 0.2, 0.2, np.inf]
+    knots = {"z": ([0.0, 0.4, 0.5, 1.0], [-0.004, -0.004, -0.0015, -0.0015], [0.004] * 4)}
+    kb = KnotBounds(lo, hi, knots, "smooth")
+    own = kb.region()
+    plain = Region(bounds=lambda t, s: kb(t, s), bounds_rate=lambda t, s: kb.rate(t, s))
+    assert own._derivatives is not None and plain._derivatives is None
+    for s in np.linspace(0.0, 1.0, 57).tolist():
+        a, b = own.bound_rates(0.1, s, 0.3), plain.bound_rates(0.1, s, 0.3)
+        for name in ("lo", "hi", "lo_rate", "hi_rate"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
