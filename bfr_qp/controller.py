@@ -8,7 +8,6 @@ module: forward kinematics once per step, then the deviation of docs/conventions
 from __future__ import annotations
 
 import math
-import operator
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -18,13 +17,14 @@ import mujoco
 import numpy as np
 
 from ._validation import as_finite_array, as_gain_vector, as_nonnegative_float, as_positive_float
-from .coordinates import coordinate_excess
+from .compiled import kernel
+from .coordinates import excess_within
 from .deviation import (
     Deviation,
     Frame,
     compute_deviation,
     pose_deviation,
-    rotation_vector_pose_deviation,
+    rotation_vector_pose_deviation_into,
 )
 from .exceptions import InvalidParameterError, InvalidRegionError
 from .feedforward import step_linearisation
@@ -65,10 +65,32 @@ def region_info(
         ``<= INSIDE_TOLERANCE``.
 
     """
-    excess = coordinate_excess(region, delta, bounds, values)
-    widths = excess.tolist()  # each >= 0 (or NaN): a small sum bounds every entry
-    inside = sum(widths) <= INSIDE_TOLERANCE or all(e <= INSIDE_TOLERANCE for e in widths)
+    excess, inside = excess_within(region, delta, bounds, INSIDE_TOLERANCE, values)
     return {"inside": inside, "excess": excess}
+
+
+@kernel
+def within_box(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether ``lo_i <= x_i <= hi_i`` for every ``i`` (1-D arrays of one size; a kernel).
+
+    A NaN entry is never within.
+    """
+    for i in range(x.size):
+        if not lo[i] <= x[i] <= hi[i]:
+            return False
+    return True
+
+
+@kernel
+def close_to(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
+    """Whether ``|a_i - b_i| <= tolerance`` for every ``i`` (1-D arrays of one size; a kernel).
+
+    A NaN difference is never within.
+    """
+    for i in range(a.size):
+        if not -tolerance <= a[i] - b[i] <= tolerance:
+            return False
+    return True
 
 
 @dataclass
@@ -161,13 +183,14 @@ class DeviationController:
         self.controlled = robot.controlled
         self._lower, self._upper = robot.lower, robot.upper
         self._limit_lists = (np.asarray(robot.lower).tolist(), np.asarray(robot.upper).tolist())
+        self._limit_arrays = tuple(np.array(v, dtype=float) for v in self._limit_lists)
         self._holds_joints = not bool(robot.controlled.all())
         self._gains: tuple[float | None, np.ndarray, np.ndarray] | None = None
         self.secondary_objective: SecondaryObjective = (
             self.potential if objective is None else check_objective(objective, robot.nv)
         )
         self.configuration = mink.Configuration(robot.model)
-        # _forward_kinematics: (model, data, its qpos (a view), whether it has equalities).
+        # evaluate's kinematic state: (model, data, its qpos (a view), whether it has equalities).
         data = self.configuration.data
         self._kinematics = (robot.model, data, data.qpos, robot.model.neq > 0)
         # delta_at's kinematic state: (model, data, its qpos, the frame's R and p in it).
@@ -217,25 +240,24 @@ class DeviationController:
         """
         if type(q) is not np.ndarray or q.dtype is not _FLOAT:
             q = np.asarray(q, dtype=float)
-        self._forward_kinematics(q)
+        # Forward kinematics: self.configuration.update(q)'s MuJoCo calls, without its lookups.
+        model, data, qpos, constrained = self._kinematics
+        qpos[...] = q  # (faster than qpos[:] = q: no slice object)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        if constrained:
+            mujoco.mj_makeConstraint(model, data)
         nominal = self.path.sample(t)
         region = self.region
-        guess = None if region.tilt_cone is None else self._step_guess(q, t)
-        if region.rotation == "swing_twist":
+        if region.rotation == "swing_twist":  # (a tilt cone needs this chart)
+            guess = None if region.tilt_cone is None else self._step_guess(q, t)
             twist = self._twist
             deviation = compute_deviation(
-                self.frame,
-                self.configuration.data,
-                nominal,
-                "swing_twist",
-                twist.reference(t),
-                guess,
+                self.frame, data, nominal, "swing_twist", twist.reference(t), guess
             )
             deviation.delta[3:] = twist.update(t, deviation.delta[3:])
         else:
-            deviation = compute_deviation(
-                self.frame, self.configuration.data, nominal, step_guess=guess
-            )
+            deviation = compute_deviation(self.frame, data, nominal, "rotation_vector", None, None)
         self._evaluated = (q.copy(), t)
         if self._holds_joints:  # held joints: zero Jacobian columns (bfr_qp.joint_selection)
             deviation = deviation._replace(jacobian=deviation.jacobian * self.controlled)
@@ -260,15 +282,6 @@ class DeviationController:
         if self._holds_joints:
             J = J * self.controlled
         return rate, deviation._replace(jacobian=J)
-
-    def _forward_kinematics(self, q: np.ndarray) -> None:
-        """``self.configuration.update(q)``: the same MuJoCo calls, without its lookups."""
-        model, data, qpos, constrained = self._kinematics
-        qpos[...] = q  # (faster than qpos[:] = q: no slice object)
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        if constrained:
-            mujoco.mj_makeConstraint(model, data)
 
     def _step_guess(self, q: np.ndarray, t: float) -> np.ndarray | None:
         """Where this step will likely go (:attr:`~bfr_qp.deviation.Deviation.step_guess`).
@@ -324,12 +337,14 @@ class DeviationController:
         path = self.path
         duration = path.timing.duration
         R_d, p_d = path.pose(t if t < duration else duration)
-        if self.region.rotation == "swing_twist":
+        region = self.region
+        if region.rotation == "swing_twist":
             delta = pose_deviation(R, p, R_d, p_d, "swing_twist", self._twist.twist)
         else:
-            delta = rotation_vector_pose_deviation(R, p, R_d, p_d)
+            delta = np.empty(6)
+            rotation_vector_pose_deviation_into(R, p, R_d, p_d, delta)
         evaluated = self._evaluated
-        if self.region.tilt_cone is not None and evaluated is not None:
+        if region.tilt_cone is not None and evaluated is not None:
             if evaluated[0].shape == np.shape(q):  # (evaluated q, t, where the step lands):
                 self._landing = (evaluated[0], evaluated[1], np.array(q, dtype=float))
         return delta
@@ -399,8 +414,13 @@ class DeviationController:
         q_next, t_next, predicted = last
         if abs(t - t_next) > 1e-9:
             return None
-        if q is not q_next and not all(-1e-12 <= d <= 1e-12 for d in (q - q_next).tolist()):
-            return None
+        if q is not q_next:
+            if type(q) is np.ndarray and q.shape == q_next.shape and q.dtype is _FLOAT:
+                follows = close_to(q, q_next, 1e-12)
+            else:
+                follows = all(-1e-12 <= d <= 1e-12 for d in (q - q_next).tolist())
+            if not follows:
+                return None
         return delta - predicted
 
     def limits_info(self, q: np.ndarray) -> dict[str, Any]:
@@ -408,9 +428,11 @@ class DeviationController:
 
         Every controller's step ``info`` carries it (an empty tuple inside the limits).
         """
+        lower, upper = self._limit_arrays
+        if type(q) is np.ndarray and q.shape == lower.shape and q.dtype is _FLOAT:
+            if within_box(q, lower, upper):
+                return {"joints_beyond_limits": ()}
         limits, values = self._limit_lists, q.tolist()
-        if all(map(operator.le, limits[0], values)) and all(map(operator.le, values, limits[1])):
-            return {"joints_beyond_limits": ()}
         beyond = [j for j, (x, lo, hi) in enumerate(zip(values, *limits)) if x < lo or x > hi]
         if not beyond:
             return {"joints_beyond_limits": ()}

@@ -120,10 +120,6 @@ class _Layout:
         rows = self.rows
         return values[rows].copy() if isinstance(rows, slice) else values[rows]
 
-    def view(self, values: np.ndarray) -> np.ndarray:
-        """The bounded axes' entries (rows) of ``values``: a view where they are consecutive."""
-        return values[self.rows]
-
     def bounds(
         self, region: Region, bounds: RegionBounds
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -132,7 +128,9 @@ class _Layout:
             if seen is bounds:
                 return cached
         if region.tilt_cone is None:  # one kernel call: the rows lo, hi, width
-            rows = _read_only(box_bound_rows(bounds.lo, bounds.hi, region.bounded))
+            rows = np.empty((3, region.bounded.size))
+            box_bound_rows(bounds.lo, bounds.hi, region.bounded, rows)
+            rows.setflags(write=False)
             cached = (rows[0], rows[1], rows[2])  # read-only views
         else:
             lo, hi = _coordinate_bounds(region, bounds)
@@ -154,16 +152,6 @@ def _layout(region: Region) -> _Layout:
     if layout is None:
         layout = region._coordinates_cache = _Layout(region)
     return layout
-
-
-def _coordinates(**fields: object) -> BoundedCoordinates:
-    """A :class:`BoundedCoordinates`, built without the frozen dataclass's ``__setattr__``.
-
-    Several times faster than the generated ``__init__``; the instance is the same.
-    """
-    out = object.__new__(BoundedCoordinates)
-    out.__dict__.update(fields)
-    return out
 
 
 def _read_only(arr: np.ndarray) -> np.ndarray:
@@ -199,27 +187,34 @@ def bounded_coordinates(
 
     """
     X = region.bounded
-    layout = _layout(region)
+    layout = region._coordinates_cache
+    if layout is None:
+        layout = _layout(region)
     if not X.size:
         return layout.empty(deviation.jacobian.shape[1])
     if region.tilt_cone is None:
         lo, hi, _ = layout.bounds(region, bounds)
-        lo_next, hi_next = (
-            (lo, hi) if bounds_next is None else layout.bounds(region, bounds_next)[:2]
-        )
-        return _coordinates(
+        if bounds_next is None or bounds_next is bounds:
+            lo_next, hi_next = lo, hi
+        else:
+            lo_next, hi_next, _ = layout.bounds(region, bounds_next)
+        rows = layout.rows  # views of the deviation's and the rate's rows
+        zero = layout.zero
+        out = object.__new__(BoundedCoordinates)  # without the frozen dataclass's __init__
+        out.__dict__.update(
             names=layout.names,
             axes=X,
-            value=layout.view(deviation.delta),
-            jacobian=layout.view(deviation.jacobian),
-            feedforward=layout.view(rate if type(rate) is np.ndarray else np.asarray(rate)),
+            value=deviation.delta[rows],
+            jacobian=deviation.jacobian[rows],
+            feedforward=(rate if type(rate) is np.ndarray else np.asarray(rate))[rows],
             lo=lo,
             hi=hi,
             lo_next=lo_next,
             hi_next=hi_next,
-            lo_rate=layout.zero if rates is None else rates.lo_rate[X],
-            hi_rate=layout.zero if rates is None else rates.hi_rate[X],
+            lo_rate=zero if rates is None else rates.lo_rate[X],
+            hi_rate=zero if rates is None else rates.hi_rate[X],
         )
+        return out
     nxt = bounds if bounds_next is None else bounds_next
     zero = np.zeros(X.size)
     coordinates = BoundedCoordinates(
@@ -436,15 +431,35 @@ def coordinate_excess(
         Shape (m,), in :func:`bounded_coordinates` order.
 
     """
-    layout = _layout(region)
+    return excess_within(region, delta, bounds, math.inf, values)[0]
+
+
+def excess_within(
+    region: Region,
+    delta: np.ndarray,
+    bounds: RegionBounds,
+    tolerance: float,
+    values: np.ndarray | None = None,
+) -> tuple[np.ndarray, bool]:
+    """:func:`coordinate_excess` and whether every excess is ``<= tolerance`` (no NaN).
+
+    The rows' own values (a float array of the coordinates' shape) take one kernel call,
+    :func:`excess_into`, filling a new array; anything else is broadcast
+    (:func:`excess_in_widths`' rule).
+    """
+    layout = region._coordinates_cache
+    if layout is None:
+        layout = _layout(region)
     if not layout.zero.size:
-        return layout.zero
+        return layout.zero, True
     lo, hi, width = layout.bounds(region, bounds)
     if values is None:
         values = coordinate_values(region, delta)
-    elif type(values) is np.ndarray and values.shape == lo.shape:  # the rows' own values
-        return excess_of(values, lo, hi, width)
-    return _excess(values, lo, hi, width)
+    if type(values) is np.ndarray and values.shape == lo.shape and values.dtype is _FLOAT:
+        out = np.empty(lo.size)
+        return out, excess_into(values, lo, hi, width, tolerance, out)
+    excess = _excess(values, lo, hi, width)
+    return excess, all(e <= tolerance for e in excess.tolist())
 
 
 def excess_in_widths(value: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -484,19 +499,18 @@ def widths_of(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 @kernel
-def box_bound_rows(lo: np.ndarray, hi: np.ndarray, axes: np.ndarray) -> np.ndarray:
-    """``[lo; hi; width]`` of the bounded axes ``axes`` of a box region, shape (3, m).
+def box_bound_rows(lo: np.ndarray, hi: np.ndarray, axes: np.ndarray, out: np.ndarray) -> None:
+    """``[lo; hi; width]`` of the bounded axes ``axes`` of a box region into ``out`` (3, m).
 
     ``lo`` and ``hi`` are a :class:`~bfr_qp.region.RegionBounds`' six entries; the
-    widths are :func:`widths_of`'s.
+    widths are :func:`widths_of`'s. The caller allocates ``out`` (a kernel filling an
+    array is cheaper to call than one returning a new one).
     """
     m = axes.size
-    out = np.empty((3, m))
     for i in range(m):
         out[0, i] = lo[axes[i]]
         out[1, i] = hi[axes[i]]
     out[2] = widths_of(out[0], out[1])
-    return out
 
 
 def _excess(value: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: np.ndarray) -> np.ndarray:
@@ -512,6 +526,32 @@ def _excess(value: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: np.ndarray
 def excess_of(value: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: np.ndarray) -> np.ndarray:
     """``|value - clip(value, lo, hi)| / width`` entry by entry (1-D arrays of one size).
 
-    A NaN value gives NaN (it is never inside).
+    A NaN value gives NaN (it is never inside). :func:`excess_into` into a new array.
     """
-    return np.abs(value - np.minimum(np.maximum(value, lo), hi)) / width
+    out = np.empty(value.size)
+    excess_into(value, lo, hi, width, math.inf, out)
+    return out
+
+
+@kernel
+def excess_into(
+    value: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    width: np.ndarray,
+    tolerance: float,
+    out: np.ndarray,
+) -> bool:
+    """:func:`excess_of` into ``out``; whether every entry is ``<= tolerance`` (a kernel).
+
+    Entry ``i`` is ``|value_i - min(max(value_i, lo_i), hi_i)| / width_i`` (NaN for a
+    NaN value: never within any tolerance). 1-D arrays of one size.
+    """
+    within = True
+    for i in range(value.size):
+        v = value[i]
+        e = np.abs(v - np.minimum(np.maximum(v, lo[i]), hi[i])) / width[i]
+        out[i] = e
+        if not e <= tolerance:
+            within = False
+    return within
