@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, NoReturn, Protocol, SupportsIndex
 
 import mink
 import mujoco
@@ -26,7 +26,7 @@ from .deviation import (
     pose_deviation,
     rotation_vector_pose_deviation_into,
 )
-from .exceptions import InvalidParameterError, InvalidRegionError
+from .exceptions import InvalidParameterError, InvalidRegionError, NotCopyableError
 from .feedforward import step_linearisation
 from .joint_limits import JointLimitPotential
 from .joint_selection import secondary_gains
@@ -141,6 +141,23 @@ class DeviationController:
             is the joint-limit potential of docs/conventions.md, section 3.
 
     """
+
+    def __reduce_ex__(self, protocol: SupportsIndex) -> NoReturn:
+        """Refuse ``copy.copy``, ``copy.deepcopy`` and ``pickle``: build a new controller.
+
+        A controller keeps views of its MuJoCo data (``qpos``, the frame's pose) and of
+        its own buffers, and the QP's DAQP structures hold raw pointers; a copy would
+        compute from copies of those views, stale from then on, or share the
+        original's data. So copying raises rather than giving a controller that steps
+        differently from the original without a sign.
+
+        Raises:
+            NotCopyableError: Always.
+        """
+        raise NotCopyableError(
+            f"{type(self).__name__} cannot be copied or pickled (it keeps views of its "
+            "MuJoCo data and buffers); build a new controller with the same arguments"
+        )
 
     def __init__(
         self,

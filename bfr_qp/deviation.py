@@ -134,8 +134,24 @@ class Frame:
         self.frame_type = frame_type
         self.id = int(frame_id)
         self._jac = np.zeros((6, model.nv))
+        self._make_views()
+
+    def _make_views(self) -> None:
+        """The Jacobian's two halves as views MuJoCo writes into; the pose views forgotten."""
         self._jac_p, self._jac_w = self._jac[:3], self._jac[3:]
         self._views: tuple[mujoco.MjData, np.ndarray, np.ndarray] | None = None
+
+    def __getstate__(self) -> dict:
+        """The state without views: a copy or a pickle would hold copies of them, not views."""
+        state = self.__dict__.copy()
+        for name in ("_jac_p", "_jac_w", "_views"):
+            del state[name]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        """Restore a copy, with views of its own arrays (the pose views made when next read)."""
+        self.__dict__.update(state)
+        self._make_views()
 
     def pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """World ``(R, p)`` of the frame (copies); needs ``mj_kinematics`` on ``data``."""

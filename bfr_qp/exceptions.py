@@ -59,5 +59,9 @@ class MissingDependencyError(BfrError, ImportError):
     """An optional extra a call needs is not installed (the message names the extra)."""
 
 
+class NotCopyableError(BfrError, TypeError):
+    """An object that cannot be copied or pickled soundly (a controller: build a new one)."""
+
+
 class BfrWarning(UserWarning):
     """Something bfr_qp can work with but the user should know (missing limits, ...)."""
