@@ -138,38 +138,53 @@ def _step_max_of(d: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 
 @kernel
-def _viable_steps(d_up: np.ndarray, d_lo: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, bool]:
-    """``step_max`` of the distances to both bounds of each row, ``c = deceleration dt^2``.
+def _viable_steps(
+    x: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    deceleration: np.ndarray,
+    dt: float,
+    steps: np.ndarray,
+) -> bool:
+    """``step_max`` towards both bounds of each row, filled into ``steps`` (a kernel).
 
-    Returns ``(steps, ok)``: ``steps[0]`` towards the lower bounds, ``steps[1]`` towards
-    the upper ones, ``inf`` where the distance is infinite, negative or NaN (no
-    viability row on that side); ``ok`` is false when a ``c`` is negative or NaN or a
-    distance is NaN (the caller raises). A kernel.
+    Row ``i`` is at ``x_i`` between ``lower_i`` and ``upper_i`` with
+    ``c = deceleration_i dt^2``: ``steps[0]`` (shape (2, n)) gets the step towards the
+    lower bound (distance ``x - lower``), ``steps[1]`` towards the upper one
+    (``upper - x``), ``inf`` where the distance is infinite, negative or NaN (no
+    viability row on that side). Returns ``ok``: false when a ``c`` is negative or NaN
+    or a distance is NaN (the caller raises). One loop, no temporary arrays.
     """
-    steps = np.empty((2, c.size))
     ok = True
-    for i in range(c.size):
-        ci = float(c[i])
+    for i in range(x.size):
+        xi = float(x[i])
+        ci = float(deceleration[i]) * dt * dt
         if not ci >= 0.0:
             ok, ci = False, 0.0
-        for side, d in ((0, float(d_lo[i])), (1, float(d_up[i]))):
+        for side, d in ((0, xi - float(lower[i])), (1, float(upper[i]) - xi)):
             if d != d:
                 ok = False
             steps[side, i] = _step_max1(d, ci) if 0.0 <= d < _INF else _INF
-    return steps, ok
+    return ok
 
 
 @kernel
 def _joint_box(
-    q: np.ndarray, lower: np.ndarray, upper: np.ndarray, deceleration: np.ndarray, dt: float
-) -> tuple[np.ndarray, bool]:
-    """:func:`joint_viable_box` of float arrays of one size: ``([lb; ub], ok)`` (a kernel).
+    q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    deceleration: np.ndarray,
+    dt: float,
+    box: np.ndarray,
+) -> bool:
+    """:func:`joint_viable_box` of float arrays of one size into ``box = [lb; ub]`` (a kernel).
 
-    ``ok`` is false when a deceleration is negative or NaN or a distance is NaN.
+    Returns ``ok``: false when a deceleration is negative or NaN or a distance is NaN.
     """
-    box, ok = _viable_steps(upper - q, q - lower, deceleration * dt * dt)
-    box[0] = -box[0]
-    return box, ok
+    ok = _viable_steps(q, lower, upper, deceleration, dt, box)
+    for i in range(q.size):
+        box[0, i] = -box[0, i]
+    return ok
 
 
 def _raise_bad_steps(d_up: np.ndarray, d_lo: np.ndarray, c: np.ndarray) -> None:
@@ -210,7 +225,8 @@ def joint_viable_box(
         *(np.asarray(x, dtype=float) for x in (q, lower, upper, acceleration))
     )
     q, lower, upper, a = (np.ascontiguousarray(x) for x in (q, lower, upper, a))
-    box, ok = _joint_box(q, lower, upper, a, float(dt))
+    box = np.empty((2, q.size))
+    ok = _joint_box(q, lower, upper, a, float(dt), box)
     if not ok:
         _raise_bad_steps(upper - q, q - lower, a * dt * dt)
     return box[0], box[1]
@@ -386,22 +402,40 @@ def _tracked(tracked_jacobian: np.ndarray | None, nv: int) -> np.ndarray:
 
 @kernel
 def _deceleration_along(U: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """``|u|^2 / max_j(|u_j| / a_j)`` for each row ``u`` of ``U`` (a kernel).
-
-    ``inf`` where only unlimited joints move along ``u``, 0 where ``u = 0``. Loops over
-    the entries as floats (a few rows of ``nv``: no temporary arrays when compiled).
-    """
+    """:func:`_deceleration_of` each row ``u`` of ``U`` (a kernel)."""
     out = np.empty(U.shape[0])
     for i in range(U.shape[0]):
-        ratio, norm = 0.0, 0.0
-        for j in range(U.shape[1]):
-            u = float(U[i, j])
-            norm += u * u
-            r = abs(u) / float(a[j])
-            if r > ratio:
-                ratio = r
-        out[i] = norm / ratio if ratio > 0.0 else (_INF if norm > 0.0 else 0.0)
+        out[i] = _deceleration_of(U[i], a)
     return out
+
+
+@kernel
+def _deceleration_of(u: np.ndarray, a: np.ndarray) -> float:
+    """``|u|^2 / max_j(|u_j| / a_j)`` of one row ``u`` (a kernel).
+
+    ``inf`` where only unlimited joints move along ``u``, 0 where ``u = 0``. Loops over
+    the entries as floats (``nv`` entries: no temporary arrays when compiled).
+    """
+    ratio, norm = 0.0, 0.0
+    for j in range(u.size):
+        uj = float(u[j])
+        norm += uj * uj
+        r = abs(uj) / float(a[j])
+        if r > ratio:
+            ratio = r
+    return norm / ratio if ratio > 0.0 else (_INF if norm > 0.0 else 0.0)
+
+
+@kernel
+def _minimum(x: float, y: float) -> float:
+    """numpy's ``minimum`` of two floats (NaN if either is NaN; a kernel)."""
+    return x if (x <= y or x != x) else y
+
+
+@kernel
+def _maximum(x: float, y: float) -> float:
+    """numpy's ``maximum`` of two floats (NaN if either is NaN; a kernel)."""
+    return x if (x >= y or x != x) else y
 
 
 @kernel
@@ -431,11 +465,14 @@ def _shared(alpha: np.ndarray, held: np.ndarray, share: float) -> np.ndarray:
     for one not held; ``share`` when none is held.
     """
     h = held.size
-    if not h:
-        return alpha * share
-    scale = np.full(alpha.size, share / (1.0 + h))
-    scale[held] = share / h
-    return alpha * scale
+    out = np.empty(alpha.size)
+    scale = share / (1.0 + h) if h else share
+    for i in range(alpha.size):
+        out[i] = alpha[i] * scale
+    for r in range(h):
+        i = held[r]
+        out[i] = alpha[i] * (share / h)
+    return out
 
 
 _RCOND = 1e-10
@@ -665,7 +702,10 @@ def joint_deceleration(
 @kernel
 def _capped_along(N: np.ndarray, a: np.ndarray, share: float) -> np.ndarray:
     """``min(share |u_j|^2 / max_i(|u_ji| / a_i), a_j)`` for the rows ``u_j`` of ``N`` (a kernel)."""
-    return np.minimum(share * _deceleration_along(N, a), a)
+    out = np.empty(N.shape[0])
+    for j in range(N.shape[0]):
+        out[j] = _minimum(share * _deceleration_of(N[j], a), float(a[j]))
+    return out
 
 
 @kernel
@@ -684,8 +724,16 @@ def _joint_decelerations(JA: np.ndarray, a: np.ndarray, share: float) -> tuple[n
 
 @kernel
 def _null_space_projector(Y: np.ndarray) -> np.ndarray:
-    """``I - Y^T Y`` for orthonormal rows ``Y`` (a kernel; symmetric, summed over the rows)."""
-    return np.eye(Y.shape[1]) - _gram(Y.T)  # Y^T Y: the Gram matrix of Y's columns
+    """``I - Y^T Y`` for orthonormal rows ``Y`` (a kernel; symmetric, summed over the rows).
+
+    ``Y^T Y`` is the Gram matrix of ``Y``'s columns (:func:`_gram`), turned into
+    ``I - Y^T Y`` in place.
+    """
+    N = _gram(Y.T)
+    for i in range(N.shape[0]):
+        for j in range(N.shape[1]):
+            N[i, j] = (1.0 if i == j else 0.0) - N[i, j]
+    return N
 
 
 @kernel
@@ -763,7 +811,8 @@ def _viable_rows(
     dt: float,
 ) -> tuple[np.ndarray, bool]:
     """``([down; up], ok)`` of :func:`region_viable_rows` (a kernel; ``ok`` as :func:`_viable_steps`)."""
-    rows, ok = _viable_steps(hi - value, value - lo, alpha * dt * dt)
+    rows = np.empty((2, value.size))
+    ok = _viable_steps(value, lo, hi, alpha, dt, rows)
     for i in range(value.size):
         rows[0, i] = -rows[0, i] + _bound_motion(lo[i], lo_next[i], lo_rate[i], dt)
         rows[1, i] = rows[1, i] + _bound_motion(hi[i], hi_next[i], hi_rate[i], dt)

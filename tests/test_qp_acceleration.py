@@ -137,6 +137,7 @@ def test_clip_kernels_equal_their_numpy_functions():
     """The kernels of :class:`AccelerationLimit` against their numpy functions (1e-12 relative)."""
     from bfr_qp.compiled import numpy_path
     from bfr_qp.qp.acceleration_limit import _acceleration_box, _clipped_box
+    from bfr_qp.viability import joint_viable_box
 
     rng = np.random.default_rng(31)
     for _ in range(100):
@@ -149,9 +150,23 @@ def test_clip_kernels_equal_their_numpy_functions():
         low, high = -rng.uniform(0.0, 0.02, n), rng.uniform(0.0, 0.02, n)
         qdot = rng.uniform(-2.0, 2.0, n)
         args = (q, lower, upper, decel, 0.004, low, high, qdot, a)
-        ref, got = numpy_path(_clipped_box)(*args), _clipped_box(*args)
-        np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=0.0)
-        assert got[1:] == ref[1:]
+        rows_ref, rows_got = np.full((7, n), np.nan), np.full((7, n), np.nan)
+        ref = numpy_path(_clipped_box)(*args, rows_ref)
+        got = _clipped_box(*args, rows_got)
+        np.testing.assert_allclose(rows_got, rows_ref, rtol=1e-12, atol=0.0)
+        assert got == ref and ref[1]
+        # the rows are the viable box, the acceleration box and the clip of the box
+        np.testing.assert_array_equal(
+            rows_ref[0:2], np.stack(joint_viable_box(q, lower, upper, decel, 0.004))
+        )
+        np.testing.assert_allclose(
+            rows_ref[2:4],
+            np.stack([qdot * 0.004 - a * 0.004**2, qdot * 0.004 + a * 0.004**2]),
+            rtol=1e-12,
+        )
+        lo = np.minimum(np.maximum(np.maximum(low, rows_ref[0]), rows_ref[2]), rows_ref[3])
+        np.testing.assert_array_equal(rows_ref[4], lo)
+        assert ref[0] == int(rows_ref[6].sum())
         for x, y in zip(
             _acceleration_box(qdot, a, 0.004), numpy_path(_acceleration_box)(qdot, a, 0.004)
         ):
@@ -176,13 +191,15 @@ def test_tracked_clip_kernel_equals_its_numpy_function_and_the_two_step_clip():
         low, high = -rng.uniform(0.0, 0.02, n), rng.uniform(0.0, 0.02, n)
         qdot = rng.uniform(-2.0, 2.0, n)
         args = (q, lower, upper, JA, share, 0.004, low, high, qdot, a)
-        ref, got = numpy_path(_tracked_clipped_box)(*args), _tracked_clipped_box(*args)
-        assert got[1:] == ref[1:]
-        np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=0.0)
+        rows_ref, rows_got, rows_two = (np.full((7, n), np.nan) for _ in range(3))
+        ref = numpy_path(_tracked_clipped_box)(*args, rows_ref)
+        got = _tracked_clipped_box(*args, rows_got)
+        assert got == ref
+        np.testing.assert_allclose(rows_got, rows_ref, rtol=1e-12, atol=0.0)
         decel = joint_deceleration(a, JA if JA.shape[0] else None, share)
-        two_step = _clipped_box(q, lower, upper, decel, 0.004, low, high, qdot, a)
-        assert ref[2] and ref[1] == two_step[1]
-        np.testing.assert_allclose(ref[0], two_step[0], rtol=1e-12, atol=0.0)
+        two_step = _clipped_box(q, lower, upper, decel, 0.004, low, high, qdot, a, rows_two)
+        assert ref[1] and ref[0] == two_step[0]
+        np.testing.assert_allclose(rows_ref, rows_two, rtol=1e-12, atol=0.0)
 
 
 def test_clip_with_tracked_rows_equals_clip_with_their_deceleration():

@@ -487,6 +487,19 @@ def _both(k, *args):
     return numpy_path(k)(*copies), k(*args)
 
 
+def _both_filled(k, args, shape):
+    """:func:`_both` of a kernel that fills its last argument: ``(result, filled)`` each."""
+    from bfr_qp.compiled import numpy_path
+
+    out = []
+    for f in (numpy_path(k), k):
+        filled = np.full(shape, -7.0)
+        out.append(
+            (f(*(a.copy() if isinstance(a, np.ndarray) else a for a in args), filled), filled)
+        )
+    return out[0], out[1]
+
+
 def test_step_kernels_equal_their_numpy_functions():
     from bfr_qp import viability as v
 
@@ -505,10 +518,32 @@ def test_step_kernels_equal_their_numpy_functions():
         _assert_same(got, ref, "step_max")
         for x, y in zip(clean, np.where(c >= 0.0, c, 0.0)):
             _assert_same(*_both(v._step_max1, float(x), float(y))[::-1], "step_max1")
-        _assert_same(*_both(v._viable_steps, d, d_lo, c)[::-1], "viable_steps")
+        x = rng.uniform(-0.1, 0.1, n)
+        lower, upper = x - d_lo, x + d  # distances d_lo and d (to rounding), inf and NaN kept
+        steps = _both_filled(v._viable_steps, (x, lower, upper, c / 1.6e-5, 0.004), (2, n))
+        _assert_same(*steps[::-1], "viable_steps")
+        # the independent formula: step_max of each finite distance >= 0, inf elsewhere
+        ok, filled = steps[0]
+        assert ok == bool(np.all(c >= 0.0) and not np.any(np.isnan(d)))
+        if ok:
+            for side, dist in ((0, x - lower), (1, upper - x)):
+                usable = (dist >= 0.0) & np.isfinite(dist)
+                ref = np.full(n, np.inf)
+                ref[usable] = max_viable_displacement(dist[usable], (c / 1.6e-5 * 0.004**2)[usable])
+                np.testing.assert_allclose(filled[side], ref, rtol=1e-12, atol=0.0)
         q = rng.uniform(-1.5, 1.5, n)
         lower, upper = -np.ones(n), np.where(rng.random(n) < 0.2, np.inf, np.ones(n))
-        _assert_same(*_both(v._joint_box, q, lower, upper, 1e3 * c, 0.004)[::-1], "joint_box")
+        box = _both_filled(v._joint_box, (q, lower, upper, 1e3 * c, 0.004), (2, n))
+        _assert_same(*box[::-1], "joint_box")
+        if box[0][0]:
+            np.testing.assert_array_equal(
+                np.stack(joint_viable_box(q, lower, upper, 1e3 * c, 0.004)), box[0][1]
+            )
+        for y in (0.5, -np.inf, np.inf, np.nan):
+            for x in (float(q[0]), np.nan):
+                for k, ref in ((v._minimum, np.minimum(x, y)), (v._maximum, np.maximum(x, y))):
+                    _assert_same(*_both(k, x, y)[::-1], k.__name__)
+                    np.testing.assert_array_equal(k(x, y), ref)
         value = rng.uniform(-1.0, 1.0, n)
         lo, hi = lower, upper
         lo_next = lo + rng.uniform(-0.01, 0.01, n) * (rng.random(n) < 0.5)
@@ -535,6 +570,7 @@ def test_deceleration_kernels_equal_their_numpy_functions():
         ff, lo, hi = rng.standard_normal(m), -np.ones(m), np.where(held, np.inf, 1.0)
         for k, args in (
             (v._deceleration_along, (J, a)),
+            (v._deceleration_of, (J[0], a)),
             (v._deceleration_of_residuals, (J, a)),
             (v._held_rows, (held,)),
             (v._shared, (rng.uniform(0, 5, m), np.flatnonzero(held), share)),

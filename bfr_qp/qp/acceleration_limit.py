@@ -249,8 +249,9 @@ class AccelerationLimit(mink.Limit):
         q_dof = np.ascontiguousarray(q, dtype=float)
         if not self._q_is_dofs:
             q_dof = self._dof_positions(q_dof)
-        rows, clipped, ok = _clipped_box(
-            q_dof, self._lower, self._upper, a, float(dt), low, high, self._qdot_prev, self._a
+        rows = np.empty((7, self.nv))
+        clipped, ok = _clipped_box(
+            q_dof, self._lower, self._upper, a, float(dt), low, high, self._qdot_prev, self._a, rows
         )
         if not ok:
             _raise_bad_steps(self._upper - q_dof, q_dof - self._lower, a * dt * dt)
@@ -276,7 +277,8 @@ class AccelerationLimit(mink.Limit):
         low = np.ascontiguousarray(lb, dtype=float)
         high = np.ascontiguousarray(ub, dtype=float)
         args = (self._lower, self._upper, JA, share, float(dt), low, high, self._qdot_prev)
-        rows, clipped, ok = _tracked_clipped_box(q_dof, *args, self._a)
+        rows = np.empty((7, self.nv))
+        clipped, ok = _tracked_clipped_box(q_dof, *args, self._a, rows)
         if not ok:
             decel = joint_deceleration(self._a, tracked_jacobian, share)
             return self.clip(q, dt, lb, ub, decel)
@@ -377,9 +379,19 @@ def _acceleration_box(
     qdot_prev: np.ndarray, a: np.ndarray, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(dq_prev - a dt^2, dq_prev + a dt^2)`` with ``dq_prev = qdot_prev dt`` (a kernel)."""
-    c = a * dt * dt
-    dq_prev = qdot_prev * dt
-    return dq_prev - c, dq_prev + c
+    box = np.empty((2, a.size))
+    _acceleration_rows(qdot_prev, a, dt, box)
+    return box[0], box[1]
+
+
+@kernel
+def _acceleration_rows(qdot_prev: np.ndarray, a: np.ndarray, dt: float, box: np.ndarray) -> None:
+    """:func:`_acceleration_box` filled into ``box``, shape (2, nv) (a kernel; one loop)."""
+    for j in range(a.size):
+        c = a[j] * dt * dt
+        dq_prev = qdot_prev[j] * dt
+        box[0, j] = dq_prev - c
+        box[1, j] = dq_prev + c
 
 
 @kernel
@@ -393,31 +405,31 @@ def _clipped_box(
     high: np.ndarray,
     qdot_prev: np.ndarray,
     a: np.ndarray,
-) -> tuple[np.ndarray, int, bool]:
-    """:meth:`AccelerationLimit.clip` on arrays of shape (nv,) (a kernel).
+    rows: np.ndarray,
+) -> tuple[int, bool]:
+    """:meth:`AccelerationLimit.clip` on arrays of shape (nv,), filled into ``rows`` (a kernel).
 
     ``q``, ``lower``, ``upper``: each dof's position and viability limits (``-inf``/``inf``
     where it has none); ``low``, ``high``: the box to intersect; ``a``: the acceleration
-    limits. Returns ``(rows, clipped, ok)``: ``rows`` stacks the viable box
+    limits. ``rows`` (shape (7, nv)) gets the viable box
     (:func:`bfr_qp.viability.joint_viable_box`), the acceleration box, the clipped box
-    and the mask of the dofs the clip rule moved (1.0) as rows of shape (7, nv);
+    and the mask of the dofs the clip rule moved (1.0). Returns ``(clipped, ok)``:
     ``clipped`` counts those dofs; ``ok`` is false for a NaN distance or a negative or
     NaN deceleration.
     """
-    viable, ok = _joint_box(q, lower, upper, deceleration, dt)
-    acc_lo, acc_hi = _acceleration_box(qdot_prev, a, dt)
-    rows = np.empty((7, q.size))
-    rows[0], rows[1], rows[2], rows[3] = viable[0], viable[1], acc_lo, acc_hi
+    ok = _joint_box(q, lower, upper, deceleration, dt, rows[0:2])
+    _acceleration_rows(qdot_prev, a, dt, rows[2:4])
     clipped = 0
     for j in range(q.size):
-        lo = max(low[j], viable[0, j])
-        hi = min(high[j], viable[1, j])
-        moved = hi < acc_lo[j] or lo > acc_hi[j]
+        acc_lo, acc_hi = rows[2, j], rows[3, j]
+        lo = max(low[j], rows[0, j])
+        hi = min(high[j], rows[1, j])
+        moved = hi < acc_lo or lo > acc_hi
         clipped += moved
-        rows[4, j] = min(max(lo, acc_lo[j]), acc_hi[j])
-        rows[5, j] = max(min(hi, acc_hi[j]), acc_lo[j])
+        rows[4, j] = min(max(lo, acc_lo), acc_hi)
+        rows[5, j] = max(min(hi, acc_hi), acc_lo)
         rows[6, j] = 1.0 if moved else 0.0
-    return rows, clipped, ok
+    return clipped, ok
 
 
 @kernel
@@ -432,19 +444,21 @@ def _tracked_clipped_box(
     high: np.ndarray,
     qdot_prev: np.ndarray,
     a: np.ndarray,
-) -> tuple[np.ndarray, int, bool]:
+    rows: np.ndarray,
+) -> tuple[int, bool]:
     """:func:`_clipped_box` with the deceleration of the tracked rows ``JA`` (a kernel).
 
     The deceleration is :func:`bfr_qp.viability.joint_deceleration` of ``JA`` (shape
     (k, nv)) and ``share``, by its Gram factorisation; ``a`` itself when ``k = 0``.
-    ``ok`` is false when that factorisation is not safe or :func:`_clipped_box` is not ok.
+    ``ok`` is false when that factorisation is not safe or :func:`_clipped_box` is not ok
+    (``rows`` then not filled).
     """
     if not JA.shape[0]:
-        return _clipped_box(q, lower, upper, a, dt, low, high, qdot_prev, a)
+        return _clipped_box(q, lower, upper, a, dt, low, high, qdot_prev, a, rows)
     deceleration, ok = _joint_decelerations(JA, a, share)
     if not ok:
-        return np.empty((7, 0)), 0, False
-    return _clipped_box(q, lower, upper, deceleration, dt, low, high, qdot_prev, a)
+        return 0, False
+    return _clipped_box(q, lower, upper, deceleration, dt, low, high, qdot_prev, a, rows)
 
 
 _FLOAT = np.dtype(np.float64)

@@ -32,6 +32,7 @@ import numpy as np
 
 from ..compiled import kernel
 from ..exceptions import InvalidParameterError
+from ..viability import _maximum, _minimum
 from .acceleration_limit import _NO_DOFS, AccelerationLimit, _read_only, _tracked_clipped_box
 from .region_limit import RegionLimit
 from .secondary_task import JointLimitObjective
@@ -396,13 +397,10 @@ def clipped_joint_box(
     kernel is not ok (``out[4:]`` then not filled).
     """
     joint_box(qpos, idx, lower, upper, gain, vel_lb, vel_ub, out[0:4])
-    rows, clipped, ok = _tracked_clipped_box(
-        q_dof, acc_lower, acc_upper, JA, share, dt, out[0], out[1], qdot_prev, a
+    clipped, ok = _tracked_clipped_box(
+        q_dof, acc_lower, acc_upper, JA, share, dt, out[0], out[1], qdot_prev, a, out[4:11]
     )
-    if not ok:
-        return -1
-    out[4:] = rows
-    return clipped
+    return clipped if ok else -1
 
 
 @kernel
@@ -432,7 +430,7 @@ def joint_box(
         j = idx[k]
         out[2, j] = gain * (lower[k] - qpos[j])
         out[3, j] = gain * (upper[k] - qpos[j])
-    out[0:2] = box_intersection(out[2], out[3], vel_lb, vel_ub)
+    _box_intersection(out[2], out[3], vel_lb, vel_ub, out)
 
 
 @kernel
@@ -445,9 +443,22 @@ def box_intersection(
     (:class:`JointBox`).
     """
     out = np.empty((2, vel_lb.size))
-    out[0] = np.minimum(np.maximum(pos_lb, vel_lb), vel_ub)
-    out[1] = np.maximum(np.minimum(pos_ub, vel_ub), vel_lb)
+    _box_intersection(pos_lb, pos_ub, vel_lb, vel_ub, out)
     return out
+
+
+@kernel
+def _box_intersection(
+    pos_lb: np.ndarray, pos_ub: np.ndarray, vel_lb: np.ndarray, vel_ub: np.ndarray, out: np.ndarray
+) -> None:
+    """:func:`box_intersection` filled into ``out[0:2]`` (a kernel).
+
+    numpy's ``minimum`` and ``maximum`` entry by entry (NaN kept), in one loop.
+    """
+    for j in range(vel_lb.size):
+        lo, hi = vel_lb[j], vel_ub[j]
+        out[0, j] = _minimum(_maximum(pos_lb[j], lo), hi)
+        out[1, j] = _maximum(_minimum(pos_ub[j], hi), lo)
 
 
 class ProblemAssembler:
