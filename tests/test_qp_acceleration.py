@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import mink
 import numpy as np
 import pytest
 
@@ -233,14 +234,14 @@ def test_clipped_joint_box_kernel():
     """``clipped_joint_box`` (one call) = its numpy path (1e-12) = ``joint_box`` then the clip."""
     from bfr_qp.compiled import numpy_path
     from bfr_qp.qp import AccelerationLimit
-    from bfr_qp.qp.assembly import clipped_joint_box, joint_box
+    from bfr_qp.qp.assembly import JointBox, clipped_joint_box, joint_box
 
     panda = load_robot("panda")
     model = panda.model
     limit = AccelerationLimit(model, np.full(model.nv, 10.0))
+    joint_box_of = JointBox(mink.ConfigurationLimit(model, gain=0.95), None, limit)
     rng = np.random.default_rng(21)
     lower, upper = model.jnt_range[:, 0].copy(), model.jnt_range[:, 1].copy()
-    idx = np.arange(model.nv, dtype=np.int64)
     for trial in range(30):
         q = rng.uniform(lower - 0.05, upper + 0.05)
         limit.reset(rng.uniform(-1.0, 1.0, model.nv))
@@ -248,17 +249,17 @@ def test_clipped_joint_box_kernel():
         JA = rng.standard_normal((int(rng.integers(0, 4)), model.nv))
         tracked = None if trial % 5 == 0 else JA
         q_dof, JA_k, share = limit._clip_inputs(q, tracked, 0.5)
-        args = (q, idx, lower, upper, 0.95, -vel, vel, q_dof, limit._lower, limit._upper)
-        more = (JA_k, share, DT, limit.qdot_prev, limit.acceleration)
+        np.testing.assert_array_equal(q_dof, q)  # every dof of the Panda has viability rows
+        table = joint_box_of.limit_table(-vel, vel)
         outs = []
         for kernel in (numpy_path(clipped_joint_box), clipped_joint_box):
             out = np.empty((11, model.nv))
-            outs.append((kernel(*args, *more, out), out))
+            outs.append((kernel(q, table, JA_k, limit.qdot_prev, 0.95, share, DT, out), out))
         assert outs[0][0] == outs[1][0] >= 0
         np.testing.assert_allclose(outs[0][1], outs[1][1], rtol=1e-12, atol=1e-300)
         clipped, out = outs[0]
         box = np.empty((4, model.nv))
-        joint_box(q, idx, lower, upper, 0.95, -vel, vel, box)
+        joint_box(q, table[:5], 0.95, box)
         np.testing.assert_array_equal(out[:4], box)
         lb, ub = limit._clip_tracked(q, DT, box[0], box[1], tracked, 0.5)
         np.testing.assert_allclose(out[8], lb, rtol=1e-12, atol=1e-300)

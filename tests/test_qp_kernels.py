@@ -128,9 +128,10 @@ def test_joint_box(seed: int) -> None:
         qpos[idx] + rng.uniform(-0.1, 1.0, idx.size),
     )
     vel = rng.uniform(0.01, 0.2, nv)
+    table = limit_table(nv, idx, lower, upper, -vel, vel)
     py, nb = np.empty((4, nv)), np.empty((4, nv))
-    numpy_path(joint_box)(qpos, idx, lower, upper, 0.95, -vel, vel, py)
-    joint_box(qpos, idx, lower, upper, 0.95, -vel, vel, nb)
+    numpy_path(joint_box)(qpos, table, 0.95, py)
+    joint_box(qpos, table, 0.95, nb)
     np.testing.assert_array_equal(py, nb)
     pos_lb, pos_ub = np.full(nv, -UNBOUNDED), np.full(nv, UNBOUNDED)
     pos_lb[idx], pos_ub[idx] = 0.95 * (lower - qpos[idx]), 0.95 * (upper - qpos[idx])
@@ -142,6 +143,37 @@ def test_joint_box(seed: int) -> None:
     py, nb = _both(box_intersection, pos_lb, pos_ub, -vel, vel)
     np.testing.assert_array_equal(py, nb)
     np.testing.assert_array_equal(py, box[:2])
+
+
+def limit_table(nv, idx, lower, upper, vel_lb, vel_ub, acc_lower=None, acc_upper=None, a=None):
+    """:meth:`~bfr_qp.qp.assembly.JointBox.limit_table` as its docstring describes it."""
+    table = np.empty((5 if a is None else 8, nv))
+    table[0], table[1], table[2] = -np.inf, np.inf, 0.0
+    table[0, idx], table[1, idx], table[2, idx] = lower, upper, 1.0
+    table[3], table[4] = vel_lb, vel_ub
+    if a is not None:
+        table[5], table[6], table[7] = acc_lower, acc_upper, a
+    return table
+
+
+def test_limit_table_of_a_joint_box() -> None:
+    """A Panda's JointBox table: its limits, velocity box and acceleration limit, as documented."""
+    import mink
+
+    from bfr_qp import load_robot
+    from bfr_qp.qp import AccelerationLimit
+    from bfr_qp.qp.assembly import JointBox
+
+    model = load_robot("panda").model
+    acc = AccelerationLimit(model, np.full(model.nv, 10.0))
+    vel = np.linspace(0.01, 0.07, model.nv)
+    idx = np.arange(model.nv)
+    lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
+    for a in (None, acc):
+        box = JointBox(mink.ConfigurationLimit(model, gain=0.95), None, a)
+        got = box.limit_table(-vel, vel)
+        more = () if a is None else (lo, hi, acc.acceleration)
+        np.testing.assert_array_equal(got, limit_table(model.nv, idx, lo, hi, -vel, vel, *more))
 
 
 def _bounds(rng, m):

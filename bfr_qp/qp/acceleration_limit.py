@@ -185,7 +185,7 @@ class AccelerationLimit(mink.Limit):
             and qdot.shape == self._shape
             and math.isfinite(sum(qdot.tolist()))  # the usual case, checked cheaply
         ):
-            self._qdot_prev = _read_only(qdot.copy())
+            self._qdot_prev = _FROM_BYTES(qdot.tobytes())  # a read-only copy
         else:
             arr = as_finite_array(qdot, "qdot")
             if arr.shape != (self.nv,):
@@ -293,15 +293,25 @@ class AccelerationLimit(mink.Limit):
         The dofs' positions (:meth:`_dof_positions`), the tracked rows (none when no
         joint has viability rows: the deceleration is not used) and the checked share.
         """
-        nv = self.nv
-        JA = _tracked(tracked_jacobian, nv)
-        share = _checked_share(share) if JA.shape[0] else 1.0
-        if not self._has_rows:
-            JA = _tracked(None, nv)
+        JA, share = self._tracked_inputs(tracked_jacobian, share)
         q_dof = np.ascontiguousarray(q, dtype=float)
         if not self._q_is_dofs:
             q_dof = self._dof_positions(q_dof)
         return q_dof, JA, share
+
+    def _tracked_inputs(
+        self, tracked_jacobian: np.ndarray | None, share: float
+    ) -> tuple[np.ndarray, float]:
+        """``(JA, share)`` of :meth:`_clip_inputs`: the tracked rows and the checked share.
+
+        No rows when no joint has viability rows (the deceleration is not used); the
+        share is checked whenever tracked rows are given.
+        """
+        JA = _tracked(tracked_jacobian, self.nv)
+        share = _checked_share(share) if JA.shape[0] else 1.0
+        if not self._has_rows:
+            JA = _tracked(None, self.nv)
+        return JA, share
 
     def _record(self, rows: np.ndarray, offset: int, clipped: int, dt: float) -> None:
         """Keep the boxes of :func:`_clipped_box`'s rows, found at ``rows[offset:offset + 7]``.
@@ -462,6 +472,7 @@ def _tracked_clipped_box(
 
 
 _FLOAT = np.dtype(np.float64)
+_FROM_BYTES = np.frombuffer  # of bytes: a read-only float64 array (no setflags)
 _NO_DOFS = np.zeros(0, dtype=np.int64)
 _NO_DOFS.setflags(write=False)
 

@@ -207,6 +207,37 @@ class JointBox:
             self._upper = configuration_limit.upper[idx].copy()
         # "No bound" on every joint: the velocity part position_part intersects with.
         self._free = (np.full(self.nv, -UNBOUNDED), np.full(self.nv, UNBOUNDED))
+        # The direct kernels' table of limits (limit_table) for the last velocity part.
+        self._table: tuple[np.ndarray, np.ndarray] | None = None
+
+    def limit_table(self, vel_lb: np.ndarray, vel_ub: np.ndarray) -> np.ndarray:
+        """The limits :func:`joint_box` and :func:`clipped_joint_box` read, as one array.
+
+        Rows: the position limits ``lower``, ``upper`` (``-inf``/``inf`` off the limited
+        joints), 1.0 on the limited joints (mink's ``indices``, else 0.0), the velocity box
+        ``vel_lb``, ``vel_ub``; with an acceleration limit also its viability limits and
+        ``a_max`` (:class:`~bfr_qp.qp.AccelerationLimit`), shape (8, nv), else (5, nv).
+        Only for a direct box (``nq == nv``, position rows).
+        """
+        acc = self.acceleration_limit
+        table = np.empty((5 if acc is None else 8, self.nv))
+        table[0], table[1], table[2] = -np.inf, np.inf, 0.0
+        table[0, self._idx], table[1, self._idx], table[2, self._idx] = (
+            self._lower,
+            self._upper,
+            1.0,
+        )
+        table[3], table[4] = vel_lb, vel_ub
+        if acc is not None:
+            table[5], table[6], table[7] = acc._lower, acc._upper, acc._a
+        return table
+
+    def _limits(self, vel_lb: np.ndarray, vel_ub: np.ndarray) -> np.ndarray:
+        """:meth:`limit_table` of this velocity part, built once per velocity part."""
+        memo = self._table
+        if memo is None or memo[0] is not vel_lb:
+            memo = self._table = (vel_lb, self.limit_table(vel_lb, vel_ub))
+        return memo[1]
 
     def position_part(
         self, configuration: mink.Configuration, dt: float
@@ -216,16 +247,8 @@ class JointBox:
         if not self._direct:
             return self._position_rows(limit.compute_qp_inequalities(configuration, dt))
         box = np.empty((4, self.nv))
-        joint_box(
-            configuration.data.qpos,
-            self._idx,
-            self._lower,
-            self._upper,
-            limit.gain,
-            self._free[0],
-            self._free[1],
-            box,
-        )
+        table = self.limit_table(*self._free)
+        joint_box(configuration.data.qpos, table, limit.gain, box)
         return box[2], box[3]
 
     def velocity_part(
@@ -256,26 +279,15 @@ class JointBox:
         """
         vel_lb, vel_ub = self.velocity_part(configuration, dt)
         acc = self.acceleration_limit
-        if self._direct and acc is not None:
-            return self._clipped(configuration, dt, vel_lb, vel_ub, tracked_jacobian)
         if self._direct:
+            table = self._limits(vel_lb, vel_ub)
+            if acc is not None:
+                return self._clipped(configuration, dt, table, vel_lb, vel_ub, tracked_jacobian)
             box = np.empty((4, self.nv))
-            joint_box(
-                configuration.data.qpos,
-                self._idx,
-                self._lower,
-                self._upper,
-                self.configuration_limit.gain,
-                vel_lb,
-                vel_ub,
-                box,
-            )
-            if acc is None:  # the parts read from box when asked for
-                return Box(box[0], box[1], _JointBoxParts(box, vel_lb, vel_ub))
-            lb, ub, pos_lb, pos_ub = box[0], box[1], box[2], box[3]
-        else:
-            pos_lb, pos_ub = self.position_part(configuration, dt)
-            lb, ub = box_intersection(pos_lb, pos_ub, vel_lb, vel_ub)
+            joint_box(configuration.data.qpos, table, self.configuration_limit.gain, box)
+            return Box(box[0], box[1], _JointBoxParts(box, vel_lb, vel_ub))  # parts when read
+        pos_lb, pos_ub = self.position_part(configuration, dt)
+        lb, ub = box_intersection(pos_lb, pos_ub, vel_lb, vel_ub)
         parts = {"joint_position": (pos_lb, pos_ub), "joint_velocity": (vel_lb, vel_ub)}
         if acc is None:
             return Box(lb, ub, parts)
@@ -290,6 +302,7 @@ class JointBox:
         self,
         configuration: mink.Configuration,
         dt: float,
+        table: np.ndarray,
         vel_lb: np.ndarray,
         vel_ub: np.ndarray,
         tracked_jacobian: np.ndarray | None,
@@ -298,32 +311,16 @@ class JointBox:
 
         :func:`clipped_joint_box` fills the position, velocity and clipped boxes in one
         array, which the box's parts read when asked for (:class:`_JointBoxParts`); where
-        its Gram factorisation is not safe (or a position is NaN) the clip is
+        its Gram factorisation is not safe (or a position is not finite) the clip is
         :meth:`~bfr_qp.qp.AccelerationLimit._clip_tracked`'s, with its fallback and errors.
         """
         acc = self.acceleration_limit
         assert acc is not None
         qpos = configuration.data.qpos
-        q_dof, JA, share = acc._clip_inputs(qpos, tracked_jacobian, self.braking_share)
+        JA, share = acc._tracked_inputs(tracked_jacobian, self.braking_share)
         out = np.empty((11, self.nv))
-        clipped = clipped_joint_box(
-            qpos,
-            self._idx,
-            self._lower,
-            self._upper,
-            self.configuration_limit.gain,
-            vel_lb,
-            vel_ub,
-            q_dof,
-            acc._lower,
-            acc._upper,
-            JA,
-            share,
-            float(dt),
-            acc._qdot_prev,
-            acc._a,
-            out,
-        )
+        gain = self.configuration_limit.gain
+        clipped = clipped_joint_box(qpos, table, JA, acc._qdot_prev, gain, share, float(dt), out)
         if clipped < 0:
             acc._clip_tracked(qpos, dt, out[0], out[1], tracked_jacobian, self.braking_share)
             out[4:] = acc._rows[acc._offset : acc._offset + 7]
@@ -371,66 +368,52 @@ class _JointBoxParts(Mapping[str, tuple[np.ndarray, np.ndarray]]):
 @kernel
 def clipped_joint_box(
     qpos: np.ndarray,
-    idx: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    gain: float,
-    vel_lb: np.ndarray,
-    vel_ub: np.ndarray,
-    q_dof: np.ndarray,
-    acc_lower: np.ndarray,
-    acc_upper: np.ndarray,
+    table: np.ndarray,
     JA: np.ndarray,
+    qdot_prev: np.ndarray,
+    gain: float,
     share: float,
     dt: float,
-    qdot_prev: np.ndarray,
-    a: np.ndarray,
     out: np.ndarray,
 ) -> int:
     """:func:`joint_box`, then the acceleration limit's clip of it, into ``out`` (a kernel).
 
+    ``table`` is :meth:`JointBox.limit_table` with an acceleration limit (shape (8, nv)).
     ``out`` (shape (11, nv)) gets :func:`joint_box`'s rows (``lb``, ``ub``, ``pos_lb``,
     ``pos_ub``), then those of
     :func:`~bfr_qp.qp.acceleration_limit._tracked_clipped_box` of that box (the viable
-    box, the acceleration box, the clipped box and the moved mask; its arguments
-    ``q_dof`` ... ``a``). Returns how many dofs the clip rule moved, or -1 when that
-    kernel is not ok (``out[4:]`` then not filled).
+    box, the acceleration box, the clipped box and the moved mask) at the dofs'
+    positions ``qpos`` (``nq == nv``: dof ``j`` is ``qpos[j]``), with the tracked rows
+    ``JA``, ``share``, the previous velocity and the table's viability limits and
+    ``a_max``. Returns how many dofs the clip rule moved, or -1 when that kernel is not
+    ok (a position that is not finite on a dof without viability rows gives -1 too;
+    ``out[4:]`` then not filled).
     """
-    joint_box(qpos, idx, lower, upper, gain, vel_lb, vel_ub, out[0:4])
+    joint_box(qpos, table, gain, out[0:4])
     clipped, ok = _tracked_clipped_box(
-        q_dof, acc_lower, acc_upper, JA, share, dt, out[0], out[1], qdot_prev, a, out[4:11]
+        qpos, table[5], table[6], JA, share, dt, out[0], out[1], qdot_prev, table[7], out[4:11]
     )
     return clipped if ok else -1
 
 
 @kernel
-def joint_box(
-    qpos: np.ndarray,
-    idx: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    gain: float,
-    vel_lb: np.ndarray,
-    vel_ub: np.ndarray,
-    out: np.ndarray,
-) -> None:
+def joint_box(qpos: np.ndarray, table: np.ndarray, gain: float, out: np.ndarray) -> None:
     """The box of the position and velocity limits (hinge and slide joints, ``nq == nv``).
 
     The position rows are mink's ``ConfigurationLimit``'s,
-    ``gain (lower - q) <= dq <= gain (upper - q)`` on the limited joints ``idx``
-    (``lower``, ``upper``: their limits), ``+-UNBOUNDED`` elsewhere; the box is their
-    :func:`box_intersection` with the velocity box. Fills ``out``, shape (4, nv), with
-    ``lb``, ``ub``, ``pos_lb``, ``pos_ub``.
+    ``gain (lower - q) <= dq <= gain (upper - q)`` on the limited joints (``table``'s
+    rows 0-2, :meth:`JointBox.limit_table`), ``+-UNBOUNDED`` elsewhere; the box is their
+    :func:`box_intersection` with the velocity box (rows 3, 4). Fills ``out``, shape
+    (4, nv), with ``lb``, ``ub``, ``pos_lb``, ``pos_ub``.
     """
-    nv = vel_lb.size
-    for j in range(nv):
-        out[2, j] = -UNBOUNDED
-        out[3, j] = UNBOUNDED
-    for k in range(idx.size):
-        j = idx[k]
-        out[2, j] = gain * (lower[k] - qpos[j])
-        out[3, j] = gain * (upper[k] - qpos[j])
-    _box_intersection(out[2], out[3], vel_lb, vel_ub, out)
+    for j in range(table.shape[1]):
+        if table[2, j] > 0.0:
+            out[2, j] = gain * (table[0, j] - qpos[j])
+            out[3, j] = gain * (table[1, j] - qpos[j])
+        else:
+            out[2, j] = -UNBOUNDED
+            out[3, j] = UNBOUNDED
+    _box_intersection(out[2], out[3], table[3], table[4], out)
 
 
 @kernel
