@@ -509,8 +509,7 @@ def _held_decelerations(
     h = rows.size
     if not JA.shape[0] and not h:
         return _shared(_deceleration_along(J, a), rows, share), True
-    M = np.concatenate((JA, J[rows]))
-    Y, Linv, ok = _orthonormal_rows(M)
+    Y, Linv, ok = _orthonormal_rows(_stacked_rows(JA, J, rows))
     if not ok:
         return np.empty(0), False
     W = _lower_transposed_times(Linv, JA.shape[0], Y)  # the held rows of G^-1 M
@@ -518,8 +517,23 @@ def _held_decelerations(
     if h == J.shape[0]:  # every row held
         return _shared(residual, rows, share), True
     alpha = _deceleration_along(_projected_off(J, Y), a)
-    alpha[rows] = residual
+    for p in range(h):
+        alpha[rows[p]] = residual[p]
     return _shared(alpha, rows, share), True
+
+
+@kernel
+def _stacked_rows(JA: np.ndarray, J: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``M = [JA; J[rows]]`` (a kernel; one array filled row by row)."""
+    k, n = JA.shape
+    M = np.empty((k + rows.size, n))
+    for i in range(k):
+        for j in range(n):
+            M[i, j] = JA[i, j]
+    for p in range(rows.size):
+        for j in range(n):
+            M[k + p, j] = J[rows[p], j]
+    return M
 
 
 @kernel
@@ -534,12 +548,11 @@ def _orthonormal_rows(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
     (``trace(G^{-1}) = |L^{-1}|^2``). NaN also gives ``ok`` false. The factorisation
     and ``L^{-1}`` of the few rows are written out (no LAPACK call).
     """
-    G = _gram(M)
-    p = G.shape[0]
-    L = np.zeros((p, p))
+    L = _gram(M)  # G, factorised in place: L's lower triangle replaces G's (read first)
+    p = L.shape[0]
     trace = 0.0
     for j in range(p):
-        g = float(G[j, j])
+        g = float(L[j, j])
         trace += g
         pivot = g
         for k in range(j):
@@ -548,7 +561,7 @@ def _orthonormal_rows(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
             return M, L, False
         L[j, j] = math.sqrt(pivot)
         for i in range(j + 1, p):
-            t = float(G[i, j])
+            t = float(L[i, j])
             for k in range(j):
                 t -= L[i, k] * L[j, k]
             L[i, j] = t / L[j, j]

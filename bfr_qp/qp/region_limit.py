@@ -388,7 +388,7 @@ class RegionLimit(mink.Limit):
         if not (0.0 < share <= 1.0):
             raise InvalidParameterError(f"braking_share must be in (0, 1], got {braking_share!r}")
         self.braking_share = share
-        self._braking: np.ndarray | None = None  # out[1] of the last capped constraint
+        self._braking: np.ndarray | None = None  # out of the last capped constraint
         self.previous_velocity: np.ndarray | None = None
         self._tracked_jacobian: np.ndarray | None = None
         tracked = region.tracked
@@ -751,7 +751,7 @@ class RegionLimit(mink.Limit):
             alpha = self._deceleration(coordinates, tracked_jacobian)
             caps = _checked_viable_rows(coordinates, alpha, dt)
             out[0:2] = _capped_rows(out[2], out[3], caps, rows.k, rows.sign)
-        self._braking = out[1]
+        self._braking = out  # row 1: where the cap brakes (last_braking reads it)
         return _constraint(G, out[0])
 
     @property
@@ -762,7 +762,7 @@ class RegionLimit(mink.Limit):
         """
         if self._braking is None:
             return np.zeros(0, dtype=bool)
-        return self._braking > 0.0
+        return self._braking[1] > 0.0
 
     def _deceleration(
         self, coordinates: BoundedCoordinates, tracked_jacobian: np.ndarray | None
