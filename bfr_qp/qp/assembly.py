@@ -41,6 +41,7 @@ from .tracking_task import TrackingTask
 UNBOUNDED = 1e7
 """Box entry standing for "no bound" (finite for every solver)."""
 
+_EMPTY = np.empty  # called with kept shape tuples on the hot path
 _NONE_CLIPPED = np.zeros(0, dtype=int)  # Box.clipped of a box no clip rule moved (shared)
 _NONE_CLIPPED.setflags(write=False)
 
@@ -209,6 +210,7 @@ class JointBox:
         self._free = (np.full(self.nv, -UNBOUNDED), np.full(self.nv, UNBOUNDED))
         # The direct kernels' table of limits (limit_table) for the last velocity part.
         self._table: tuple[np.ndarray, np.ndarray] | None = None
+        self._shapes = ((4, self.nv), (11, self.nv))  # of joint_box's and clipped_joint_box's rows
 
     def limit_table(self, vel_lb: np.ndarray, vel_ub: np.ndarray) -> np.ndarray:
         """The limits :func:`joint_box` and :func:`clipped_joint_box` read, as one array.
@@ -283,7 +285,7 @@ class JointBox:
             table = self._limits(vel_lb, vel_ub)
             if acc is not None:
                 return self._clipped(configuration, dt, table, vel_lb, vel_ub, tracked_jacobian)
-            box = np.empty((4, self.nv))
+            box = _EMPTY(self._shapes[0])
             joint_box(configuration.data.qpos, table, self.configuration_limit.gain, box)
             return Box(box[0], box[1], _JointBoxParts(box, vel_lb, vel_ub))  # parts when read
         pos_lb, pos_ub = self.position_part(configuration, dt)
@@ -318,7 +320,7 @@ class JointBox:
         assert acc is not None
         qpos = configuration.data.qpos
         JA, share = acc._tracked_inputs(tracked_jacobian, self.braking_share)
-        out = np.empty((11, self.nv))
+        out = _EMPTY(self._shapes[1])
         gain = self.configuration_limit.gain
         clipped = clipped_joint_box(qpos, table, JA, acc._qdot_prev, gain, share, float(dt), out)
         if clipped < 0:

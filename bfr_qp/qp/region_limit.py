@@ -96,6 +96,7 @@ def _constraint(G: np.ndarray, h: np.ndarray) -> mink.Constraint:
 
 
 _NEW_TUPLE = tuple.__new__
+_EMPTY = np.empty
 
 
 class _RowLayout(NamedTuple):
@@ -105,6 +106,7 @@ class _RowLayout(NamedTuple):
     sign: np.ndarray  # +1 for a hi row, -1 for a lo row
     rate: np.ndarray  # recovery rate of each row, shape (r,) (shape (0,): recovery off)
     pairs: list[tuple[int, int]]  # (k, side) of each row, as Python ints
+    parts_shape: tuple[int, int]  # (4, r): the shape of region_rows' and region_constraint's rows
 
 
 @kernel
@@ -421,7 +423,8 @@ class RegionLimit(mink.Limit):
         k = np.concatenate((up, down)).astype(int)
         sign = np.concatenate((np.ones(up.size), -np.ones(down.size)))
         rate = np.zeros(0) if self.recovery_rate is None else self.recovery_rate[axes[k]]
-        return _RowLayout(k, sign, np.ascontiguousarray(rate, dtype=float), _row_list(k, sign))
+        rate = np.ascontiguousarray(rate, dtype=float)
+        return _RowLayout(k, sign, rate, _row_list(k, sign), (4, k.size))
 
     def _layout(self, coordinates: BoundedCoordinates) -> _RowLayout:
         """The rows of the coordinates' bounds at ``t + dt`` (their pattern of finite bounds)."""
@@ -705,10 +708,10 @@ class RegionLimit(mink.Limit):
         c = coordinates
         J = c.jacobian
         nv = J.shape[1]
-        G = np.empty((rows.k.size, nv))
+        G = _EMPTY((len(rows.pairs), nv))
         a = self.acceleration_limits
         if a is None:  # no viability cap: the rows and the recovery rule alone
-            parts = np.empty((4, rows.k.size))
+            parts = _EMPTY(rows.parts_shape)
             k, sign, gain = rows.k, rows.sign, self.gain
             d_min = region_rows(
                 c.value, c.feedforward, c.lo_next, c.hi_next, J, k, sign, gain, float(dt), G, parts
@@ -724,7 +727,7 @@ class RegionLimit(mink.Limit):
         velocity = self.previous_velocity
         if velocity is None:
             velocity = np.zeros(nv)
-        out = np.empty((4, rows.k.size))
+        out = _EMPTY(rows.parts_shape)
         if not region_constraint(
             c.value,
             c.feedforward,
