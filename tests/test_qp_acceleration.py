@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import mink
 import numpy as np
 import pytest
 
@@ -137,6 +138,7 @@ def test_clip_kernels_equal_their_numpy_functions():
     """The kernels of :class:`AccelerationLimit` against their numpy functions (1e-12 relative)."""
     from bfr_qp.compiled import numpy_path
     from bfr_qp.qp.acceleration_limit import _acceleration_box, _clipped_box
+    from bfr_qp.viability import joint_viable_box
 
     rng = np.random.default_rng(31)
     for _ in range(100):
@@ -149,9 +151,23 @@ def test_clip_kernels_equal_their_numpy_functions():
         low, high = -rng.uniform(0.0, 0.02, n), rng.uniform(0.0, 0.02, n)
         qdot = rng.uniform(-2.0, 2.0, n)
         args = (q, lower, upper, decel, 0.004, low, high, qdot, a)
-        ref, got = numpy_path(_clipped_box)(*args), _clipped_box(*args)
-        np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=0.0)
-        assert got[1:] == ref[1:]
+        rows_ref, rows_got = np.full((7, n), np.nan), np.full((7, n), np.nan)
+        ref = numpy_path(_clipped_box)(*args, rows_ref)
+        got = _clipped_box(*args, rows_got)
+        np.testing.assert_allclose(rows_got, rows_ref, rtol=1e-12, atol=0.0)
+        assert got == ref and ref[1]
+        # the rows are the viable box, the acceleration box and the clip of the box
+        np.testing.assert_array_equal(
+            rows_ref[0:2], np.stack(joint_viable_box(q, lower, upper, decel, 0.004))
+        )
+        np.testing.assert_allclose(
+            rows_ref[2:4],
+            np.stack([qdot * 0.004 - a * 0.004**2, qdot * 0.004 + a * 0.004**2]),
+            rtol=1e-12,
+        )
+        lo = np.minimum(np.maximum(np.maximum(low, rows_ref[0]), rows_ref[2]), rows_ref[3])
+        np.testing.assert_array_equal(rows_ref[4], lo)
+        assert ref[0] == int(rows_ref[6].sum())
         for x, y in zip(
             _acceleration_box(qdot, a, 0.004), numpy_path(_acceleration_box)(qdot, a, 0.004)
         ):
@@ -176,13 +192,15 @@ def test_tracked_clip_kernel_equals_its_numpy_function_and_the_two_step_clip():
         low, high = -rng.uniform(0.0, 0.02, n), rng.uniform(0.0, 0.02, n)
         qdot = rng.uniform(-2.0, 2.0, n)
         args = (q, lower, upper, JA, share, 0.004, low, high, qdot, a)
-        ref, got = numpy_path(_tracked_clipped_box)(*args), _tracked_clipped_box(*args)
-        assert got[1:] == ref[1:]
-        np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=0.0)
+        rows_ref, rows_got, rows_two = (np.full((7, n), np.nan) for _ in range(3))
+        ref = numpy_path(_tracked_clipped_box)(*args, rows_ref)
+        got = _tracked_clipped_box(*args, rows_got)
+        assert got == ref
+        np.testing.assert_allclose(rows_got, rows_ref, rtol=1e-12, atol=0.0)
         decel = joint_deceleration(a, JA if JA.shape[0] else None, share)
-        two_step = _clipped_box(q, lower, upper, decel, 0.004, low, high, qdot, a)
-        assert ref[2] and ref[1] == two_step[1]
-        np.testing.assert_allclose(ref[0], two_step[0], rtol=1e-12, atol=0.0)
+        two_step = _clipped_box(q, lower, upper, decel, 0.004, low, high, qdot, a, rows_two)
+        assert ref[1] and ref[0] == two_step[0]
+        np.testing.assert_allclose(rows_ref, rows_two, rtol=1e-12, atol=0.0)
 
 
 def test_clip_with_tracked_rows_equals_clip_with_their_deceleration():
@@ -216,14 +234,14 @@ def test_clipped_joint_box_kernel():
     """``clipped_joint_box`` (one call) = its numpy path (1e-12) = ``joint_box`` then the clip."""
     from bfr_qp.compiled import numpy_path
     from bfr_qp.qp import AccelerationLimit
-    from bfr_qp.qp.assembly import clipped_joint_box, joint_box
+    from bfr_qp.qp.assembly import JointBox, clipped_joint_box, joint_box
 
     panda = load_robot("panda")
     model = panda.model
     limit = AccelerationLimit(model, np.full(model.nv, 10.0))
+    joint_box_of = JointBox(mink.ConfigurationLimit(model, gain=0.95), None, limit)
     rng = np.random.default_rng(21)
     lower, upper = model.jnt_range[:, 0].copy(), model.jnt_range[:, 1].copy()
-    idx = np.arange(model.nv, dtype=np.int64)
     for trial in range(30):
         q = rng.uniform(lower - 0.05, upper + 0.05)
         limit.reset(rng.uniform(-1.0, 1.0, model.nv))
@@ -231,17 +249,17 @@ def test_clipped_joint_box_kernel():
         JA = rng.standard_normal((int(rng.integers(0, 4)), model.nv))
         tracked = None if trial % 5 == 0 else JA
         q_dof, JA_k, share = limit._clip_inputs(q, tracked, 0.5)
-        args = (q, idx, lower, upper, 0.95, -vel, vel, q_dof, limit._lower, limit._upper)
-        more = (JA_k, share, DT, limit.qdot_prev, limit.acceleration)
+        np.testing.assert_array_equal(q_dof, q)  # every dof of the Panda has viability rows
+        table = joint_box_of.limit_table(-vel, vel)
         outs = []
         for kernel in (numpy_path(clipped_joint_box), clipped_joint_box):
             out = np.empty((11, model.nv))
-            outs.append((kernel(*args, *more, out), out))
+            outs.append((kernel(q, table, JA_k, limit.qdot_prev, 0.95, share, DT, out), out))
         assert outs[0][0] == outs[1][0] >= 0
         np.testing.assert_allclose(outs[0][1], outs[1][1], rtol=1e-12, atol=1e-300)
         clipped, out = outs[0]
         box = np.empty((4, model.nv))
-        joint_box(q, idx, lower, upper, 0.95, -vel, vel, box)
+        joint_box(q, table[:5], 0.95, box)
         np.testing.assert_array_equal(out[:4], box)
         lb, ub = limit._clip_tracked(q, DT, box[0], box[1], tracked, 0.5)
         np.testing.assert_allclose(out[8], lb, rtol=1e-12, atol=1e-300)

@@ -96,6 +96,7 @@ def _constraint(G: np.ndarray, h: np.ndarray) -> mink.Constraint:
 
 
 _NEW_TUPLE = tuple.__new__
+_EMPTY = np.empty
 
 
 class _RowLayout(NamedTuple):
@@ -105,6 +106,7 @@ class _RowLayout(NamedTuple):
     sign: np.ndarray  # +1 for a hi row, -1 for a lo row
     rate: np.ndarray  # recovery rate of each row, shape (r,) (shape (0,): recovery off)
     pairs: list[tuple[int, int]]  # (k, side) of each row, as Python ints
+    parts_shape: tuple[int, int]  # (4, r): the shape of region_rows' and region_constraint's rows
 
 
 @kernel
@@ -388,7 +390,7 @@ class RegionLimit(mink.Limit):
         if not (0.0 < share <= 1.0):
             raise InvalidParameterError(f"braking_share must be in (0, 1], got {braking_share!r}")
         self.braking_share = share
-        self._braking: np.ndarray | None = None  # out[1] of the last capped constraint
+        self._braking: np.ndarray | None = None  # out of the last capped constraint
         self.previous_velocity: np.ndarray | None = None
         self._tracked_jacobian: np.ndarray | None = None
         tracked = region.tracked
@@ -421,7 +423,8 @@ class RegionLimit(mink.Limit):
         k = np.concatenate((up, down)).astype(int)
         sign = np.concatenate((np.ones(up.size), -np.ones(down.size)))
         rate = np.zeros(0) if self.recovery_rate is None else self.recovery_rate[axes[k]]
-        return _RowLayout(k, sign, np.ascontiguousarray(rate, dtype=float), _row_list(k, sign))
+        rate = np.ascontiguousarray(rate, dtype=float)
+        return _RowLayout(k, sign, rate, _row_list(k, sign), (4, k.size))
 
     def _layout(self, coordinates: BoundedCoordinates) -> _RowLayout:
         """The rows of the coordinates' bounds at ``t + dt`` (their pattern of finite bounds)."""
@@ -705,10 +708,10 @@ class RegionLimit(mink.Limit):
         c = coordinates
         J = c.jacobian
         nv = J.shape[1]
-        G = np.empty((rows.k.size, nv))
+        G = _EMPTY((len(rows.pairs), nv))
         a = self.acceleration_limits
         if a is None:  # no viability cap: the rows and the recovery rule alone
-            parts = np.empty((4, rows.k.size))
+            parts = _EMPTY(rows.parts_shape)
             k, sign, gain = rows.k, rows.sign, self.gain
             d_min = region_rows(
                 c.value, c.feedforward, c.lo_next, c.hi_next, J, k, sign, gain, float(dt), G, parts
@@ -724,7 +727,7 @@ class RegionLimit(mink.Limit):
         velocity = self.previous_velocity
         if velocity is None:
             velocity = np.zeros(nv)
-        out = np.empty((4, rows.k.size))
+        out = _EMPTY(rows.parts_shape)
         if not region_constraint(
             c.value,
             c.feedforward,
@@ -751,7 +754,7 @@ class RegionLimit(mink.Limit):
             alpha = self._deceleration(coordinates, tracked_jacobian)
             caps = _checked_viable_rows(coordinates, alpha, dt)
             out[0:2] = _capped_rows(out[2], out[3], caps, rows.k, rows.sign)
-        self._braking = out[1]
+        self._braking = out  # row 1: where the cap brakes (last_braking reads it)
         return _constraint(G, out[0])
 
     @property
@@ -762,7 +765,7 @@ class RegionLimit(mink.Limit):
         """
         if self._braking is None:
             return np.zeros(0, dtype=bool)
-        return self._braking > 0.0
+        return self._braking[1] > 0.0
 
     def _deceleration(
         self, coordinates: BoundedCoordinates, tracked_jacobian: np.ndarray | None
