@@ -161,13 +161,19 @@ class AccelerationLimit(mink.Limit):
 
     @property
     def qdot_prev(self) -> np.ndarray:
-        """The previous joint velocity the next step's acceleration is measured from (read-only)."""
-        return self._qdot_prev
+        """The previous joint velocity the next step's acceleration is measured from (read-only).
+
+        A read-only view of the kept copy (the kernels take the copy itself: numba
+        enters a writable array faster).
+        """
+        view = self._qdot_prev.view()
+        view.flags.writeable = False
+        return view
 
     def reset(self, qdot: np.ndarray | None = None) -> None:
         """Start again from the velocity ``qdot`` (default: rest)."""
         if qdot is None:
-            self._qdot_prev = _read_only(np.zeros(self.nv))
+            self._qdot_prev = np.zeros(self.nv)
             self._box = self._last_box = None
         else:
             self.set_previous_velocity(qdot)
@@ -185,13 +191,25 @@ class AccelerationLimit(mink.Limit):
             and qdot.shape == self._shape
             and math.isfinite(sum(qdot.tolist()))  # the usual case, checked cheaply
         ):
-            self._qdot_prev = _FROM_BYTES(qdot.tobytes())  # a read-only copy
+            self._qdot_prev = qdot.copy()  # a copy nobody else holds (never written)
         else:
             arr = as_finite_array(qdot, "qdot")
             if arr.shape != (self.nv,):
                 raise InvalidParameterError(f"qdot must have shape ({self.nv},), got {arr.shape}")
-            self._qdot_prev = _read_only(arr.astype(float, copy=True))
+            self._qdot_prev = arr.astype(float, copy=True)
         self._box = self._last_box = None
+
+    def _set_step_velocity(self, qdot: np.ndarray) -> None:
+        """:meth:`set_previous_velocity` of a step's own velocity, a float64 array of shape (nv,).
+
+        The QP controller's path: only the finiteness is checked (anything else goes
+        through :meth:`set_previous_velocity`, its checks and errors).
+        """
+        if math.isfinite(sum(qdot.tolist())):
+            self._qdot_prev = qdot.copy()
+            self._box = self._last_box = None
+        else:
+            self.set_previous_velocity(qdot)
 
     # ------------------------------------------------------------------- rows
     def acceleration_box(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -472,7 +490,6 @@ def _tracked_clipped_box(
 
 
 _FLOAT = np.dtype(np.float64)
-_FROM_BYTES = np.frombuffer  # of bytes: a read-only float64 array (no setflags)
 _NO_DOFS = np.zeros(0, dtype=np.int64)
 _NO_DOFS.setflags(write=False)
 

@@ -320,7 +320,7 @@ class QPController(DeviationController):
         """
         result = self._checked_landing(q, t, dt)
         if self.acceleration_limit is not None:
-            self.acceleration_limit.set_previous_velocity(result.qdot)
+            self.acceleration_limit._set_step_velocity(result.qdot)
         return result
 
     def _checked_landing(self, q: np.ndarray, t: float, dt: float) -> ControlStep:
@@ -575,7 +575,8 @@ class QPController(DeviationController):
             self._dt_set = dt
         self.region_limit.set_time(t)
         if self.acceleration_limit is not None:
-            self.region_limit.set_previous_velocity(self.acceleration_limit.qdot_prev)
+            # The kept copy itself (a contiguous float64 array, never written).
+            self.region_limit.previous_velocity = self.acceleration_limit._qdot_prev
         # The rows hold the prediction corrected by the last step's error (drift correction).
         self.region_limit.set_prediction_error(correction)
         if self.tracking_task is not None:

@@ -178,7 +178,7 @@ class CurvatureEstimate:
 
     def __init__(self, region: Region):
         self.region = region
-        self.axes = coordinate_axes(region)
+        self.axes = np.array(coordinate_axes(region))  # writable: faster into numba
         self.tilt = region.tilt_cone is not None
         self.last_error: np.ndarray | None = None
         self.kappa: np.ndarray | None = None

@@ -385,7 +385,7 @@ class RegionLimit(mink.Limit):
                 raise InvalidParameterError(
                     f"acceleration_limits must be a vector of limits > 0, got {acceleration_limits!r}"
                 )
-            self.acceleration_limits = np.ascontiguousarray(acc)
+            self.acceleration_limits = np.array(acc)  # its own writable copy (faster into numba)
         share = float(braking_share)
         if not (0.0 < share <= 1.0):
             raise InvalidParameterError(f"braking_share must be in (0, 1], got {braking_share!r}")
