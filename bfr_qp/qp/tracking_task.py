@@ -148,7 +148,7 @@ class TrackingTask(mink.Task):
         #: ``axes`` as a slice when they are consecutive (a view of ``J_delta``'s rows,
         #: cheaper than the index array; the same numbers), else the index array.
         self.row_index: slice | np.ndarray = slice(first, last + 1) if consecutive else self.axes
-        self._axes_int = np.asarray(self.axes, dtype=np.int64)
+        self._axes_int = np.array(self.axes, dtype=np.int64)  # writable: faster into numba
         super().__init__(cost=np.zeros(self.k), gain=1.0, lm_damping=0.0)
         self.set_cost(cost)
         self.t = 0.0
