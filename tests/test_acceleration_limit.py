@@ -74,6 +74,23 @@ def test_clip_rule_from_a_state_that_cannot_stop(panda):
     assert np.all(lb <= ub)
 
 
+def test_step_velocity_is_kept_as_a_copy_and_checked(panda):
+    # The QP controller's handover: a copy (later writes to the step's array do not
+    # reach it), read-only to readers, a non-finite velocity refused as before.
+    limit = AccelerationLimit(panda.model, {"joint2": 7.5})
+    qdot = np.linspace(-0.3, 0.3, 7)
+    limit._set_step_velocity(qdot)
+    qdot[:] = 9.0
+    np.testing.assert_array_equal(limit.qdot_prev, np.linspace(-0.3, 0.3, 7))
+    with pytest.raises(ValueError):
+        limit.qdot_prev[0] = 1.0
+    lo, hi = limit.acceleration_box(DT)
+    np.testing.assert_allclose(lo[1], -0.2 * DT - 7.5 * DT**2, rtol=0.0, atol=1e-15)
+    np.testing.assert_allclose(hi[1], -0.2 * DT + 7.5 * DT**2, rtol=0.0, atol=1e-15)
+    with pytest.raises(InvalidParameterError, match="qdot"):
+        limit._set_step_velocity(np.full(7, math.nan))
+
+
 def test_state_reset_and_validation(panda):
     limit = AccelerationLimit(panda.model, {"joint2": 7.5})
     assert limit.indices.tolist() == [1]
