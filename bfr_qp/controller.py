@@ -27,11 +27,11 @@ from .deviation import (
     rotation_vector_pose_deviation_into,
 )
 from .exceptions import InvalidParameterError, InvalidRegionError, NotCopyableError
-from .feedforward import step_linearisation
+from .feedforward import fixed_orientation_step, step_linearisation
 from .joint_limits import JointLimitPotential
 from .joint_selection import secondary_gains
 from .objectives.base import SecondaryObjective, check_objective, secondary_velocity
-from .paths import NominalPath, NominalPose
+from .paths import FixedOrientation, NominalPath, NominalPose
 from .region import BoundRates, Region, RegionBounds
 from .robots import Robot
 from .swing_twist import TwistMemory
@@ -299,6 +299,46 @@ class DeviationController:
         if self._holds_joints:
             J = J * self.controlled
         return rate, deviation._replace(jacobian=J)
+
+    def evaluate_step(
+        self, q: np.ndarray, t: float, dt: float, form: str
+    ) -> tuple[NominalPose, Deviation, RegionBounds, np.ndarray, Deviation]:
+        """:meth:`evaluate`, then :meth:`step_model`: ``(nominal, deviation, bounds, ff, step)``.
+
+        The same numbers as the two calls. Under a fixed nominal orientation in the
+        rotation-vector chart (step form, the step inside the path, no held joints) the
+        step's Jacobian is the deviation's own and its feedforward a change of position
+        alone: one kernel forms both with the deviation
+        (:func:`~bfr_qp.feedforward.fixed_orientation_step`), and ``step`` is
+        ``deviation``.
+        """
+        path = self.path
+        orientation = path.orientation
+        duration = path.timing.duration
+        t_next = t + dt
+        if (
+            form != "step"
+            or t_next > duration
+            or self.region.rotation != "rotation_vector"
+            or self._holds_joints
+            or type(orientation) is not FixedOrientation  # (sampled as its own rotation)
+        ):
+            nominal, deviation, bounds = self.evaluate(q, t)
+            rate, step = self.step_model(deviation, t, dt, form)
+            return nominal, deviation, bounds, rate, step
+        if type(q) is not np.ndarray or q.dtype is not _FLOAT:
+            q = np.asarray(q, dtype=float)
+        model, data, qpos, constrained = self._kinematics  # evaluate's forward kinematics
+        qpos[...] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        if constrained:
+            mujoco.mj_makeConstraint(model, data)
+        nominal = path.sample(t)
+        p_next = path.pose(t_next)[1]
+        deviation, rate = fixed_orientation_step(self.frame, data, nominal, p_next, dt)
+        self._evaluated = (q.copy(), t)
+        return nominal, deviation, self.region.bounds(t, nominal.s), rate, deviation
 
     def _step_guess(self, q: np.ndarray, t: float) -> np.ndarray | None:
         """Where this step will likely go (:attr:`~bfr_qp.deviation.Deviation.step_guess`).

@@ -32,12 +32,14 @@ from .compiled import kernel
 from .deviation import (
     Deviation,
     Frame,
+    _new_deviation,
+    _rotation_vector_deviation,
     compute_deviation,
     deviation_from_pose,
     position_deviation,
 )
 from .exceptions import InvalidParameterError
-from .paths import FixedOrientation, NominalPath
+from .paths import FixedOrientation, NominalPath, NominalPose
 
 _END_TOLERANCE = 1e-9  # s: a step ending this close past the path's end ends at its end.
 
@@ -106,6 +108,66 @@ def _fixed_orientation_rate(
     rate = np.empty(6)
     position_step_rate_into(orientation.rotation, deviation.p, p_next, deviation.delta, dt, rate)
     return rate
+
+
+def fixed_orientation_step(
+    frame: Frame,
+    data: mujoco.MjData,
+    nominal: NominalPose,
+    p_next: np.ndarray,
+    dt: float,
+) -> tuple[Deviation, np.ndarray]:
+    """:func:`~bfr_qp.deviation.compute_deviation` and the step form's rate, by one kernel.
+
+    For a fixed nominal orientation in the rotation-vector chart, where the step's
+    Jacobian is the deviation's own (:func:`step_linearisation`): the deviation at
+    ``nominal`` (``step_guess`` ``None``) and :func:`_fixed_orientation_rate`'s numbers
+    (``p_next``: the nominal position at the step's end, ``t + dt`` held at the path's
+    end). The rate is a view of the deviation's buffer.
+
+    Args:
+        frame: Controlled frame.
+        data: MuJoCo data at ``q`` (``mj_kinematics`` and ``mj_comPos`` run).
+        nominal: Nominal pose and velocities at ``t``; its orientation the fixed one.
+        p_next: Nominal position at the step's end.
+        dt: Step length, s.
+
+    Returns:
+        ``(deviation, rate)``.
+
+    """
+    R, p = frame._pose_views(data)
+    jac = frame._jacobian_buffer(data)
+    _, _, Rd, p_d, v_d, w_d = nominal
+    nv = jac.shape[1]
+    n = 12 + 6 * nv  # delta, d_t(delta), J_delta, then the rate: one array, four views
+    out = np.empty(n + 6)
+    _fixed_step_deviation(R, p, Rd, p_d, v_d, w_d, jac, p_next, dt, out)
+    fields = (out[:6], out[12:n].reshape(6, nv), out[6:12], R.copy(), p.copy(), "rotation_vector")
+    return _new_deviation(Deviation, (*fields, None)), out[n:]
+
+
+@kernel
+def _fixed_step_deviation(
+    R: np.ndarray,
+    p: np.ndarray,
+    Rd: np.ndarray,
+    p_d: np.ndarray,
+    v_d: np.ndarray,
+    w_d: np.ndarray,
+    jac: np.ndarray,
+    p_next: np.ndarray,
+    dt: float,
+    out: np.ndarray,
+) -> None:
+    """The rotation-vector deviation into ``out[:12 + 6 nv]``, the step rate after it.
+
+    :func:`~bfr_qp.deviation.compute_deviation`'s kernel, then
+    :func:`position_step_rate_into` from its ``delta`` into the last 6 entries.
+    """
+    n = out.shape[0] - 6
+    _rotation_vector_deviation(R, p, Rd, p_d, v_d, w_d, jac, out[:n])
+    position_step_rate_into(Rd, p, p_next, out[:6], dt, out[n:])
 
 
 @kernel

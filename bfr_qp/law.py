@@ -369,21 +369,19 @@ class AnalyticController(DeviationController):
         return v_lo, v_hi, e_lo, e_hi
 
     def _feedforward(
-        self, q: np.ndarray, t: float, dt: float, dev: Deviation
-    ) -> tuple[np.ndarray, np.ndarray, Deviation]:
-        """``(ff, applied, step)``: the step feedforward, plus the drift correction, and ``dev``.
+        self, q: np.ndarray, t: float, dt: float, dev: Deviation, ff: np.ndarray
+    ) -> np.ndarray:
+        """The step feedforward ``ff`` plus the drift correction (``ff`` without one).
 
-        ``step`` is ``dev`` with the step's Jacobian
-        (:meth:`~bfr_qp.controller.DeviationController.step_model`).
+        ``ff``: :meth:`~bfr_qp.controller.DeviationController.evaluate_step`'s, at ``dev``.
         """
-        ff, step = self.step_model(dev, t, dt, self.feedforward)
         applied = ff
         if self.drift_correction:
             error = self.prediction_error(q, t, dev.delta)
             if error is not None:
                 applied = ff + error / dt
             self.forget_prediction()
-        return ff, applied, step
+        return applied
 
     def _coordinate_limits(
         self, coords: BoundedCoordinates, t: float, dt: float
@@ -475,11 +473,11 @@ class AnalyticController(DeviationController):
 
         """
         q = self.check_step_arguments(q, t, dt)
-        nominal, dev, bounds = self.evaluate(q, t)
+        nominal, dev, bounds, ff, step = self.evaluate_step(q, t, dt, self.feedforward)
         n_A, m = self._row_counts
         qn = self.secondary_velocity(q, dt)
         reported = dev
-        ff, applied, dev = self._feedforward(q, t, dt, dev)
+        applied, dev = self._feedforward(q, t, dt, dev, ff), step
         coords, J, x, rate, limits = self._rows(dev, applied, bounds, t, dt)
         acting = self._acting_rows(x, limits[3])
         if m:

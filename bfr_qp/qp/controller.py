@@ -418,13 +418,12 @@ class QPController(DeviationController):
 
         """
         q = self.check_step_arguments(q, t, dt)
-        nominal, dev, bounds = self.evaluate(q, t)
+        nominal, dev, bounds, ff, step = self.evaluate_step(q, t, dt, self.feedforward)
         self.cache.store(self.configuration, t, nominal, dev)
         correction = self.prediction_error(q, t, dev.delta)
         self.memory.observe(correction)
         self._set_pieces(t, dt, correction)
-        reported = dev
-        ff, dev = self.step_model(dev, t, dt, self.feedforward)
+        reported, dev = dev, step
         state = _StepState(q, t, dt, nominal, dev, bounds, self.region_limit.bounds_after(dt), ff)
         state.reported = reported
         rate, b = self._corrected(state, correction)
