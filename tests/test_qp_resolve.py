@@ -46,6 +46,13 @@ def _run(controller: QPController, scenario, steps: int, monkeypatch) -> tuple[i
         return direct(problem)
 
     monkeypatch.setattr(base, "compute_deviation", counting_compute)
+    fused = base.fixed_orientation_step  # the deviation with its step rate (evaluate_step)
+
+    def counting_fused(*args, **kwargs):
+        counts["deviation"] += 1
+        return fused(*args, **kwargs)
+
+    monkeypatch.setattr(base, "fixed_orientation_step", counting_fused)
     monkeypatch.setattr(controller.chain, "direct", counting_direct)
     q = scenario.start.copy()
     dt = scenario.dt
