@@ -409,7 +409,8 @@ class NominalPath:
         self._orientation_sample = _paired(orientation, "sample", OrientationCurve)
         self._rotation_at = _paired(orientation, "rotation_at", OrientationCurve)
         self._last_sample: NominalPose | None = None  # sample's one-entry memo
-        self._last_pose: tuple[float, np.ndarray, np.ndarray] | None = None  # pose's
+        # pose's memo: (t, R, p, s, sdot); its (s, sdot) serve a later sample at that t.
+        self._last_pose: tuple[float, np.ndarray, np.ndarray, float, float] | None = None
 
     @property
     def duration(self) -> float:
@@ -447,21 +448,27 @@ class NominalPath:
         kept = self._last_pose
         if kept is not None and kept[0] == t:
             return kept[1], kept[2]
-        s, _ = self.parameter(t)
+        s, sdot = self.parameter(t)
         R, p = self._rotation_at(s), self._position_at(s)
-        self._last_pose = (t, R, p)
+        self._last_pose = (t, R, p, s, sdot)
         return R, p
 
     def sample(self, t: float) -> NominalPose:
         """Nominal pose and world velocities at time ``t`` (chain rule through ``s(t)``).
 
         The last sample is kept and returned again for the same ``t`` (a step samples
-        ``t + dt`` for its feedforward and where it lands); its arrays are read-only.
+        ``t + dt`` for its feedforward and where it lands); its arrays are read-only. At
+        the ``t`` of the last :meth:`pose` (the next step's, in a closed loop) ``(s,
+        ds/dt)`` are that pose's, not evaluated again (the same numbers).
         """
         last = self._last_sample
         if last is not None and last.t == t:
             return last
-        s, sdot = self.parameter(t)
+        kept = self._last_pose
+        if kept is not None and kept[0] == t:
+            s, sdot = kept[3], kept[4]
+        else:
+            s, sdot = self.parameter(t)
         p, v = self._position_sample(s, sdot)
         R, w = self._orientation_sample(s, sdot)
         pose = _new_pose(NominalPose, (float(t), s, R, p, v, w))

@@ -210,6 +210,29 @@ def test_pose_is_the_samples_pose(position: str, orientation: str) -> None:
         path.pose(3.5)
 
 
+@pytest.mark.parametrize("orientation", list(ORIENTATIONS))
+@pytest.mark.parametrize("position", list(POSITIONS))
+def test_a_sample_at_the_last_poses_time_takes_its_parameter(
+    position: str, orientation: str, monkeypatch
+) -> None:
+    """sample(t) after pose(t) (a closed loop's next step): the pose's (s, ds/dt), not
+    evaluated again, and a fresh path's sample bit for bit."""
+    path = NominalPath(POSITIONS[position](), ORIENTATIONS[orientation](), MinimumJerkTiming(3.0))
+    fresh = NominalPath(POSITIONS[position](), ORIENTATIONS[orientation](), MinimumJerkTiming(3.0))
+    calls = []
+    parameter = path.parameter
+    monkeypatch.setattr(path, "parameter", lambda t: calls.append(t) or parameter(t))
+    for t in (0.4, 1.2, 3.0):
+        path.sample(t - 0.1)
+        path.pose(t)
+        calls.clear()
+        got = path.sample(t)
+        assert calls == []
+        for a, b in zip(got, fresh.sample(t), strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert path.sample(t / 2).t == t / 2 and calls == [t / 2]  # another t: evaluated
+
+
 class _WritableCurve(Line):
     """A curve that returns its own writable array (as a user's curve might)."""
 
