@@ -216,8 +216,9 @@ class DeviationController:
         # Swing-twist chart: the unwrapped twist of the last evaluation (docs/conventions.md,
         # section 9), the reference of the next one and of delta_at.
         self._twist = TwistMemory()
-        # (q, t) of the last evaluate, and the displacement of a step from there that
-        # delta_at checked (for Deviation.step_guess).
+        # (q, t) of the last evaluate (kept for a region with a tilt cone, its one
+        # reader), and the displacement of a step from there that delta_at checked (for
+        # Deviation.step_guess).
         self._evaluated: tuple[np.ndarray, float] | None = None
         self._landing: tuple[np.ndarray, float, np.ndarray] | None = None
 
@@ -273,9 +274,10 @@ class DeviationController:
                 self.frame, data, nominal, "swing_twist", twist.reference(t), guess
             )
             deviation.delta[3:] = twist.update(t, deviation.delta[3:])
+            if region.tilt_cone is not None:  # its one reader (_step_guess, delta_at)
+                self._evaluated = (q.copy(), t)
         else:
             deviation = compute_deviation(self.frame, data, nominal, "rotation_vector", None, None)
-        self._evaluated = (q.copy(), t)
         if self._holds_joints:  # held joints: zero Jacobian columns (bfr_qp.joint_selection)
             deviation = deviation._replace(jacobian=deviation.jacobian * self.controlled)
         return nominal, deviation, region.bounds(t, nominal.s)
@@ -337,7 +339,6 @@ class DeviationController:
         nominal = path.sample(t)
         p_next = path.pose(t_next)[1]
         deviation, rate = fixed_orientation_step(self.frame, data, nominal, p_next, dt)
-        self._evaluated = (q.copy(), t)
         return nominal, deviation, self.region.bounds(t, nominal.s), rate, deviation
 
     def _step_guess(self, q: np.ndarray, t: float) -> np.ndarray | None:

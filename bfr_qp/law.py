@@ -509,8 +509,7 @@ class AnalyticController(DeviationController):
             raise NumericalError(f"the law produced a non-finite joint velocity at t={t}")
         if self.drift_correction:
             # Prediction without the correction term: the next error measures the drift.
-            assert self._evaluated is not None  # (q copied, t) of this step's evaluate
-            self.remember_step(self._evaluated[0], t, dev, qdot, ff, dt)
+            self.remember_step(q.copy(), t, dev, qdot, ff, dt)  # (a copy: q must not change)
         return ControlStep(qdot, reported, nominal, bounds, info)
 
 
