@@ -143,8 +143,9 @@ def fixed_orientation_step(
     n = 12 + 6 * nv  # delta, d_t(delta), J_delta, then the rate: one array, four views
     out = np.empty(n + 6)
     _fixed_step_deviation(R, p, Rd, p_d, v_d, w_d, jac, p_next, dt, out)
-    fields = (out[:6], out[12:n].reshape(6, nv), out[6:12], R.copy(), p.copy(), "rotation_vector")
-    return _new_deviation(Deviation, (*fields, None)), out[n:]
+    J = out[12:n].reshape(6, nv)
+    fields = (out[:6], J, out[6:12], R.copy(), p.copy(), "rotation_vector", None)
+    return _new_deviation(Deviation, fields), out[n:]
 
 
 @kernel
