@@ -258,13 +258,7 @@ class DeviationController:
         """
         if type(q) is not np.ndarray or q.dtype is not _FLOAT:
             q = np.asarray(q, dtype=float)
-        # Forward kinematics: self.configuration.update(q)'s MuJoCo calls, without its lookups.
-        model, data, qpos, constrained = self._kinematics
-        qpos[...] = q  # (faster than qpos[:] = q: no slice object)
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        if constrained:
-            mujoco.mj_makeConstraint(model, data)
+        data = self._forward_kinematics(q)
         nominal = self.path.sample(t)
         region = self.region
         if region.rotation == "swing_twist":  # (a tilt cone needs this chart)
@@ -302,6 +296,22 @@ class DeviationController:
             J = J * self.controlled
         return rate, deviation._replace(jacobian=J)
 
+    def _forward_kinematics(self, q: np.ndarray) -> mujoco.MjData:
+        """Forward kinematics at ``q`` on the controller's data (:meth:`evaluate`'s), returned.
+
+        ``self.configuration.update(q)``'s MuJoCo calls without its lookups; ``q`` a
+        float array (``np.asarray`` to float otherwise).
+        """
+        if type(q) is not np.ndarray or q.dtype is not _FLOAT:
+            q = np.asarray(q, dtype=float)
+        model, data, qpos, constrained = self._kinematics
+        qpos[...] = q  # (faster than qpos[:] = q: no slice object)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        if constrained:
+            mujoco.mj_makeConstraint(model, data)
+        return data
+
     def evaluate_step(
         self, q: np.ndarray, t: float, dt: float, form: str
     ) -> tuple[NominalPose, Deviation, RegionBounds, np.ndarray, Deviation]:
@@ -328,14 +338,7 @@ class DeviationController:
             nominal, deviation, bounds = self.evaluate(q, t)
             rate, step = self.step_model(deviation, t, dt, form)
             return nominal, deviation, bounds, rate, step
-        if type(q) is not np.ndarray or q.dtype is not _FLOAT:
-            q = np.asarray(q, dtype=float)
-        model, data, qpos, constrained = self._kinematics  # evaluate's forward kinematics
-        qpos[...] = q
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        if constrained:
-            mujoco.mj_makeConstraint(model, data)
+        data = self._forward_kinematics(q)  # as evaluate does
         nominal = path.sample(t)
         p_next = path.pose(t_next)[1]
         deviation, rate = fixed_orientation_step(self.frame, data, nominal, p_next, dt)
