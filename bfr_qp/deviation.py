@@ -344,6 +344,24 @@ def _swing_twist_deviation(
 _new_deviation = tuple.__new__  # Deviation's fields as a tuple: its __new__ without the call
 
 
+def _deviation_in(
+    out: np.ndarray,
+    nv: int,
+    R: np.ndarray,
+    p: np.ndarray,
+    chart: str,
+    step_guess: np.ndarray | None,
+) -> Deviation:
+    """The :class:`Deviation` whose arrays are views of ``out``, as :func:`_deviation_arrays` fills it.
+
+    ``out[:6]`` is ``delta``, ``out[6:12]`` ``d_t(delta)``, ``out[12:12 + 6 nv]``
+    ``J_delta`` row-major (anything after it is the caller's); ``R``, ``p`` are copied.
+    """
+    jacobian = out[12 : 12 + 6 * nv].reshape(6, nv)
+    fields = (out[:6], jacobian, out[6:12], R.copy(), p.copy(), chart, step_guess)
+    return _new_deviation(Deviation, fields)
+
+
 def compute_deviation(
     frame: Frame,
     data: mujoco.MjData,
@@ -378,5 +396,4 @@ def compute_deviation(
         _swing_twist_deviation(R, p, Rd, p_d, v_d, w_d, jac, sx, sy, tau, out)
     else:
         _rotation_vector_deviation(R, p, Rd, p_d, v_d, w_d, jac, out)
-    fields = (out[:6], out[12:].reshape(6, nv), out[6:12], R.copy(), p.copy(), chart, step_guess)
-    return _new_deviation(Deviation, fields)
+    return _deviation_in(out, nv, R, p, chart, step_guess)

@@ -32,7 +32,7 @@ from .compiled import kernel
 from .deviation import (
     Deviation,
     Frame,
-    _new_deviation,
+    _deviation_in,
     _rotation_vector_deviation,
     compute_deviation,
     deviation_from_pose,
@@ -143,9 +143,7 @@ def fixed_orientation_step(
     n = 12 + 6 * nv  # delta, d_t(delta), J_delta, then the rate: one array, four views
     out = np.empty(n + 6)
     _fixed_step_deviation(R, p, Rd, p_d, v_d, w_d, jac, p_next, dt, out)
-    J = out[12:n].reshape(6, nv)
-    fields = (out[:6], J, out[6:12], R.copy(), p.copy(), "rotation_vector", None)
-    return _new_deviation(Deviation, fields), out[n:]
+    return _deviation_in(out, nv, R, p, "rotation_vector", None), out[n:]
 
 
 @kernel
@@ -172,19 +170,6 @@ def _fixed_step_deviation(
 
 
 @kernel
-def position_step_rate(
-    R_d: np.ndarray, p: np.ndarray, p_next: np.ndarray, delta: np.ndarray, dt: float
-) -> np.ndarray:
-    """``[(R_d^T (p - p_next) - delta_p) / dt; 0, 0, 0]``: the fixed orientation's step form.
-
-    A new array (:func:`position_step_rate_into`'s).
-    """
-    out = np.empty(6)
-    position_step_rate_into(R_d, p, p_next, delta, dt, out)
-    return out
-
-
-@kernel
 def position_step_rate_into(
     R_d: np.ndarray,
     p: np.ndarray,
@@ -193,9 +178,9 @@ def position_step_rate_into(
     dt: float,
     out: np.ndarray,
 ) -> None:
-    """:func:`position_step_rate` into the caller's ``out`` (6 floats; a kernel).
+    """``[(R_d^T (p - p_next) - delta_p) / dt; 0, 0, 0]`` into ``out``: the fixed orientation's step form.
 
-    Filling an array the caller allocated spares the kernel's boxing of a new one.
+    ``out`` holds 6 floats (a kernel; filling the caller's array spares boxing a new one).
     """
     x, y, z = position_deviation(R_d, p, p_next)
     a, b, c = so3.entries3(delta)  # delta_p, the first three entries

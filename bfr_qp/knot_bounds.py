@@ -85,7 +85,7 @@ class KnotBounds:
             base_lo[i], base_hi[i] = lk[0], hk[0]
         base = validate_bounds(base_lo, base_hi)
         self.lo, self.hi = base.lo, base.hi
-        # The knots packed for knot_values: rows s, lo, hi of every knotted axis one
+        # The knots packed for knot_values_into: rows s, lo, hi of every knotted axis one
         # after the other; per axis (index, first column, end column).
         self._base = np.stack([self.lo, self.hi])
         self._packed = np.concatenate([np.stack(table) for table in self._knots.values()], axis=1)
@@ -95,10 +95,10 @@ class KnotBounds:
             dtype=np.int64,
         ).reshape(-1, 3)
         self._smooth = interpolation == "smooth"
-        self._last: tuple[float, np.ndarray] | None = None  # (s, knot_values at s)
+        self._last: tuple[float, np.ndarray] | None = None  # (s, knot_values_into at s)
 
     def _values(self, s: float) -> np.ndarray:
-        """:func:`knot_values` at ``s`` (read-only); the last ``s`` is not evaluated again."""
+        """:func:`knot_values_into` at ``s`` (read-only); the last ``s`` is not evaluated again."""
         last = self._last
         if last is not None and last[0] == s:
             return last[1]
@@ -166,19 +166,6 @@ class KnotBounds:
 
 
 @kernel
-def knot_values(
-    s: float, base: np.ndarray, packed: np.ndarray, layout: np.ndarray, smooth: bool
-) -> np.ndarray:
-    """Bounds and their ``d_s`` at ``s`` from knots (a kernel): rows lo, hi, d_s lo, d_s hi.
-
-    A new (4, 6) array: :func:`knot_values_into`'s.
-    """
-    out = np.empty((4, 6))
-    knot_values_into(s, base, packed, layout, smooth, out)
-    return out
-
-
-@kernel
 def knot_values_into(
     s: float,
     base: np.ndarray,
@@ -187,7 +174,7 @@ def knot_values_into(
     smooth: bool,
     out: np.ndarray,
 ) -> None:
-    """:func:`knot_values` into the caller's ``out``, shape (4, 6) (a kernel).
+    """Bounds and their ``d_s`` at ``s`` from knots into ``out`` (4, 6): rows lo, hi, d_s lo, d_s hi (a kernel).
 
     ``base`` (2, 6) holds the bounds of the axes without knots; ``packed`` (3, n) the
     knots ``s``, ``lo``, ``hi`` of every knotted axis, axis ``a`` in the columns

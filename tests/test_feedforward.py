@@ -8,7 +8,7 @@ import pytest
 
 from bfr_qp import so3
 from bfr_qp.compiled import numpy_path
-from bfr_qp.feedforward import position_step_rate, position_step_rate_into
+from bfr_qp.feedforward import position_step_rate_into
 
 
 def test_position_step_rate_compiled_equal_numpy_path_and_formula() -> None:
@@ -17,17 +17,12 @@ def test_position_step_rate_compiled_equal_numpy_path_and_formula() -> None:
         R_d = so3.exp(rng.normal(size=3))
         p, p_next, delta = rng.normal(size=3), rng.normal(size=3), rng.normal(size=6)
         dt = float(rng.uniform(1e-4, 1e-2))
-        fast = position_step_rate(R_d, p, p_next, delta, dt)
-        slow = numpy_path(position_step_rate)(R_d, p, p_next, delta, dt)
+        fast, slow = np.full(6, np.nan), np.full(6, np.nan)
+        position_step_rate_into(R_d, p, p_next, delta, dt, fast)
+        numpy_path(position_step_rate_into)(R_d, p, p_next, delta, dt, slow)
         np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-15)
         expected = np.concatenate(((R_d.T @ (p - p_next) - delta[:3]) / dt, np.zeros(3)))
         np.testing.assert_allclose(fast, expected, rtol=1e-9, atol=1e-9)
-        # The fill form the feedforward calls: the same numbers into the caller's array.
-        filled, slow_filled = np.full(6, np.nan), np.full(6, np.nan)
-        position_step_rate_into(R_d, p, p_next, delta, dt, filled)
-        numpy_path(position_step_rate_into)(R_d, p, p_next, delta, dt, slow_filled)
-        np.testing.assert_array_equal(filled, fast)
-        np.testing.assert_allclose(slow_filled, filled, rtol=1e-12, atol=1e-15)
 
 
 def _two_controllers(name: str):

@@ -129,17 +129,19 @@ def test_mixed_interpolations_are_rejected() -> None:
 
 @pytest.mark.parametrize("interpolation", ["linear", "smooth"])
 def test_knot_values_kernel_equals_its_numpy_path_and_the_formula(interpolation: str) -> None:
-    """knot_values compiled = its numpy path (bit for bit) = the interpolation formula."""
+    """knot_values_into compiled = its numpy path (bit for bit) = the interpolation formula."""
     from bfr_qp.compiled import numpy_path
-    from bfr_qp.knot_bounds import knot_values
+    from bfr_qp.knot_bounds import knot_values_into
 
     knots = {"z": Z_KNOTS, "ry": ([0.2, 0.8], [-INF, -INF], [0.3, 0.1])}
     kb = KnotBounds(LO, HI, knots, interpolation)
     args = (kb._base, kb._packed, kb._layout, kb._smooth)
     sk, _, hk = Z_KNOTS
     for s in [*np.linspace(-0.1, 1.1, 241).tolist(), *sk, 0.2, 0.8]:
-        values = knot_values(s, *args)
-        np.testing.assert_array_equal(values, numpy_path(knot_values)(s, *args))
+        values, slow = np.full((4, 6), np.nan), np.full((4, 6), np.nan)
+        knot_values_into(s, *args, values)
+        numpy_path(knot_values_into)(s, *args, slow)
+        np.testing.assert_array_equal(values, slow)
         np.testing.assert_array_equal(values[:2], np.stack(kb(0.0, s)))
         np.testing.assert_array_equal(values[2:], np.stack(kb.rate(0.0, s)[1]))
         k = int(np.searchsorted(sk, s, side="right")) - 1
