@@ -274,7 +274,12 @@ def test_benchmark_profile_names_no_machine_path(tmp_path):
         assert row["extra_over_classic_s"] == pytest.approx(extra, rel=1e-12, abs=1e-15)
         median = row["classic_median_s"] * row["ratio_to_classic"]
         assert row["bfr_qp_median_s"] == pytest.approx(median, rel=1e-12)
-    assert "| bfr-qp - classic [µs] |" in (tmp_path / "benchmark.md").read_text()
+        # Plain mink ran in the lockstep: a finite median and the QP's ratio to it.
+        assert 0.0 < row["plain_mink_median_s"] < 1.0
+        median = row["plain_mink_median_s"] * row["ratio_to_plain_mink"]
+        assert row["bfr_qp_median_s"] == pytest.approx(median, rel=1e-12)
+    md = (tmp_path / "benchmark.md").read_text()
+    assert "| bfr-qp - classic [µs] |" in md and "| bfr-qp / plain mink |" in md
     assert "bfr-qp / classic: target <= 1 x classic: " in proc.stdout
     assert "bfr-qp p99 / median: target <= 3 x median: " in proc.stdout
     # What ran the kernels (bfr_qp.compiled) is on record: numba in CI (the fast extra).
@@ -308,3 +313,22 @@ def test_target_words():
     assert target_words(0.31, 0.45) == "target <= 0.45 x plain mink: met"
     assert target_words(0.62, 0.45) == "target <= 0.45 x plain mink: not met (0.62)"
     assert target_words(0.62, None) == "-"
+
+
+def test_closed_loop_times_plain_mink_on_its_own_run():
+    """Plain mink in the closed loop: one timed step per sample, its own trajectory."""
+    from bfr_qp.harness.benchmark import PlainMink, _LoopedPlainMink
+    from bfr_qp.harness.runner import simulate_interleaved
+
+    sc = load_scenario("planar3_polish")
+    robot, path, region = sc.build()
+    looped = _LoopedPlainMink(PlainMink(robot, path, sc.gains["kp"]), robot, path, region, sc)
+    alone = PlainMink(robot, path, sc.gains["kp"])
+    runs = simulate_interleaved({"plain-mink": looped}, sc.start, sc.dt, 0.1)
+    traj, error = runs["plain-mink"]
+    assert error is None
+    assert len(looped.times) == traj.t.size and min(looped.times) > 0.0
+    q = np.array(sc.start, dtype=float)  # the same Euler loop, plain mink alone
+    for k in range(traj.t.size):
+        np.testing.assert_allclose(traj.q[k], q, rtol=0, atol=1e-12)
+        q = q + alone.step(q, float(traj.t[k]), sc.dt) * sc.dt

@@ -28,7 +28,10 @@ A closed-loop part runs ``classic`` and ``bfr-qp`` (daqp, defaults) in lockstep 
 shipped scenario (:func:`~bfr_qp.harness.runner.simulate_interleaved`, kinematic, the
 scenario's ``dt``, the first ``closed_loop_duration`` seconds), as the comparison report
 does, and compares their step times: targets ``bfr-qp / classic`` median <= 1.0 and
-``bfr-qp`` p99 / its median <= 3 on every scenario.
+``bfr-qp`` p99 / its median <= 3 on every scenario. Plain mink runs in the same lockstep
+(on its own trajectory, timed around its own step), so that the closed loop's QP step is
+also measured against the yardstick of the per-step targets (``bfr-qp / plain mink``,
+no target of its own).
 
 A cProfile of the analytic law's and of ``bfr-qp[daqp]``'s steps says where their time
 goes. The profile names files relative to the folder they were imported from
@@ -41,6 +44,7 @@ Run: ``bfr-qp benchmark`` (or ``python -m bfr_qp.harness benchmark``, or ``make 
 from __future__ import annotations
 
 import cProfile
+import dataclasses
 import io
 import json
 import os
@@ -294,8 +298,31 @@ def run_benchmark(
     }
 
 
+class _LoopedPlainMink:
+    """:class:`PlainMink` as a controller of the closed loop, timed around its own step.
+
+    Its joint velocity drives its own run (``q += qdot dt``) in the lockstep; ``times``
+    holds the seconds of each :meth:`PlainMink.step`, nothing else. The rest of the
+    :class:`~bfr_qp.controller.ControlStep` it returns is a fixed record made once
+    (plain mink knows no deviation or bounds): only its step times are read.
+    """
+
+    def __init__(self, plain: PlainMink, robot: Any, path: Any, region: Any, scenario: Any):
+        self.plain, self.robot, self.path, self.region = plain, robot, path, region
+        classic = build_method("classic", robot, path, region, scenario.gains, "daqp")
+        self._record = classic.step(np.array(scenario.start, dtype=float), 0.0, scenario.dt)
+        self.times: list[float] = []
+
+    def step(self, q: np.ndarray, t: float, dt: float) -> Any:
+        """Plain mink's step at ``(q, t)``, timed; the fixed record with its velocity."""
+        start = time.perf_counter()
+        qdot = self.plain.step(q, t, dt)
+        self.times.append(time.perf_counter() - start)
+        return dataclasses.replace(self._record, qdot=qdot)
+
+
 def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict[str, Any]:
-    """``classic`` and ``bfr-qp`` (daqp) in lockstep on each scenario, step times compared.
+    """``classic``, ``bfr-qp`` (daqp) and plain mink in lockstep on each scenario, step times compared.
 
     Args:
         duration: Seconds of each run (at most the scenario's duration), kinematic.
@@ -303,12 +330,15 @@ def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict
 
     Returns:
         ``{"duration_s", "targets", "scenarios": {name: {"classic_median_s",
-        "bfr_qp_median_s", "bfr_qp_p99_s", "ratio_to_classic", "extra_over_classic_s",
-        "p99_over_median", "steps"}}, "worst_ratio_to_classic", "worst_p99_over_median",
-        "meets_targets"}``. ``extra_over_classic_s`` is the difference of the medians,
-        the QP's own work a step beyond the law's: work both methods share (forward
-        kinematics, an objective such as obstacle clearance) cancels from it, while the
-        ratio rises when that shared work gets faster.
+        "bfr_qp_median_s", "bfr_qp_p99_s", "plain_mink_median_s", "ratio_to_classic",
+        "extra_over_classic_s", "ratio_to_plain_mink", "p99_over_median", "steps"}},
+        "worst_ratio_to_classic", "worst_p99_over_median", "meets_targets"}``.
+        ``extra_over_classic_s`` is the difference of the medians, the QP's own work a
+        step beyond the law's: work both methods share (forward kinematics, an objective
+        such as obstacle clearance) cancels from it, while the ratio rises when that
+        shared work gets faster. ``ratio_to_plain_mink`` measures the QP against plain
+        mink (:class:`PlainMink`, run in the same lockstep on its own trajectory, timed
+        around its own step), the yardstick of the per-step targets.
 
     """
     rows: dict[str, Any] = {}
@@ -318,16 +348,22 @@ def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict
         controllers = {
             m: build_method(m, robot, path, region, sc.gains, "daqp") for m in ("classic", "bfr-qp")
         }
-        runs = simulate_interleaved(controllers, sc.start, sc.dt, min(duration, sc.duration))
+        plain = _LoopedPlainMink(PlainMink(robot, path, sc.gains["kp"]), robot, path, region, sc)
+        runs = simulate_interleaved(
+            {**controllers, "plain-mink": plain}, sc.start, sc.dt, min(duration, sc.duration)
+        )
         classic, qp = runs["classic"][0].step_time, runs["bfr-qp"][0].step_time
-        qp_med = float(np.median(qp))
+        qp_med, classic_med = float(np.median(qp)), float(np.median(classic))
+        plain_med = float(np.median(plain.times)) if plain.times else float("nan")
         rows[sc.name] = {
             "steps": int(qp.size),
-            "classic_median_s": float(np.median(classic)),
+            "classic_median_s": classic_med,
             "bfr_qp_median_s": qp_med,
             "bfr_qp_p99_s": float(np.percentile(qp, 99)),
-            "ratio_to_classic": qp_med / float(np.median(classic)),
-            "extra_over_classic_s": qp_med - float(np.median(classic)),
+            "plain_mink_median_s": plain_med,
+            "ratio_to_classic": qp_med / classic_med,
+            "extra_over_classic_s": qp_med - classic_med,
+            "ratio_to_plain_mink": qp_med / plain_med,
             "p99_over_median": float(np.percentile(qp, 99)) / qp_med,
             "error": runs["bfr-qp"][1] or runs["classic"][1],
         }

@@ -84,19 +84,22 @@ def closed_loop_lines(closed: dict[str, Any] | None) -> list[str]:
         return []
     targets = closed["targets"]
     md = [
-        f"Closed loop: `classic` and `bfr-qp` (daqp, defaults) in lockstep, the first "
-        f"{closed['duration_s']:g} s of every scenario (kinematic, the scenario's dt), one "
-        "process.",
+        f"Closed loop: `classic`, `bfr-qp` (daqp, defaults) and plain mink in lockstep, the "
+        f"first {closed['duration_s']:g} s of every scenario (kinematic, the scenario's dt), "
+        "one process.",
         "",
-        "| scenario | steps | classic median [µs] | bfr-qp median [µs] | bfr-qp p99 [µs] "
-        "| bfr-qp - classic [µs] | bfr-qp / classic | bfr-qp p99 / median |",
-        "|---|---|---|---|---|---|---|---|",
+        "| scenario | steps | plain mink median [µs] | classic median [µs] "
+        "| bfr-qp median [µs] | bfr-qp p99 [µs] | bfr-qp - classic [µs] | bfr-qp / classic "
+        "| bfr-qp / plain mink | bfr-qp p99 / median |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in closed["scenarios"].items():
         md.append(
-            f"| {name} | {r['steps']} | {r['classic_median_s'] * 1e6:.1f} "
+            f"| {name} | {r['steps']} | {_us(r, 'plain_mink_median_s')} "
+            f"| {r['classic_median_s'] * 1e6:.1f} "
             f"| {r['bfr_qp_median_s'] * 1e6:.1f} | {r['bfr_qp_p99_s'] * 1e6:.1f} "
-            f"| {_extra_us(r)} | {r['ratio_to_classic']:.2f} | {r['p99_over_median']:.2f} |"
+            f"| {_us(r, 'extra_over_classic_s')} | {r['ratio_to_classic']:.2f} "
+            f"| {_ratio(r, 'ratio_to_plain_mink')} | {r['p99_over_median']:.2f} |"
         )
     ratio = target_words(
         closed["worst_ratio_to_classic"], targets["ratio_to_classic"], "x classic (worst scenario)"
@@ -111,15 +114,23 @@ def closed_loop_lines(closed: dict[str, Any] | None) -> list[str]:
         "- bfr-qp - classic is the QP's own work a step beyond the law's (difference of the "
         "medians): work both share, such as the forward kinematics or an obstacle-clearance "
         "objective, cancels from it, while the ratio rises when that shared work gets faster.",
+        "- bfr-qp / plain mink measures the closed loop's QP step with the yardstick of the "
+        "per-step targets (plain mink on its own trajectory in the same lockstep; no target).",
         "",
     ]
     return md
 
 
-def _extra_us(row: dict[str, Any]) -> str:
-    """``bfr-qp - classic`` of a closed-loop row in µs (``-`` for a record without it)."""
-    extra = row.get("extra_over_classic_s")
-    return "-" if extra is None else f"{extra * 1e6:.1f}"
+def _us(row: dict[str, Any], key: str) -> str:
+    """A closed-loop row's time ``key`` in µs (``-`` for a record without it)."""
+    value = row.get(key)
+    return "-" if value is None else f"{value * 1e6:.1f}"
+
+
+def _ratio(row: dict[str, Any], key: str) -> str:
+    """A closed-loop row's ratio ``key`` (``-`` for a record without it)."""
+    value = row.get(key)
+    return "-" if value is None else f"{value:.2f}"
 
 
 def benchmark_summary(result: dict[str, Any]) -> list[str]:
@@ -140,7 +151,8 @@ def benchmark_summary(result: dict[str, Any]) -> list[str]:
         for name, r in closed["scenarios"].items():
             lines.append(
                 f"  {name:24s} bfr-qp / classic {r['ratio_to_classic']:5.2f}   "
-                f"bfr-qp - classic {_extra_us(r):>6s} us   "
+                f"bfr-qp - classic {_us(r, 'extra_over_classic_s'):>6s} us   "
+                f"bfr-qp / plain mink {_ratio(r, 'ratio_to_plain_mink'):>5s}   "
                 f"bfr-qp p99 / median {r['p99_over_median']:5.2f}"
             )
         targets = closed["targets"]
