@@ -279,17 +279,46 @@ class Waypoints(PositionCurve):
         self.points = pts
         self.knots = np.concatenate([[0.0], np.cumsum(lengths) / lengths.sum()])
         self._knot_list = self.knots.tolist()
+        # Each segment's start a and its b - a, as six floats (numpy's per-entry numbers).
+        self._segments = [
+            (*a, *d) for a, d in zip(pts[:-1].tolist(), np.diff(pts, axis=0).tolist())
+        ]
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(p_d(s), dp_d/ds)`` (``p_d`` read-only)."""
-        knots = self._knot_list  # the segment holding s, the end ones extended
+        x, y, z, dx, dy, dz = self._point(s)
+        return _frozen3(x, y, z), np.array([dx, dy, dz])
+
+    def sample(self, s: float, sdot: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(p_d(s), dp_d/ds * sdot)``, read-only (:meth:`evaluate`'s, entry by entry)."""
+        x, y, z, dx, dy, dz = self._point(s)
+        return _frozen3(x, y, z), _frozen3(dx * sdot, dy * sdot, dz * sdot)
+
+    def position_at(self, s: float) -> np.ndarray:
+        """Return ``p_d(s)``, read-only (:meth:`evaluate`'s, without the derivative)."""
+        x, y, z, _, _, _ = self._point(s)
+        return _frozen3(x, y, z)
+
+    def _point(self, s: float) -> tuple[float, float, float, float, float, float]:
+        """``p_d(s) = a + blend (b - a)`` and ``dp_d/ds = dblend (b - a)``, in scalar arithmetic.
+
+        ``a``, ``b`` the waypoints of the segment holding ``s`` (the end ones extended).
+        """
+        knots = self._knot_list
         k = min(max(bisect.bisect_right(knots, s) - 1, 0), len(knots) - 2)
         width = knots[k + 1] - knots[k]
         u = (s - knots[k]) / width
         blend = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
         dblend = 30.0 * u**2 * (1.0 - u) ** 2 / width
-        a, b = self.points[k], self.points[k + 1]
-        return _read_only(a + blend * (b - a)), dblend * (b - a)
+        ax, ay, az, dx, dy, dz = self._segments[k]
+        return (
+            ax + blend * dx,
+            ay + blend * dy,
+            az + blend * dz,
+            dblend * dx,
+            dblend * dy,
+            dblend * dz,
+        )
 
 
 class FixedOrientation(OrientationCurve):

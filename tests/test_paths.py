@@ -328,3 +328,24 @@ def test_circle_sample_and_position_are_evaluate_numbers() -> None:
         angle = 2 * np.pi * -1.5 * s
         expected = circle.center + 0.15 * (np.cos(angle) * circle.e1 + np.sin(angle) * circle.e2)
         np.testing.assert_allclose(p, expected, atol=1e-15)
+
+
+def test_waypoints_sample_and_position_are_the_segment_formula_bit_for_bit() -> None:
+    """Waypoints in scalars: ``a + blend (b - a)`` and ``dblend (b - a)`` as numpy forms them."""
+    pts = np.array([[0.4, 0.0, 0.5], [0.5, 0.1, 0.5], [0.5, 0.1, 0.3], [0.1, -0.2, 0.35]])
+    curve = Waypoints(pts)
+    knots = curve.knots
+    for s in [*np.linspace(-0.1, 1.1, 41).tolist(), *knots.tolist()]:
+        k = min(max(int(np.searchsorted(knots, s, side="right")) - 1, 0), len(knots) - 2)
+        width = knots[k + 1] - knots[k]
+        u = (s - knots[k]) / width
+        blend = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+        dblend = 30.0 * u**2 * (1.0 - u) ** 2 / width
+        a, b = pts[k], pts[k + 1]
+        p, dp = curve.evaluate(s)
+        assert p.tolist() == (a + blend * (b - a)).tolist()
+        assert dp.tolist() == (dblend * (b - a)).tolist()
+        p_s, v = curve.sample(s, 0.37)
+        assert p_s.tolist() == p.tolist() and v.tolist() == (dp * 0.37).tolist()
+        assert curve.position_at(s).tolist() == p.tolist()
+        assert not (p.flags.writeable or p_s.flags.writeable or v.flags.writeable)
