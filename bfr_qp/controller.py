@@ -27,7 +27,7 @@ from .deviation import (
     rotation_vector_pose_deviation_into,
 )
 from .exceptions import InvalidParameterError, InvalidRegionError, NotCopyableError
-from .feedforward import fixed_orientation_step, step_linearisation
+from .feedforward import fixed_orientation_step, step_linearisation, swing_twist_step
 from .joint_limits import JointLimitPotential
 from .joint_selection import secondary_gains
 from .objectives.base import SecondaryObjective, check_objective, secondary_velocity
@@ -317,32 +317,56 @@ class DeviationController:
     ) -> tuple[NominalPose, Deviation, RegionBounds, np.ndarray, Deviation]:
         """:meth:`evaluate`, then :meth:`step_model`: ``(nominal, deviation, bounds, ff, step)``.
 
-        The same numbers as the two calls. Under a fixed nominal orientation in the
-        rotation-vector chart (step form, the step inside the path, no held joints) the
-        step's Jacobian is the deviation's own and its feedforward a change of position
-        alone: one kernel forms both with the deviation
-        (:func:`~bfr_qp.feedforward.fixed_orientation_step`), and ``step`` is
-        ``deviation``.
+        The same numbers as the two calls. For the step form with the step inside the
+        path and no held joints, fewer calls form them: under a fixed nominal
+        orientation in the rotation-vector chart the step's Jacobian is the deviation's
+        own and its feedforward a change of position alone: one kernel forms both with
+        the deviation (:func:`~bfr_qp.feedforward.fixed_orientation_step`), and
+        ``step`` is ``deviation``; under a turning nominal in the swing-twist chart one
+        frame Jacobian and two kernels form the deviations at ``t`` and ``t + dt``
+        (:func:`~bfr_qp.feedforward.swing_twist_step`).
         """
         path = self.path
         orientation = path.orientation
-        duration = path.timing.duration
         t_next = t + dt
-        if (
-            form != "step"
-            or t_next > duration
-            or self.region.rotation != "rotation_vector"
-            or self._holds_joints
-            or type(orientation) is not FixedOrientation  # (sampled as its own rotation)
-        ):
-            nominal, deviation, bounds = self.evaluate(q, t)
-            rate, step = self.step_model(deviation, t, dt, form)
-            return nominal, deviation, bounds, rate, step
-        data = self._forward_kinematics(q)  # as evaluate does
+        chart = self.region.rotation
+        if form == "step" and t_next <= path.timing.duration and not self._holds_joints:
+            if type(orientation) is FixedOrientation:  # (sampled as its own rotation)
+                if chart == "rotation_vector":
+                    data = self._forward_kinematics(q)  # as evaluate does
+                    nominal = path.sample(t)
+                    p_next = path.pose(t_next)[1]
+                    deviation, rate = fixed_orientation_step(self.frame, data, nominal, p_next, dt)
+                    return nominal, deviation, self.region.bounds(t, nominal.s), rate, deviation
+            elif chart == "swing_twist" and not isinstance(orientation, FixedOrientation):
+                return self._swing_twist_step(q, t, dt)
+        nominal, deviation, bounds = self.evaluate(q, t)
+        rate, step = self.step_model(deviation, t, dt, form)
+        return nominal, deviation, bounds, rate, step
+
+    def _swing_twist_step(
+        self, q: np.ndarray, t: float, dt: float
+    ) -> tuple[NominalPose, Deviation, RegionBounds, np.ndarray, Deviation]:
+        """:meth:`evaluate_step` under a turning nominal in the swing-twist chart.
+
+        :meth:`evaluate`'s steps (the step guess and the kept ``(q, t)`` of a tilt cone,
+        the twist's memory) with :func:`~bfr_qp.feedforward.swing_twist_step` for the
+        deviation and :meth:`step_model`'s numbers.
+        """
+        if type(q) is not np.ndarray or q.dtype is not _FLOAT:
+            q = np.asarray(q, dtype=float)
+        data = self._forward_kinematics(q)
+        path = self.path
         nominal = path.sample(t)
-        p_next = path.pose(t_next)[1]
-        deviation, rate = fixed_orientation_step(self.frame, data, nominal, p_next, dt)
-        return nominal, deviation, self.region.bounds(t, nominal.s), rate, deviation
+        region = self.region
+        guess = None if region.tilt_cone is None else self._step_guess(q, t)
+        nominal_next = path.sample(t + dt)
+        deviation, rate, step = swing_twist_step(
+            self.frame, data, nominal, nominal_next, self._twist, guess, dt
+        )
+        if region.tilt_cone is not None:  # its one reader (_step_guess, delta_at)
+            self._evaluated = (q.copy(), t)
+        return nominal, deviation, region.bounds(t, nominal.s), rate, step
 
     def _step_guess(self, q: np.ndarray, t: float) -> np.ndarray | None:
         """Where this step will likely go (:attr:`~bfr_qp.deviation.Deviation.step_guess`).

@@ -27,19 +27,22 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from . import so3
+from . import so3, swing_twist
 from .compiled import kernel
 from .deviation import (
     Deviation,
     Frame,
     _deviation_in,
+    _new_deviation,
     _rotation_vector_deviation,
+    _swing_twist_deviation,
     compute_deviation,
     deviation_from_pose,
     position_deviation,
 )
 from .exceptions import InvalidParameterError
 from .paths import FixedOrientation, NominalPath, NominalPose
+from .swing_twist import TwistMemory
 
 _END_TOLERANCE = 1e-9  # s: a step ending this close past the path's end ends at its end.
 
@@ -167,6 +170,98 @@ def _fixed_step_deviation(
     n = out.shape[0] - 6
     _rotation_vector_deviation(R, p, Rd, p_d, v_d, w_d, jac, out[:n])
     position_step_rate_into(Rd, p, p_next, out[:6], dt, out[n:])
+
+
+def swing_twist_step(
+    frame: Frame,
+    data: mujoco.MjData,
+    nominal: NominalPose,
+    nominal_next: NominalPose,
+    twist: TwistMemory,
+    step_guess: np.ndarray | None,
+    dt: float,
+) -> tuple[Deviation, np.ndarray, Deviation]:
+    """The swing-twist deviation at ``t`` and :func:`step_linearisation`'s numbers, by two kernels.
+
+    For a turning nominal in the swing-twist chart (docs/conventions.md, section 9),
+    the step inside the path: :func:`~bfr_qp.deviation.compute_deviation` at
+    ``nominal`` with the twist unwrapped against ``twist``'s reference at its time and
+    then recorded in ``twist`` (re-read in ``(-pi, pi]`` after a jump, as
+    :meth:`~bfr_qp.swing_twist.TwistMemory.update` does), and at ``nominal_next``
+    (``t + dt``, the twist unwrapped against this step's) for the rate ``(delta(q, t +
+    dt) - delta) / dt`` and the step Jacobian ``J_delta(q, t + dt)``. One frame
+    Jacobian serves both; the chart angles of both nominals come from one kernel, the
+    rest from :func:`_swing_twist_step`.
+
+    Returns:
+        ``(deviation, rate, step)``: ``step`` is ``deviation`` with the Jacobian at
+        ``t + dt``; the arrays are views of one buffer.
+
+    """
+    R, p = frame._pose_views(data)
+    jac = frame._jacobian_buffer(data)
+    t, _, Rd, p_d, v_d, w_d = nominal
+    _, _, Rd1, p_d1, v_d1, w_d1 = nominal_next
+    sx, sy, tau, sx1, sy1, tau1 = _chart_angles_pair(R, Rd, Rd1)
+    tau = swing_twist.unwrapped(tau, twist.reference(t))
+    kept = float(twist.update(t, np.array((sx, sy, tau)))[2])  # after a jump: re-read
+    tau1 = swing_twist.unwrapped(tau1, kept)
+    nv = jac.shape[1]
+    n = 12 + 6 * nv  # delta, d_t(delta), J_delta at t; the same at t + dt; the rate
+    out = np.empty(2 * n + 6)
+    args = (R, p, Rd, p_d, v_d, w_d, Rd1, p_d1, v_d1, w_d1, jac)
+    _swing_twist_step(*args, sx, sy, tau, kept, sx1, sy1, tau1, dt, out)
+    deviation = _deviation_in(out, nv, R, p, "swing_twist", step_guess)
+    J = out[n + 12 : 2 * n].reshape(6, nv)
+    fields = (deviation.delta, J, deviation.time_derivative, deviation.R, deviation.p)
+    step = _new_deviation(Deviation, (*fields, "swing_twist", step_guess))
+    return deviation, out[2 * n :], step
+
+
+@kernel
+def _chart_angles_pair(R: np.ndarray, Rd: np.ndarray, Rd1: np.ndarray) -> tuple[float, ...]:
+    """:func:`~bfr_qp.swing_twist.chart_angles` of ``R`` against ``Rd``, then ``Rd1`` (kernel)."""
+    a = swing_twist.chart_angles(Rd, R)
+    b = swing_twist.chart_angles(Rd1, R)
+    return (a[0], a[1], a[2], b[0], b[1], b[2])
+
+
+@kernel
+def _swing_twist_step(
+    R: np.ndarray,
+    p: np.ndarray,
+    Rd: np.ndarray,
+    p_d: np.ndarray,
+    v_d: np.ndarray,
+    w_d: np.ndarray,
+    Rd1: np.ndarray,
+    p_d1: np.ndarray,
+    v_d1: np.ndarray,
+    w_d1: np.ndarray,
+    jac: np.ndarray,
+    sx: float,
+    sy: float,
+    tau: float,
+    kept: float,
+    sx1: float,
+    sy1: float,
+    tau1: float,
+    dt: float,
+    out: np.ndarray,
+) -> None:
+    """:func:`swing_twist_step`'s buffer: two swing-twist deviations, then the step rate.
+
+    ``out[:n]`` (``n = 12 + 6 nv``) is :func:`~bfr_qp.deviation._swing_twist_deviation`
+    at ``(Rd, p_d, v_d, w_d)`` and ``(sx, sy, tau)``, its twist entry then set to
+    ``kept`` (the twist recorded); ``out[n:2 n]`` the same at the next nominal and
+    ``(sx1, sy1, tau1)``; ``out[2 n:]`` ``(delta_next - delta) / dt`` entry by entry.
+    """
+    n = (out.shape[0] - 6) // 2
+    _swing_twist_deviation(R, p, Rd, p_d, v_d, w_d, jac, sx, sy, tau, out[:n])
+    out[5] = kept
+    _swing_twist_deviation(R, p, Rd1, p_d1, v_d1, w_d1, jac, sx1, sy1, tau1, out[n : 2 * n])
+    for i in range(6):
+        out[2 * n + i] = (out[n + i] - out[i]) / dt
 
 
 @kernel

@@ -86,3 +86,37 @@ def test_evaluate_step_equals_evaluate_then_step_model(name: str) -> None:
             assert (guess is None) == (guess_2 is None)
             assert guess is None or guess.tolist() == guess_2.tolist()
         assert (step is dev) == (step_2 is dev_2)
+
+
+def test_swing_twist_step_kernels_compiled_equal_numpy_path() -> None:
+    """The turning nominal's kernels (chart angles of two nominals; two deviations and the
+    step rate) = their numpy paths, entry by entry (1e-12)."""
+    from bfr_qp.deviation import Frame
+    from bfr_qp.feedforward import _chart_angles_pair, _swing_twist_step
+
+    robot, path, _, dt = _two_controllers("panda_rim_spin")
+    frame = Frame(robot.model, robot.frame_name, robot.frame_type)
+    data = mujoco.MjData(robot.model)
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        data.qpos[:] = robot.lower + (robot.upper - robot.lower) * rng.uniform(0.1, 0.9, robot.nq)
+        mujoco.mj_kinematics(robot.model, data)
+        mujoco.mj_comPos(robot.model, data)
+        R, p = frame.pose(data)
+        t = float(rng.uniform(0.0, path.duration - dt))
+        a, b = path.sample(t), path.sample(t + dt)
+        angles = _chart_angles_pair(R, a.R, b.R)
+        np.testing.assert_allclose(
+            angles, numpy_path(_chart_angles_pair)(R, a.R, b.R), rtol=1e-12, atol=1e-15
+        )
+        sx, sy, tau, sx1, sy1, tau1 = angles
+        args = (R, p, a.R, a.p, a.v, a.w, b.R, b.p, b.v, b.w, frame.jacobian(data))
+        floats = (sx, sy, tau, tau + 0.5, sx1, sy1, tau1, dt)
+        size = 2 * (12 + 6 * robot.nv) + 6
+        fast, slow = np.full(size, np.nan), np.full(size, np.nan)
+        _swing_twist_step(*args, *floats, fast)
+        numpy_path(_swing_twist_step)(*args, *floats, slow)
+        np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-15)
+        n = 12 + 6 * robot.nv
+        assert fast[5] == tau + 0.5  # the twist recorded
+        np.testing.assert_array_equal(fast[2 * n :], (fast[n : n + 6] - fast[:6]) / dt)
