@@ -250,9 +250,25 @@ def pose_deviation(
     """:func:`deviation_from_pose` of a nominal pose given as ``(R_d, p_d)`` alone."""
     if chart != "swing_twist":
         return rotation_vector_pose_deviation(R, p, R_d, p_d)
-    x, y, z = position_deviation(R_d, p, p_d)
-    sx, sy, tau = swing_twist.chart_angles(R_d, R)
-    return np.array((x, y, z, sx, sy, swing_twist.unwrapped(tau, twist_reference)))
+    out = np.empty(6)
+    swing_twist_pose_angles_into(R, p, R_d, p_d, out)
+    out[5] = swing_twist.unwrapped(float(out[5]), twist_reference)
+    return out
+
+
+@kernel
+def swing_twist_pose_angles_into(
+    R: np.ndarray, p: np.ndarray, Rd: np.ndarray, p_d: np.ndarray, out: np.ndarray
+) -> None:
+    """``[R_d^T (p - p_d); s_x, s_y, tau]`` into the caller's ``out`` (6 floats; a kernel).
+
+    :func:`pose_deviation`'s swing-twist chart before the twist is unwrapped: ``(s_x,
+    s_y, tau)`` as :func:`~bfr_qp.swing_twist.chart_angles` gives them.
+    """
+    x, y, z = position_deviation(Rd, p, p_d)
+    sx, sy, tau = swing_twist.chart_angles(Rd, R)
+    out[0], out[1], out[2] = x, y, z
+    out[3], out[4], out[5] = sx, sy, tau
 
 
 @kernel

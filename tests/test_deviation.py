@@ -261,3 +261,27 @@ def test_swing_twist_deviation_kernel_compiled_equal_numpy_path() -> None:
         np.testing.assert_allclose(fast[:6], [*(Rd.T @ (p - p_d)), sx, sy, tau], atol=1e-14)
         rate = -np.concatenate((Rd.T @ (v_d + np.cross(w_d, p - p_d)), M @ R.T @ w_d))
         np.testing.assert_allclose(fast[6:12], rate, rtol=1e-10, atol=1e-12)
+
+
+def test_swing_twist_pose_angles_kernel_compiled_equal_numpy_path_and_parts() -> None:
+    """pose_deviation's swing-twist kernel: its numpy path (rtol 1e-12), its two parts'
+    numbers bit for bit (position_deviation, chart_angles) and the formula (1e-14)."""
+    from bfr_qp import swing_twist
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.deviation import pose_deviation, position_deviation, swing_twist_pose_angles_into
+
+    rng = np.random.default_rng(9)
+    for _ in range(30):
+        R, Rd = so3.exp(rng.normal(size=3)), so3.exp(rng.normal(size=3))
+        p, p_d = rng.normal(size=3), rng.normal(size=3)
+        fast, slow = np.full(6, np.nan), np.full(6, np.nan)
+        swing_twist_pose_angles_into(R, p, Rd, p_d, fast)
+        numpy_path(swing_twist_pose_angles_into)(R, p, Rd, p_d, slow)
+        np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-15)
+        parts = (*position_deviation(Rd, p, p_d), *swing_twist.chart_angles(Rd, R))
+        assert fast.tolist() == list(parts)
+        np.testing.assert_allclose(fast[:3], Rd.T @ (p - p_d), atol=1e-14)
+        reference = float(rng.uniform(-20.0, 20.0))
+        delta = pose_deviation(R, p, Rd, p_d, "swing_twist", reference)
+        assert delta[:5].tolist() == list(parts[:5])
+        assert delta[5] == swing_twist.unwrapped(parts[5], reference)
