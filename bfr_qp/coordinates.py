@@ -34,7 +34,7 @@ of outer approximation.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -99,8 +99,16 @@ class _Layout:
         X = region.bounded
         consecutive = X.size > 0 and bool(np.all(np.diff(X) == 1))
         self.rows: slice | np.ndarray = slice(int(X[0]), int(X[-1]) + 1) if consecutive else X
-        self.names = tuple(AXIS_NAMES[i] for i in X)
-        self.zero = _read_only(np.zeros(X.size))
+        cone = region.tilt_cone
+        # The coordinates' deviation axes and names; a tilt cone's at rx's place (k),
+        # without ry (kept: the indices into X of the axes kept).
+        self.axes = X if cone is None else np.array(X[X != 4])  # writable: faster into numba
+        self.kept = np.flatnonzero(X != 4)
+        self.k = int(np.searchsorted(X, 3))
+        self.guess_from = math.inf if cone is None else GUESS_FRACTION * cone
+        self.names = tuple("tilt" if cone and i == 3 else AXIS_NAMES[i] for i in self.axes)
+        self.zero = _read_only(np.zeros(self.axes.size))
+        self._shape: tuple[int, int] = (self.axes.size, 0)  # of the tilt's Jacobian rows
         # (bounds, (lo, hi, width)) of the last few bounds: a step of bounds that move
         # reads those of t and of t + dt.
         self._recent: list[tuple[RegionBounds, tuple[np.ndarray, np.ndarray, np.ndarray]]] = []
@@ -114,6 +122,13 @@ class _Layout:
                 (), z, z, _read_only(np.zeros((0, nv))), z, z, z, z, z, z, z
             )
         return self._empty
+
+    def shape(self, nv: int) -> tuple[int, int]:
+        """``(m, nv)``: the shape of the coordinates' Jacobian (kept: one tuple a call less)."""
+        shape = self._shape
+        if shape[1] != nv:
+            shape = self._shape = (self.axes.size, nv)
+        return shape
 
     def select(self, values: np.ndarray) -> np.ndarray:
         """The bounded axes' entries (rows) of ``values``, as a new array."""
@@ -215,22 +230,108 @@ def bounded_coordinates(
             hi_rate=zero if rates is None else rates.hi_rate[X],
         )
         return out
-    nxt = bounds if bounds_next is None else bounds_next
-    zero = np.zeros(X.size)
-    coordinates = BoundedCoordinates(
-        names=tuple(AXIS_NAMES[i] for i in X),
-        axes=X,
-        value=deviation.delta[X],
-        jacobian=deviation.jacobian[X],
-        feedforward=np.asarray(rate)[X],
-        lo=bounds.lo[X],
-        hi=bounds.hi[X],
-        lo_next=nxt.lo[X],
-        hi_next=nxt.hi[X],
-        lo_rate=zero if rates is None else rates.lo_rate[X],
-        hi_rate=zero.copy() if rates is None else rates.hi_rate[X],
+    return _tilt_coordinates(layout, region, deviation, rate, dt, bounds, bounds_next, rates)
+
+
+_NO_GUESS = np.zeros(0)  # a deviation without a step guess, for the kernels
+
+
+def _tilt_coordinates(
+    layout: _Layout,
+    region: Region,
+    deviation: Deviation,
+    rate: np.ndarray,
+    dt: float,
+    bounds: RegionBounds,
+    bounds_next: RegionBounds | None,
+    rates: BoundRates | None,
+) -> BoundedCoordinates:
+    """:func:`bounded_coordinates` of a region with a tilt cone (:func:`tilt_coordinates`).
+
+    The value, Jacobian and feedforward are new arrays one kernel call fills; the
+    bounds are the layout's kept (read-only) arrays, as a box region's.
+    """
+    lo, hi, _ = layout.bounds(region, bounds)
+    if bounds_next is None or bounds_next is bounds:
+        lo_next, hi_next = lo, hi
+    else:
+        lo_next, hi_next, _ = layout.bounds(region, bounds_next)
+    if type(rate) is not np.ndarray or rate.dtype is not _FLOAT:
+        rate = np.asarray(rate, dtype=float)
+    jacobian = deviation.jacobian
+    m = layout.zero.size
+    value, feedforward, rows = np.empty(m), np.empty(m), np.empty(layout.shape(jacobian.shape[1]))
+    guess = deviation.step_guess
+    tilt_coordinates(
+        deviation.delta,
+        jacobian,
+        rate,
+        dt,
+        layout.axes,
+        layout.k,
+        _NO_GUESS if guess is None else guess,
+        layout.guess_from,
+        value,
+        feedforward,
+        rows,
     )
-    return _with_tilt(coordinates, region.tilt_cone, deviation, np.asarray(rate), dt)
+    zero = layout.zero
+    out = object.__new__(BoundedCoordinates)  # without the frozen dataclass's __init__
+    out.__dict__.update(
+        names=layout.names,
+        axes=layout.axes,
+        value=value,
+        jacobian=rows,
+        feedforward=feedforward,
+        lo=lo,
+        hi=hi,
+        lo_next=lo_next,
+        hi_next=hi_next,
+        lo_rate=zero if rates is None else _tilt_rates(layout, rates.lo_rate),
+        hi_rate=zero if rates is None else _tilt_rates(layout, rates.hi_rate),
+    )
+    return out
+
+
+def _tilt_rates(layout: _Layout, rate: np.ndarray) -> np.ndarray:
+    """The bound rates of the coordinates of a region with a tilt cone (the cone's: 0)."""
+    out = rate[layout.axes]
+    out[layout.k] = 0.0
+    return _read_only(out)
+
+
+@kernel
+def tilt_coordinates(
+    delta: np.ndarray,
+    jacobian: np.ndarray,
+    rate: np.ndarray,
+    dt: float,
+    axes: np.ndarray,
+    k: int,
+    guess: np.ndarray,
+    guess_from: float,
+    value: np.ndarray,
+    feedforward: np.ndarray,
+    rows: np.ndarray,
+) -> None:
+    """Value, feedforward and Jacobian rows of the coordinates of a region with a tilt cone.
+
+    Coordinate ``i`` is the deviation axis ``axes[i]`` (its entries of ``delta``,
+    ``rate`` and ``jacobian``), except ``k`` (rx's place), the tilt: its row by
+    :func:`tilt_row_into` from the swing's entries (axes 3, 4), aimed by the step
+    ``guess`` (shape (nv,), or (0,) without one) from a tilt of ``guess_from`` on
+    (the module docstring). Fills ``value``, ``feedforward`` (m,) and ``rows`` (m, nv),
+    which the caller allocates.
+    """
+    for i in range(axes.size):
+        if i != k:
+            a = axes[i]
+            value[i] = delta[a]
+            feedforward[i] = rate[a]
+            rows[i] = jacobian[a]
+    theta, ff = tilt_row_into(delta[3:5], rate[3:5], jacobian[3:5], dt, guess, guess_from, rows[k])
+    value[k] = theta
+    feedforward[k] = ff
 
 
 def tilt_row(
@@ -247,21 +348,14 @@ def tilt_row(
     Returns:
         ``(theta, (theta(swing + swing_rate dt) - theta) / dt, u^T swing_jacobian)`` with
         ``u`` the unit direction of ``swing + swing_rate dt`` (of ``swing`` if that is 0,
-        else ``x``): see the module docstring.
+        else ``x``): see the module docstring (:func:`tilt_row_into` without a guess).
 
     """
-    theta = math.hypot(float(swing[0]), float(swing[1]))
-    ax = float(swing[0] + swing_rate[0] * dt)
-    ay = float(swing[1] + swing_rate[1] * dt)
-    theta_next = math.hypot(ax, ay)
-    if theta_next > 0.0:
-        ux, uy = ax / theta_next, ay / theta_next
-    elif theta > 0.0:
-        ux, uy = float(swing[0]) / theta, float(swing[1]) / theta
-    else:
-        ux, uy = 1.0, 0.0  # a subgradient of |s| at s = 0
-    row = ux * swing_jacobian[0] + uy * swing_jacobian[1]
-    return theta, (theta_next - theta) / dt, row
+    J = np.ascontiguousarray(swing_jacobian, dtype=float)
+    row = np.empty(J.shape[1])
+    s, r = (np.ascontiguousarray(a, dtype=float) for a in (swing, swing_rate))
+    theta, ff = tilt_row_into(s, r, J, float(dt), _NO_GUESS, math.inf, row)
+    return theta, ff, row
 
 
 TILT_REST_FRACTION = 0.5
@@ -276,75 +370,61 @@ on: near the cone, where the row's exactness matters; near its axis the guessed
 landing's direction can differ much from the swing's and the law's row would turn with it."""
 
 
-def _tilt_at_guess(
-    deviation: Deviation, rate: np.ndarray, dt: float, theta: float, ff: float, row: np.ndarray
-) -> tuple[float, np.ndarray]:
-    """The tilt row as the tangent where the step is expected to land.
-
-    A tangent of ``|s|`` at any point ``P`` is ``u . s`` with ``u = P / |P|``; every such
-    row is an outer approximation of the cone, exact where ``s`` lands on the ray of
-    ``P``. With the predicted swing ``s' + J_swing dq`` (``s' = s + rate dt``), the best
-    ``P`` is where this step lands: :attr:`~bfr_qp.deviation.Deviation.step_guess`
-    gives it (the last step's ``dq``, or the checked step's when the QP solves it
-    again, so that its re-solves are Newton steps on the cone; docs/theory.md,
-    section 8). Returns the feedforward ``(u . s' - theta) / dt`` and the row ``u^T J_swing``.
-    """
-    predicted = deviation.delta[3:5] + rate[3:5] * dt
-    P = predicted + deviation.jacobian[3:5] @ deviation.step_guess
-    norm = math.hypot(float(P[0]), float(P[1]))
-    if norm == 0.0:
-        return ff, row
-    u = P / norm
-    row = u[0] * deviation.jacobian[3] + u[1] * deviation.jacobian[4]
-    return (float(u @ predicted) - theta) / dt, row
-
-
-def _with_tilt(
-    coordinates: BoundedCoordinates,
-    theta_max: float,
-    deviation: Deviation,
-    rate: np.ndarray,
+@kernel
+def tilt_row_into(
+    swing: np.ndarray,
+    swing_rate: np.ndarray,
+    swing_jacobian: np.ndarray,
     dt: float,
-) -> BoundedCoordinates:
-    """``coordinates`` with the box rows of ``rx``, ``ry`` replaced by the tilt's."""
-    theta, ff, row = tilt_row(deviation.delta[3:5], rate[3:5], deviation.jacobian[3:5], dt)
-    if deviation.step_guess is not None and theta >= GUESS_FRACTION * theta_max:
-        ff, row = _tilt_at_guess(deviation, rate, dt, theta, ff, row)
-    axes = coordinates.axes
-    k = int(np.searchsorted(axes, 3))  # rx's place; ry (axis 4) follows it
-    keep = np.flatnonzero(axes != 4)
+    guess: np.ndarray,
+    guess_from: float,
+    row: np.ndarray,
+) -> tuple[float, float]:
+    """The tilt's value ``theta`` and feedforward; its Jacobian row into ``row`` (a kernel).
 
-    def put(values: np.ndarray, tilt: object) -> np.ndarray:
-        out = values[keep]  # a copy (fancy indexing)
-        out[k] = tilt
-        return out
-
-    return replace(
-        coordinates,
-        names=tuple("tilt" if i == 3 else AXIS_NAMES[i] for i in axes if i != 4),
-        axes=axes[keep],
-        value=put(coordinates.value, theta),
-        jacobian=put(coordinates.jacobian, row),
-        feedforward=put(coordinates.feedforward, ff),
-        lo=put(coordinates.lo, -np.inf),
-        hi=put(coordinates.hi, theta_max),
-        lo_next=put(coordinates.lo_next, -np.inf),
-        hi_next=put(coordinates.hi_next, theta_max),
-        lo_rate=put(coordinates.lo_rate, 0.0),
-        hi_rate=put(coordinates.hi_rate, 0.0),
-    )
+    The row is the tangent ``u^T J_swing`` of ``|s|`` at a point ``P``, with
+    ``u = P / |P|``; every such row is an outer approximation of the cone, exact where
+    ``s`` lands on the ray of ``P`` (docs/theory.md, section 8). With the predicted
+    swing ``s' = s + rate dt``, ``P = s'`` (``s`` if that is 0, else ``u = x``) and the
+    feedforward ``(|s'| - theta) / dt``. With a step ``guess`` (the
+    :attr:`~bfr_qp.deviation.Deviation.step_guess`, shape (nv,); (0,) for none) and
+    ``theta >= guess_from``, ``P = s' + J_swing guess`` is where this step is expected
+    to land (the last step's ``dq``, or the checked step's when the QP solves it again,
+    so that its re-solves are Newton steps on the cone), and the feedforward
+    ``(u . s' - theta) / dt`` (unless that ``P`` is 0).
+    """
+    theta = np.hypot(swing[0], swing[1])
+    ax = swing[0] + swing_rate[0] * dt
+    ay = swing[1] + swing_rate[1] * dt
+    theta_next = np.hypot(ax, ay)
+    if theta_next > 0.0:
+        ux, uy = ax / theta_next, ay / theta_next
+    elif theta > 0.0:
+        ux, uy = swing[0] / theta, swing[1] / theta
+    else:
+        ux, uy = 1.0, 0.0  # a subgradient of |s| at s = 0
+    ff = (theta_next - theta) / dt
+    if guess.size and theta >= guess_from:
+        step = np.dot(swing_jacobian, guess)  # numpy's product (the same sums)
+        px, py = ax + step[0], ay + step[1]
+        norm = np.hypot(px, py)
+        if norm != 0.0:
+            ux, uy = px / norm, py / norm
+            ff = ((ux * ax + uy * ay) - theta) / dt
+    for j in range(row.size):
+        row[j] = ux * swing_jacobian[0, j] + uy * swing_jacobian[1, j]
+    return theta, ff
 
 
 def coordinate_axes(region: Region) -> np.ndarray:
     """Deviation axis whose gain and saturation each bounded coordinate uses, in order."""
     X = region.bounded
-    return X if region.tilt_cone is None else X[X != 4]
+    return X if region.tilt_cone is None else _layout(region).axes.copy()
 
 
 def coordinate_names(region: Region) -> tuple[str, ...]:
     """Names of the bounded coordinates (``"z"``, ``"tilt"``, ...), in order."""
-    cone = region.tilt_cone is not None
-    return tuple("tilt" if cone and i == 3 else AXIS_NAMES[i] for i in coordinate_axes(region))
+    return _layout(region).names
 
 
 def coordinate_values(region: Region, delta: np.ndarray) -> np.ndarray:
@@ -364,32 +444,45 @@ def coordinate_values(region: Region, delta: np.ndarray) -> np.ndarray:
     delta = np.asarray(delta)
     if region.tilt_cone is None:
         return _layout(region).select(delta) if delta.ndim == 1 else delta[..., region.bounded]
+    axes = _layout(region).axes
+    if delta.ndim == 1 and delta.dtype is _FLOAT and delta.shape == (6,):
+        out = np.empty(axes.size)  # one kernel call fills it
+        coordinate_values_into(delta, axes, True, out)
+        return out
     rows = np.ascontiguousarray(delta, dtype=float).reshape(-1, 6)
-    axes = coordinate_axes(region)
     values = coordinate_rows(rows, axes, True)
     return values.reshape(delta.shape[:-1] + (axes.size,))
 
 
 @kernel
-def coordinate_rows(delta: np.ndarray, axes: np.ndarray, tilt: bool) -> np.ndarray:
-    """Values of the bounded coordinates at each row of ``delta``, shape (N, 6).
+def coordinate_values_into(
+    delta: np.ndarray, axes: np.ndarray, tilt: bool, out: np.ndarray
+) -> None:
+    """Values of the bounded coordinates at ``delta``, shape (6,), into ``out`` (m,).
 
-    Coordinate ``i`` is ``delta[:, axes[i]]``; with ``tilt`` (a tilt cone) the one of
+    Coordinate ``i`` is ``delta[axes[i]]``; with ``tilt`` (a tilt cone) the one of
     axis 3 is the tilt ``hypot(rx, ry)`` (the module docstring; ``axes`` is then
     :func:`coordinate_axes`, without axis 4).
+    """
+    for i in range(axes.size):
+        a = axes[i]
+        if tilt and a == 3:
+            out[i] = np.hypot(delta[3], delta[4])
+        else:
+            out[i] = delta[a]
+
+
+@kernel
+def coordinate_rows(delta: np.ndarray, axes: np.ndarray, tilt: bool) -> np.ndarray:
+    """:func:`coordinate_values_into` of each row of ``delta``, shape (N, 6).
 
     Returns:
         Shape (N, len(axes)).
 
     """
-    n, m = delta.shape[0], axes.size
-    out = np.empty((n, m))
-    for i in range(m):
-        a = axes[i]
-        if tilt and a == 3:
-            out[:, i] = np.hypot(delta[:, 3], delta[:, 4])
-        else:
-            out[:, i] = delta[:, a]
+    out = np.empty((delta.shape[0], axes.size))
+    for r in range(delta.shape[0]):
+        coordinate_values_into(delta[r], axes, tilt, out[r])
     return out
 
 
@@ -444,7 +537,8 @@ def excess_within(
     """:func:`coordinate_excess` and whether every excess is ``<= tolerance`` (no NaN).
 
     The rows' own values (a float array of the coordinates' shape) take one kernel call,
-    :func:`excess_into`, filling a new array; anything else is broadcast
+    :func:`excess_into`, filling a new array, and so does a deviation of shape (6,)
+    without them (:func:`values_excess_into`); anything else is broadcast
     (:func:`excess_in_widths`' rule).
     """
     layout = region._coordinates_cache
@@ -454,12 +548,35 @@ def excess_within(
         return layout.zero, True
     lo, hi, width = layout.bounds(region, bounds)
     if values is None:
+        if type(delta) is np.ndarray and delta.shape == (6,) and delta.dtype is _FLOAT:
+            out = np.empty(lo.size)  # the values, then their excess, by one kernel call
+            cone = region.tilt_cone is not None
+            return out, values_excess_into(delta, layout.axes, cone, lo, hi, width, tolerance, out)
         values = coordinate_values(region, delta)
     if type(values) is np.ndarray and values.shape == lo.shape and values.dtype is _FLOAT:
         out = np.empty(lo.size)
         return out, excess_into(values, lo, hi, width, tolerance, out)
     excess = _excess(values, lo, hi, width)
     return excess, all(e <= tolerance for e in excess.tolist())
+
+
+@kernel
+def values_excess_into(
+    delta: np.ndarray,
+    axes: np.ndarray,
+    tilt: bool,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    width: np.ndarray,
+    tolerance: float,
+    out: np.ndarray,
+) -> bool:
+    """:func:`excess_into` of the coordinates' values at ``delta`` (:func:`coordinate_values_into`).
+
+    The values are written into ``out`` (m,) and replaced by their excess in place.
+    """
+    coordinate_values_into(delta, axes, tilt, out)
+    return excess_into(out, lo, hi, width, tolerance, out)
 
 
 def excess_in_widths(value: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
