@@ -40,6 +40,7 @@ import numpy as np
 
 from .compiled import kernel
 from .deviation import Deviation
+from .exceptions import InvalidRegionError
 from .region import AXIS_NAMES, BoundRates, Region, RegionBounds
 
 
@@ -420,6 +421,17 @@ def coordinate_axes(region: Region) -> np.ndarray:
     """Deviation axis whose gain and saturation each bounded coordinate uses, in order."""
     X = region.bounded
     return X if region.tilt_cone is None else _layout(region).axes.copy()
+
+
+def tilt_index(region: Region) -> int:
+    """Index of the tilt among the bounded coordinates (rx's place) of a region with a tilt cone.
+
+    Raises:
+        InvalidRegionError: The region has no tilt cone.
+    """
+    if region.tilt_cone is None:
+        raise InvalidRegionError("tilt_index: the region has no tilt cone")
+    return _layout(region).k
 
 
 def coordinate_names(region: Region) -> tuple[str, ...]:

@@ -30,6 +30,7 @@ from .coordinates import (
     coordinate_axes,
     coordinate_bounds,
     excess_in_widths,
+    tilt_index,
 )
 from .dead_zone import (
     check_not_nan,
@@ -211,7 +212,7 @@ class AnalyticController(DeviationController):
         cone = self.region.tilt_cone
         if cone is None:
             return None
-        k = self.region.tracked.size + int(np.searchsorted(coordinate_axes(self.region), 3))
+        k = self.region.tracked.size + tilt_index(self.region)
         if not (x[k] < e_hi[k] and x[k] < TILT_REST_FRACTION * cone):
             return None
         acting = np.ones(x.size, dtype=bool)

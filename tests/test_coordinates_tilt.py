@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from bfr_qp import Region
 from bfr_qp.compiled import numpy_path
@@ -28,10 +29,12 @@ from bfr_qp.coordinates import (
     coordinate_values,
     coordinate_values_into,
     tilt_coordinates,
+    tilt_index,
     tilt_row_into,
     values_excess_into,
 )
 from bfr_qp.deviation import Deviation
+from bfr_qp.exceptions import InvalidRegionError
 from bfr_qp.region import BoundRates
 
 CONE = Region.from_axes(
@@ -206,3 +209,11 @@ def _bounds(region):
     from bfr_qp.coordinates import coordinate_bounds
 
     return coordinate_bounds(region, region.bounds())
+
+
+def test_tilt_index_is_the_tilts_place():
+    for region, k in ((CONE, 1), (WIDE, 2)):
+        assert tilt_index(region) == k == coordinate_names(region).index("tilt")
+    box = Region.from_axes(tracked=["x", "y", "z"], bounded={"rx": (-0.1, 0.1)}, free=["ry", "rz"])
+    with pytest.raises(InvalidRegionError, match="no tilt cone"):
+        tilt_index(box)

@@ -437,8 +437,8 @@ class QPController(DeviationController):
             problem.box.lb = np.where(self.controlled, problem.box.lb, 0.0)
             problem.box.ub = np.where(self.controlled, problem.box.ub, 0.0)
         values, coordinates = None, self.region_limit.last_coordinates
-        if self.region.tilt_cone is None and coordinates is not None:
-            values = coordinates.value  # the rows' values: delta's own entries
+        if coordinates is not None:
+            values = coordinates.value  # the rows' values: coordinate_values of delta
         state.info = region_info(self.region, dev.delta, bounds, values)
         state.info.update(self.limits_info(q))
         return self._solve(state, dev, correction), state
