@@ -102,14 +102,17 @@ class _Layout:
         self.rows: slice | np.ndarray = slice(int(X[0]), int(X[-1]) + 1) if consecutive else X
         cone = region.tilt_cone
         # The coordinates' deviation axes and names; a tilt cone's at rx's place (k),
-        # without ry (kept: the indices into X of the axes kept).
+        # without ry.
         self.axes = X if cone is None else np.array(X[X != 4])  # writable: faster into numba
-        self.kept = np.flatnonzero(X != 4)
         self.k = int(np.searchsorted(X, 3))
         self.guess_from = math.inf if cone is None else GUESS_FRACTION * cone
         self.names = tuple("tilt" if cone and i == 3 else AXIS_NAMES[i] for i in self.axes)
         self.zero = _read_only(np.zeros(self.axes.size))
         self._shape: tuple[int, int] = (self.axes.size, 0)  # of the tilt's Jacobian rows
+        # The fields of the last coordinates without rates that do not depend on the
+        # deviation, and the (bounds, bounds_next) they are for.
+        self._fields: dict[str, object] = {}
+        self._fields_of: tuple[object, object] = (None, None)
         # (bounds, (lo, hi, width)) of the last few bounds: a step of bounds that move
         # reads those of t and of t + dt.
         self._recent: list[tuple[RegionBounds, tuple[np.ndarray, np.ndarray, np.ndarray]]] = []
@@ -130,6 +133,48 @@ class _Layout:
         if shape[1] != nv:
             shape = self._shape = (self.axes.size, nv)
         return shape
+
+    def fields(
+        self,
+        region: Region,
+        bounds: RegionBounds,
+        bounds_next: RegionBounds | None,
+        rates: BoundRates | None,
+    ) -> dict[str, object]:
+        """The fields of :class:`BoundedCoordinates` but ``value``, ``jacobian``, ``feedforward``.
+
+        Names, axes, the bounds at ``t`` and ``t + dt`` (read-only, :meth:`bounds`) and
+        their rates (new arrays, or the shared zeros without ``rates``); kept for the
+        last ``(bounds, bounds_next)`` without rates (a constant region's every step:
+        the same objects).
+        """
+        of = self._fields_of
+        if rates is None and of[0] is bounds and of[1] is bounds_next:
+            return self._fields
+        lo, hi, _ = self.bounds(region, bounds)
+        if bounds_next is None or bounds_next is bounds:
+            lo_next, hi_next = lo, hi
+        else:
+            lo_next, hi_next, _ = self.bounds(region, bounds_next)
+        if rates is None:
+            lo_rate = hi_rate = self.zero
+        else:
+            lo_rate, hi_rate = rates.lo_rate[self.axes], rates.hi_rate[self.axes]
+            if region.tilt_cone is not None:  # the cone's bound is constant
+                lo_rate[self.k] = hi_rate[self.k] = 0.0
+        fields: dict[str, object] = {
+            "names": self.names,
+            "axes": self.axes,
+            "lo": lo,
+            "hi": hi,
+            "lo_next": lo_next,
+            "hi_next": hi_next,
+            "lo_rate": lo_rate,
+            "hi_rate": hi_rate,
+        }
+        if rates is None:
+            self._fields_of, self._fields = (bounds, bounds_next), fields
+        return fields
 
     def select(self, values: np.ndarray) -> np.ndarray:
         """The bounded axes' entries (rows) of ``values``, as a new array."""
@@ -208,30 +253,17 @@ def bounded_coordinates(
         layout = _layout(region)
     if not X.size:
         return layout.empty(deviation.jacobian.shape[1])
-    if region.tilt_cone is None:
-        lo, hi, _ = layout.bounds(region, bounds)
-        if bounds_next is None or bounds_next is bounds:
-            lo_next, hi_next = lo, hi
-        else:
-            lo_next, hi_next, _ = layout.bounds(region, bounds_next)
-        rows = layout.rows  # views of the deviation's and the rate's rows
-        zero = layout.zero
-        out = object.__new__(BoundedCoordinates)  # without the frozen dataclass's __init__
-        out.__dict__.update(
-            names=layout.names,
-            axes=X,
-            value=deviation.delta[rows],
-            jacobian=deviation.jacobian[rows],
-            feedforward=(rate if type(rate) is np.ndarray else np.asarray(rate))[rows],
-            lo=lo,
-            hi=hi,
-            lo_next=lo_next,
-            hi_next=hi_next,
-            lo_rate=zero if rates is None else rates.lo_rate[X],
-            hi_rate=zero if rates is None else rates.hi_rate[X],
-        )
-        return out
-    return _tilt_coordinates(layout, region, deviation, rate, dt, bounds, bounds_next, rates)
+    fields = layout.fields(region, bounds, bounds_next, rates)
+    if region.tilt_cone is not None:
+        return _tilt_coordinates(layout, fields, deviation, rate, dt)
+    rows = layout.rows  # views of the deviation's and the rate's rows
+    out = object.__new__(BoundedCoordinates)  # without the frozen dataclass's __init__
+    entries = out.__dict__
+    entries.update(fields)
+    entries["value"] = deviation.delta[rows]
+    entries["jacobian"] = deviation.jacobian[rows]
+    entries["feedforward"] = (rate if type(rate) is np.ndarray else np.asarray(rate))[rows]
+    return out
 
 
 _NO_GUESS = np.zeros(0)  # a deviation without a step guess, for the kernels
@@ -239,24 +271,16 @@ _NO_GUESS = np.zeros(0)  # a deviation without a step guess, for the kernels
 
 def _tilt_coordinates(
     layout: _Layout,
-    region: Region,
+    fields: dict[str, object],
     deviation: Deviation,
     rate: np.ndarray,
     dt: float,
-    bounds: RegionBounds,
-    bounds_next: RegionBounds | None,
-    rates: BoundRates | None,
 ) -> BoundedCoordinates:
     """:func:`bounded_coordinates` of a region with a tilt cone (:func:`tilt_coordinates`).
 
-    The value, Jacobian and feedforward are new arrays one kernel call fills; the
-    bounds are the layout's kept (read-only) arrays, as a box region's.
+    The value, Jacobian and feedforward are new arrays one kernel call fills; the other
+    fields are the layout's kept ones (:meth:`_Layout.fields`), as a box region's.
     """
-    lo, hi, _ = layout.bounds(region, bounds)
-    if bounds_next is None or bounds_next is bounds:
-        lo_next, hi_next = lo, hi
-    else:
-        lo_next, hi_next, _ = layout.bounds(region, bounds_next)
     if type(rate) is not np.ndarray or rate.dtype is not _FLOAT:
         rate = np.asarray(rate, dtype=float)
     jacobian = deviation.jacobian
@@ -276,29 +300,13 @@ def _tilt_coordinates(
         feedforward,
         rows,
     )
-    zero = layout.zero
     out = object.__new__(BoundedCoordinates)  # without the frozen dataclass's __init__
-    out.__dict__.update(
-        names=layout.names,
-        axes=layout.axes,
-        value=value,
-        jacobian=rows,
-        feedforward=feedforward,
-        lo=lo,
-        hi=hi,
-        lo_next=lo_next,
-        hi_next=hi_next,
-        lo_rate=zero if rates is None else _tilt_rates(layout, rates.lo_rate),
-        hi_rate=zero if rates is None else _tilt_rates(layout, rates.hi_rate),
-    )
+    entries = out.__dict__
+    entries.update(fields)
+    entries["value"] = value
+    entries["jacobian"] = rows
+    entries["feedforward"] = feedforward
     return out
-
-
-def _tilt_rates(layout: _Layout, rate: np.ndarray) -> np.ndarray:
-    """The bound rates of the coordinates of a region with a tilt cone (the cone's: 0)."""
-    out = rate[layout.axes]
-    out[layout.k] = 0.0
-    return _read_only(out)
 
 
 @kernel

@@ -23,6 +23,7 @@ from bfr_qp.coordinates import (
     GUESS_FRACTION,
     bounded_coordinates,
     coordinate_axes,
+    coordinate_bounds,
     coordinate_excess,
     coordinate_names,
     coordinate_rows,
@@ -35,7 +36,7 @@ from bfr_qp.coordinates import (
 )
 from bfr_qp.deviation import Deviation
 from bfr_qp.exceptions import InvalidRegionError
-from bfr_qp.region import BoundRates
+from bfr_qp.region import BoundRates, RegionBounds
 
 CONE = Region.from_axes(
     tracked=["x", "y"],
@@ -206,8 +207,6 @@ def test_value_and_excess_kernels_equal_numpy_path_and_the_formula():
 
 
 def _bounds(region):
-    from bfr_qp.coordinates import coordinate_bounds
-
     return coordinate_bounds(region, region.bounds())
 
 
@@ -217,3 +216,39 @@ def test_tilt_index_is_the_tilts_place():
     box = Region.from_axes(tracked=["x", "y", "z"], bounded={"rx": (-0.1, 0.1)}, free=["ry", "rz"])
     with pytest.raises(InvalidRegionError, match="no tilt cone"):
         tilt_index(box)
+
+
+def test_kept_fields_follow_the_bounds_and_rates():
+    """The fields kept between calls are those of the call's own bounds and rates."""
+    rng = np.random.default_rng(13)
+    box = Region.from_axes(
+        tracked=["x", "y"], bounded={"z": (-0.01, 0.02), "rx": (-0.1, 0.1)}, free=["ry", "rz"]
+    )
+    for region in (box, WIDE):
+        dev, rate = _deviation(rng, 7, None), rng.normal(size=6)
+        b1 = region.bounds()
+        b2 = RegionBounds(b1.lo * 0.5, b1.hi * 0.5)
+        axes = coordinate_axes(region)
+        lo1, hi1 = coordinate_bounds(region, b1)
+        lo2, hi2 = coordinate_bounds(region, b2)
+        assert not np.array_equal(lo1, lo2)
+        for bounds, bounds_next, lo_n, hi_n in (
+            (b1, None, lo1, hi1),
+            (b1, b2, lo2, hi2),
+            (b1, None, lo1, hi1),
+            (b2, b1, lo1, hi1),
+        ):
+            c = bounded_coordinates(region, dev, rate, 0.004, bounds, bounds_next)
+            lo_t = lo1 if bounds is b1 else lo2
+            np.testing.assert_array_equal(c.lo, lo_t)
+            np.testing.assert_array_equal(c.lo_next, lo_n)
+            np.testing.assert_array_equal(c.hi_next, hi_n)
+            np.testing.assert_array_equal(c.lo_rate, 0.0)
+        rates = BoundRates(b1.lo, b1.hi, np.arange(6.0), -np.arange(6.0))
+        c = bounded_coordinates(region, dev, rate, 0.004, b1, None, rates)
+        ref = np.where(axes == 3, 0.0, np.arange(6.0)[axes]) if region.tilt_cone else axes * 1.0
+        np.testing.assert_array_equal(c.lo_rate, ref)
+        np.testing.assert_array_equal(c.hi_rate, -ref)
+        c0 = bounded_coordinates(region, dev, rate, 0.004, b1)  # rates 0 again
+        np.testing.assert_array_equal(c0.lo_rate, 0.0)
+        np.testing.assert_array_equal(c.lo_rate, ref)  # the earlier call's rates stay
