@@ -156,10 +156,11 @@ class TwistMemory:
         Returns ``chi``, with the twist re-read in ``(-pi, pi]`` after a jump.
         """
         reference = self.reference(t)
-        if reference is not None and abs(chi[2] - reference) > TWIST_JUMP:
+        twist = float(chi[2])
+        if reference is not None and abs(twist - reference) > TWIST_JUMP:
             chi = chi.copy()
-            chi[2] = so3.wrap_angle(float(chi[2]))
-        self._t, self._twist = float(t), float(chi[2])
+            chi[2] = twist = so3.wrap_angle(twist)
+        self._t, self._twist = float(t), twist
         return chi
 
     def reset(self) -> None:
