@@ -10,6 +10,8 @@ import pytest
 
 from bfr_qp import load_robot
 from bfr_qp.exceptions import InvalidParameterError
+from bfr_qp.harness.scenarios import load_scenario
+from bfr_qp.qp import QPController
 from bfr_qp.qp.acceleration_limit import AccelerationLimit
 from bfr_qp.viability import max_viable_displacement
 
@@ -74,21 +76,28 @@ def test_clip_rule_from_a_state_that_cannot_stop(panda):
     assert np.all(lb <= ub)
 
 
-def test_step_velocity_is_kept_as_a_copy_and_checked(panda):
-    # The QP controller's handover: a copy (later writes to the step's array do not
-    # reach it), read-only to readers, a non-finite velocity refused as before.
-    limit = AccelerationLimit(panda.model, {"joint2": 7.5})
-    qdot = np.linspace(-0.3, 0.3, 7)
-    limit._set_step_velocity(qdot)
-    qdot[:] = 9.0
-    np.testing.assert_array_equal(limit.qdot_prev, np.linspace(-0.3, 0.3, 7))
+def test_step_velocity_is_kept_as_a_copy_and_checked():
+    # The QP controller's handover: the limit keeps its own copy of the step's velocity
+    # (later writes to the returned qdot do not reach it), read-only to readers; a
+    # non-finite velocity set from outside is refused, naming qdot.
+    robot, path, region = load_scenario("panda_spray").build()
+    controller = QPController(robot, path, region)
+    limit = controller.acceleration_limit
+    assert limit is not None
+    result = controller.step(robot.home, 0.0, DT)
+    assert np.abs(result.qdot).max() > 0.0
+    qdot = result.qdot.copy()
+    np.testing.assert_array_equal(limit.qdot_prev, qdot)
+    result.qdot[:] = 9.0
+    np.testing.assert_array_equal(limit.qdot_prev, qdot)
     with pytest.raises(ValueError):
         limit.qdot_prev[0] = 1.0
     lo, hi = limit.acceleration_box(DT)
-    np.testing.assert_allclose(lo[1], -0.2 * DT - 7.5 * DT**2, rtol=0.0, atol=1e-15)
-    np.testing.assert_allclose(hi[1], -0.2 * DT + 7.5 * DT**2, rtol=0.0, atol=1e-15)
+    a = limit.acceleration
+    np.testing.assert_allclose(lo, qdot * DT - a * DT**2, rtol=0.0, atol=1e-15)
+    np.testing.assert_allclose(hi, qdot * DT + a * DT**2, rtol=0.0, atol=1e-15)
     with pytest.raises(InvalidParameterError, match="qdot"):
-        limit._set_step_velocity(np.full(7, math.nan))
+        limit.set_previous_velocity(np.full(7, math.nan))
 
 
 def test_state_reset_and_validation(panda):

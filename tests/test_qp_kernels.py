@@ -106,7 +106,7 @@ def test_accepted_step(seed: int) -> None:
         rng.normal(size=(6, nv)),
         rng.normal(size=6),
     )
-    py, nb = np.full(3 * nv + 7, np.nan), np.full(3 * nv + 7, np.nan)
+    py, nb = np.full(4 * nv + 7, np.nan), np.full(4 * nv + 7, np.nan)
     assert numpy_path(accepted_step)(v, lb, ub, dt, q, delta, J, ff, py) is None
     accepted_step(v, lb, ub, dt, q, delta, J, ff, nb)
     np.testing.assert_allclose(py, nb, rtol=RTOL)
@@ -115,7 +115,8 @@ def test_accepted_step(seed: int) -> None:
     np.testing.assert_array_equal(py[:nv], vc)
     np.testing.assert_array_equal(py[nv : 2 * nv], dq)
     np.testing.assert_array_equal(py[2 * nv : 3 * nv], q + dq)
-    np.testing.assert_allclose(py[3 * nv : -1], delta + J @ dq + ff * dt, rtol=RTOL)
+    np.testing.assert_array_equal(py[3 * nv : 4 * nv], vc)  # the copy the limit keeps
+    np.testing.assert_allclose(py[4 * nv : -1], delta + J @ dq + ff * dt, rtol=RTOL)
     np.testing.assert_allclose(py[-1], dq @ dq, rtol=RTOL)
 
 
@@ -394,13 +395,13 @@ def test_checked_step(seed: int) -> None:
     for scale in (0.0, 1e-9, 1e-3, 1.0):
         x = x0 + rng.normal(size=n) * scale
         args = (x, buf.rows, buf.vectors, m, 1e-6, lb, ub, dt, q, delta, J, ff)
-        py, nb = np.full(3 * n + 7, np.nan), np.full(3 * n + 7, np.nan)
+        py, nb = np.full(4 * n + 7, np.nan), np.full(4 * n + 7, np.nan)
         ok_py, ok_nb = numpy_path(checked_step)(*args, py), checked_step(*args, nb)
         ok = stacked_satisfied(x, buf.rows, buf.vectors, m, 1e-6)
         assert ok_py == ok_nb == ok
         verdicts.add(ok)
         if ok:
-            ref = np.empty(3 * n + 7)
+            ref = np.empty(4 * n + 7)
             numpy_path(accepted_step)(x, lb, ub, dt, q, delta, J, ff, ref)
             np.testing.assert_array_equal(py, ref)
             np.testing.assert_allclose(nb, py, rtol=RTOL)

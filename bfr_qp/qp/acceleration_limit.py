@@ -199,17 +199,19 @@ class AccelerationLimit(mink.Limit):
             self._qdot_prev = arr.astype(float, copy=True)
         self._box = self._last_box = None
 
-    def _set_step_velocity(self, qdot: np.ndarray) -> None:
-        """:meth:`set_previous_velocity` of a step's own velocity, a float64 array of shape (nv,).
+    def _keep_step_velocity(self, qdot: np.ndarray) -> None:
+        """Keep ``qdot``, the QP controller's own copy of its step's velocity, as the previous one.
 
-        The QP controller's path: only the finiteness is checked (anything else goes
-        through :meth:`set_previous_velocity`, its checks and errors).
+        The QP controller's path (:meth:`~bfr_qp.qp.QPController.step`): a float64 array of
+        shape (nv,) that no one else holds or writes (the second copy of ``v`` that
+        :func:`~bfr_qp.qp.controller.accepted_step` fills beside the step's ``qdot``), and
+        finite: every stage's solution passed the check of its finite box and rows
+        (:func:`~bfr_qp.qp.fallback.rows_satisfied` fails on a NaN or an infinity) and was
+        clipped into that box. Anything else goes through :meth:`set_previous_velocity`,
+        its checks and errors.
         """
-        if math.isfinite(sum(qdot.tolist())):
-            self._qdot_prev = qdot.copy()
-            self._box = self._last_box = None
-        else:
-            self.set_previous_velocity(qdot)
+        self._qdot_prev = qdot
+        self._box = self._last_box = None
 
     # ------------------------------------------------------------------- rows
     def acceleration_box(self, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -207,6 +207,7 @@ class QPController(DeviationController):
         )
         self.memory = CurvatureEstimate(region)
         self.last_qdot: np.ndarray | None = None
+        self._kept_qdot = np.zeros(self.nv)  # the last solve's copy of its velocity (_solve)
         self._dt_set = -1.0  # dt last passed to the objective's and tracking's set_dt
 
     def _build_pieces(self, weight: np.ndarray | None, velocity_limits: bool) -> None:
@@ -320,7 +321,7 @@ class QPController(DeviationController):
         """
         result = self._checked_landing(q, t, dt)
         if self.acceleration_limit is not None:
-            self.acceleration_limit._set_step_velocity(result.qdot)
+            self.acceleration_limit._keep_step_velocity(self._kept_qdot)
         return result
 
     def _checked_landing(self, q: np.ndarray, t: float, dt: float) -> ControlStep:
@@ -524,7 +525,7 @@ class QPController(DeviationController):
         box = problem.box
         found = chain.direct(problem)
         n = problem.c.size
-        step = np.empty(3 * n + dev.delta.size + 1)  # v, dq, q + dq, predicted, |dq|^2
+        step = np.empty(4 * n + dev.delta.size + 1)  # v, dq, q + dq, v, predicted, |dq|^2
         if found is not None and checked_step(
             found[0],
             found[1].rows,
@@ -554,9 +555,10 @@ class QPController(DeviationController):
         v, x = step[:n], step[n : 2 * n]
         state.solved = (status, tried, slack, x)
         if self.curvature_correction:
-            self.remember_prediction(step[2 * n : 3 * n], t + dt, step[3 * n : -1])
+            self.remember_prediction(step[2 * n : 3 * n], t + dt, step[4 * n : -1])
             self.memory.record_step(x, float(step[-1]))
         self.last_qdot = v
+        self._kept_qdot = step[3 * n : 4 * n]  # v's own copy, for the acceleration limit
         reported = state.reported  # the deviation at (q, t), J_delta at t (the step's)
         if reported is not None and reported is not state.deviation:
             # dev is reported with the step Jacobian (and a re-solve's guess): reported.
@@ -683,12 +685,13 @@ def accepted_step(
 ) -> None:
     """The solver's velocity ``v`` clipped into the box, and the step's prediction.
 
-    Fills ``out``, shape ``(3 n + m + 1,)`` (one array the caller allocated: cheaper
-    than five, or one handed back): ``[v, dq, q + dq, predicted, |dq|^2]`` with ``v``
+    Fills ``out``, shape ``(4 n + m + 1,)`` (one array the caller allocated: cheaper
+    than six, or one handed back): ``[v, dq, q + dq, v, predicted, |dq|^2]`` with ``v``
     clipped into ``[lb / dt, ub / dt]`` (the box holds exactly), its displacement
-    ``dq = v dt``, where it lands (a model with ``nq == nv``, as the QP's), and the
-    first-order prediction ``delta + J dq + ff dt`` of the deviation there
-    (docs/conventions.md, section 1). Entry by entry, the operations of
+    ``dq = v dt``, where it lands (a model with ``nq == nv``, as the QP's), ``v`` once
+    more (the copy the acceleration limit keeps as the previous velocity, while the
+    caller hands the first out), and the first-order prediction ``delta + J dq + ff dt``
+    of the deviation there (docs/conventions.md, section 1). Entry by entry, the operations of
     ``np.minimum(np.maximum(v, lb / dt), ub / dt)``, ``v dt``, ``q + dq`` and
     ``delta + J dq + ff dt`` (the same numbers, without temporaries).
 
@@ -699,11 +702,12 @@ def accepted_step(
         out[j] = w
         out[n + j] = w * dt
         out[2 * n + j] = q[j] + w * dt
+        out[3 * n + j] = w
     dq = out[n : 2 * n]
     moved = np.dot(jacobian, dq)
     for i in range(m):
-        out[3 * n + i] = delta[i] + moved[i] + feedforward[i] * dt
-    out[3 * n + m] = np.dot(dq, dq)
+        out[4 * n + i] = delta[i] + moved[i] + feedforward[i] * dt
+    out[4 * n + m] = np.dot(dq, dq)
 
 
 @kernel
