@@ -234,9 +234,10 @@ def test_observed_curvature(seed: int) -> None:
         (np.array([2, 3], dtype=np.int64), True),
     ):
         for kappa in (None, rng.uniform(0, 10, axes.size)):
-            (miss_py, k_py), (miss_nb, k_nb) = _both(
-                observed_curvature, error, axes, tilt, 1e-7, kappa, 0.9
-            )
+            py, nb = np.full((2, axes.size), np.nan), np.full((2, axes.size), np.nan)
+            assert numpy_path(observed_curvature)(error, axes, tilt, 1e-7, kappa, 0.9, py) is None
+            observed_curvature(error, axes, tilt, 1e-7, kappa, 0.9, nb)
+            (miss_py, k_py), (miss_nb, k_nb) = py, nb
             np.testing.assert_array_equal(miss_py, miss_nb)
             np.testing.assert_allclose(k_py, k_nb, rtol=RTOL)
             e = np.abs(error)

@@ -344,8 +344,9 @@ class QPController(DeviationController):
                     break
                 # Solve again with this step's own curvature error (a fixed-point iteration),
                 # from the third on also held to the rows of the earlier ones (see _resolve).
-                guess, error = q_next - state.q, landed - predicted
-                result = self._resolve(state, guess, error, cuts, attempt >= 2)
+                # (the step's displacement: only a tilt cone's row reads it, see _resolve)
+                guess = None if self.region.tilt_cone is None else q_next - state.q
+                result = self._resolve(state, guess, landed - predicted, cuts, attempt >= 2)
                 if self._last is None:
                     break
         result.info = self._finished_info(state)
@@ -431,8 +432,11 @@ class QPController(DeviationController):
         region = self.region_limit.rows_at(dev, rate, bounds, state.bounds_next, dt)
         tracked = None
         if self.tracking_task is not None and b is not None:
-            rows = self.tracking_task.row_index  # J_A is read, never written (a view)
-            tracked = (dev.jacobian[rows], b)
+            # J_A is read, never written (a view); rows_at took it for the viability cap.
+            JA = self.region_limit._tracked_jacobian
+            if self.acceleration_limit is None or JA is None:
+                JA = dev.jacobian[self.tracking_task.row_index]
+            tracked = (JA, b)
         state.problem = problem = self.assembler.assemble(self.configuration, dt, region, tracked)
         if self._holds_joints:  # held joints: 0 <= dq_j <= 0 (bfr_qp.joint_selection)
             problem.box.lb = np.where(self.controlled, problem.box.lb, 0.0)
@@ -447,7 +451,7 @@ class QPController(DeviationController):
     def _resolve(
         self,
         state: _StepState,
-        guess: np.ndarray,
+        guess: np.ndarray | None,
         correction: np.ndarray,
         cuts: list[mink.Constraint] | None = None,
         keep: bool = False,
@@ -456,7 +460,8 @@ class QPController(DeviationController):
 
         ``guess`` is the displacement of the step being corrected: a tilt cone's row is
         the tangent where that step landed (:attr:`~bfr_qp.deviation.Deviation.step_guess`;
-        without a tilt cone nothing reads it and the deviation keeps ``None``).
+        without a tilt cone nothing reads it, the caller passes ``None`` and the deviation
+        keeps ``None``).
         ``cuts`` collects the region rows of this step's re-solves (the new ones are
         appended); with ``keep`` the rows of the earlier ones are kept with the new ones.
         At a corner of A, a box row and the cone's tangent (which turns with the

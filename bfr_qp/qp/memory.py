@@ -95,20 +95,21 @@ def observed_curvature(
     last_dq_sq: float,
     kappa: np.ndarray | None,
     decay: float,
-) -> np.ndarray:
-    """``[miss, kappa]`` of :meth:`CurvatureEstimate.observe`, shape (2, m).
+    out: np.ndarray,
+) -> None:
+    """``[miss, kappa]`` of :meth:`CurvatureEstimate.observe`, filled into ``out``, shape (2, m).
 
     ``miss`` bounds the error of each bounded coordinate: the coordinates of ``|error|``
     (:func:`~bfr_qp.coordinates.coordinate_rows`; exact for a box axis, and the
     coordinates are 1-Lipschitz in ``delta``). The new coefficient is
-    ``miss / |dq_prev|^2``, at least ``decay`` times the last one (``kappa``, if any).
+    ``miss / |dq_prev|^2``, at least ``decay`` times the last one (``kappa``, if any;
+    not a view of ``out``). A caller's array, not one handed back (numba boxes a
+    returned array for about 1 us).
     """
-    out = np.empty((2, axes.size))
     out[0] = coordinate_rows(np.abs(error).reshape(1, error.size), axes, tilt)[0]
     out[1] = out[0] / max(last_dq_sq, 1e-300)
     if kappa is not None:
         out[1] = np.maximum(out[1], decay * kappa)
-    return out
 
 
 @kernel
@@ -185,6 +186,7 @@ class CurvatureEstimate:
         self.applied_correction: np.ndarray | None = None
         self._last_dq_sq = 0.0
         self.miss: np.ndarray | None = None  # the last error on the bounded coordinates
+        self._shape = (2, self.axes.size)  # of observed_curvature's rows
 
     def observe(self, error: np.ndarray | None) -> None:
         """Record the prediction error of the last step (``None``: no estimate)."""
@@ -192,8 +194,9 @@ class CurvatureEstimate:
         if error is None:
             self.kappa = self.miss = None
             return
-        observed = observed_curvature(
-            error, self.axes, self.tilt, self._last_dq_sq, self.kappa, KAPPA_DECAY
+        observed = np.empty(self._shape)  # a new one: readers may hold the last miss, kappa
+        observed_curvature(
+            error, self.axes, self.tilt, self._last_dq_sq, self.kappa, KAPPA_DECAY, observed
         )
         self.miss, self.kappa = observed[0], observed[1]
 

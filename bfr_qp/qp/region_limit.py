@@ -97,6 +97,8 @@ def _constraint(G: np.ndarray, h: np.ndarray) -> mink.Constraint:
 
 _NEW_TUPLE = tuple.__new__
 _EMPTY = np.empty
+_FLOAT = np.dtype(float)
+_SIX = (6,)
 
 
 class _RowLayout(NamedTuple):
@@ -519,9 +521,14 @@ class RegionLimit(mink.Limit):
         prediction of the next step and kept until replaced (``None``: no correction).
         Once :meth:`set_last_integration` is used, the limit's memory sets it instead.
         """
-        if error is not None:
+        if error is not None and not (
+            type(error) is np.ndarray
+            and error.dtype is _FLOAT
+            and error.shape == _SIX
+            and math.isfinite(sum(error.tolist()))  # the usual case, checked cheaply
+        ):
             error = np.asarray(error, dtype=float)
-            if error.shape != (6,) or not all(map(math.isfinite, error.tolist())):
+            if error.shape != _SIX or not all(map(math.isfinite, error.tolist())):
                 # A NaN here would turn every region row into NaN: no bound held.
                 raise InvalidParameterError(
                     f"prediction error must be 6 finite numbers, got {error.tolist()}"
@@ -593,6 +600,7 @@ class RegionLimit(mink.Limit):
 
         """
         if self.acceleration_limits is not None:  # what the viability cap needs
+            # (a view of J_A, read, never written: QPController's tracked rows take it too)
             self._tracked_jacobian = deviation.jacobian[self._tracked_rows]
         coordinates = bounded_coordinates(self.region, deviation, rate, dt, bounds, bounds_next)
         return self.constraint(coordinates, dt)
