@@ -293,3 +293,69 @@ def test_joint_box_parts_follow_the_step(panda):
     qp.joint_box(q + 0.01, DT)  # the next evaluation leaves the first one's parts alone
     np.testing.assert_array_equal(lo, qdot * DT - acc.acceleration * DT * DT)
     assert np.all(lb <= ub)
+
+
+def test_objective_and_clipped_box_kernel():
+    """``objective_and_clipped_box`` = its numpy path (1e-12) = the two kernels, bit for bit."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.joint_limits import JointLimitPotential, joint_limit_gradient
+    from bfr_qp.qp import AccelerationLimit
+    from bfr_qp.qp.assembly import JointBox, clipped_joint_box, objective_and_clipped_box
+
+    panda = load_robot("panda")
+    model = panda.model
+    potential = JointLimitPotential(model)
+    limit = AccelerationLimit(model, np.full(model.nv, 10.0))
+    box_of = JointBox(mink.ConfigurationLimit(model, gain=0.95), None, limit)
+    rng = np.random.default_rng(8)
+    lower, upper = model.jnt_range[:, 0].copy(), model.jnt_range[:, 1].copy()
+    for _ in range(20):
+        q = rng.uniform(lower - 0.05, upper + 0.05)
+        limit.reset(rng.uniform(-1.0, 1.0, model.nv))
+        vel = rng.uniform(0.001, 0.01, model.nv)
+        JA = rng.standard_normal((int(rng.integers(0, 4)), model.nv))
+        gain = rng.uniform(0.0, 5.0, model.nv)
+        table = box_of.limit_table(-vel, vel)
+        grad = (potential.indices, potential.middle, potential._half_width_squared, gain, DT)
+        rest = (table, JA, limit.qdot_prev, 0.95, 0.5, DT)
+        results = []
+        for kernel in (numpy_path(objective_and_clipped_box), objective_and_clipped_box):
+            c, out = np.empty(model.nv), np.empty((11, model.nv))
+            results.append((kernel(q, *grad, *rest, c, out), c, out))
+        (k_py, c_py, out_py), (k_nb, c_nb, out_nb) = results
+        assert k_py == k_nb
+        np.testing.assert_allclose(c_nb, c_py, rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(out_nb, out_py, rtol=1e-12, atol=1e-300)
+        c_ref, out_ref = np.empty(model.nv), np.empty((11, model.nv))
+        numpy_path(joint_limit_gradient)(q, *grad, c_ref)
+        assert numpy_path(clipped_joint_box)(q, *rest, out_ref) == k_py
+        np.testing.assert_array_equal(c_py, c_ref)
+        np.testing.assert_array_equal(out_py, out_ref)
+        np.testing.assert_array_equal(c_py, potential.scaled_gradient(q, gain, DT))
+
+
+def test_assembled_objective_and_box_by_one_call_equal_the_two(panda):
+    """The default QP's objective and box (one kernel call) = objective_terms and compute."""
+    qp = QPController(panda, _circle(panda), REGION)
+    assembler, acc = qp.assembler, qp.acceleration_limit
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q = panda.lower + (panda.upper - panda.lower) * rng.uniform(0.05, 0.95, 7)
+        qdot = rng.normal(0.0, 0.5, 7)
+        qp.step(q, 0.5, DT)  # sets dt, gains and the Hessian memo
+        qp.configuration.update(q)
+        JA = rng.standard_normal((2, 7))
+        acc.set_previous_velocity(qdot)
+        fused = assembler._objective_and_box(qp.configuration, DT, JA)
+        assert fused is not None
+        H, c, box = fused
+        H_ref, c_ref = assembler.objective_terms(qp.configuration)
+        box_ref = qp.box.compute(qp.configuration, DT, JA)
+        assert H is H_ref
+        np.testing.assert_array_equal(c, c_ref)
+        np.testing.assert_array_equal(box.lb, box_ref.lb)
+        np.testing.assert_array_equal(box.ub, box_ref.ub)
+        np.testing.assert_array_equal(box.clipped, box_ref.clipped)
+        assert list(box.parts) == list(box_ref.parts)
+        for key in box.parts:
+            np.testing.assert_array_equal(box.parts[key], box_ref.parts[key])

@@ -32,6 +32,7 @@ import numpy as np
 
 from ..compiled import kernel
 from ..exceptions import InvalidParameterError
+from ..joint_limits import JointLimitPotential, joint_limit_gradient
 from ..viability import _maximum, _minimum
 from .acceleration_limit import _NO_DOFS, AccelerationLimit, _read_only, _tracked_clipped_box
 from .region_limit import RegionLimit
@@ -314,7 +315,8 @@ class JointBox:
         :func:`clipped_joint_box` fills the position, velocity and clipped boxes in one
         array, which the box's parts read when asked for (:class:`_JointBoxParts`); where
         its Gram factorisation is not safe (or a position is not finite) the clip is
-        :meth:`~bfr_qp.qp.AccelerationLimit._clip_tracked`'s, with its fallback and errors.
+        :meth:`~bfr_qp.qp.AccelerationLimit._clip_tracked`'s, with its fallback and errors
+        (:meth:`_clipped_box`).
         """
         acc = self.acceleration_limit
         assert acc is not None
@@ -323,6 +325,25 @@ class JointBox:
         out = _EMPTY(self._shapes[1])
         gain = self.configuration_limit.gain
         clipped = clipped_joint_box(qpos, table, JA, acc._qdot_prev, gain, share, float(dt), out)
+        return self._clipped_box(qpos, dt, out, clipped, tracked_jacobian, vel_lb, vel_ub)
+
+    def _clipped_box(
+        self,
+        qpos: np.ndarray,
+        dt: float,
+        out: np.ndarray,
+        clipped: int,
+        tracked_jacobian: np.ndarray | None,
+        vel_lb: np.ndarray,
+        vel_ub: np.ndarray,
+    ) -> Box:
+        """The :class:`Box` of :func:`clipped_joint_box`'s rows ``out`` and its result ``clipped``.
+
+        ``clipped < 0`` (the kernel was not ok): the clip is
+        :meth:`~bfr_qp.qp.AccelerationLimit._clip_tracked`'s, into ``out[4:]``.
+        """
+        acc = self.acceleration_limit
+        assert acc is not None
         if clipped < 0:
             acc._clip_tracked(qpos, dt, out[0], out[1], tracked_jacobian, self.braking_share)
             out[4:] = acc._rows[acc._offset : acc._offset + 7]
@@ -498,7 +519,6 @@ class ProblemAssembler:
                 ``compute_jacobian`` and ``-gain * compute_error``.
 
         """
-        H, c = self.objective_terms(configuration)
         if region is not None and region.G is not None and not self.extra_limits:
             assert region.h is not None  # the region rows alone (row_blocks' result)
             blocks, n_region = [RowBlock("region", region.G, region.h)], region.h.size
@@ -511,8 +531,68 @@ class ProblemAssembler:
         elif self.tracking is not None:
             A = self.tracking.compute_jacobian(configuration)
             b = -self.tracking.gain * self.tracking.compute_error(configuration)
-        box = self.joint_box.compute(configuration, dt, A)
+        fused = self._objective_and_box(configuration, dt, A)
+        if fused is None:
+            H, c = self.objective_terms(configuration)
+            box = self.joint_box.compute(configuration, dt, A)
+        else:
+            H, c, box = fused
         return StepProblem(H, c, blocks, n_region, A, b, box, dt)
+
+    def _objective_and_box(
+        self, configuration: mink.Configuration, dt: float, A: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, Box] | None:
+        """:meth:`objective_terms` and ``joint_box.compute`` by one kernel call, where it applies.
+
+        The common case of the default QP: no extra tasks, ``W = I`` (``c`` is
+        :meth:`~bfr_qp.qp.JointLimitObjective.negative_target` of the joint-limit
+        potential), a direct box with an acceleration limit, and float64 arrays of the
+        model's shape. :func:`objective_and_clipped_box` fills ``c`` and the box's rows;
+        the same numbers as the two calls (one kernel entry fewer a step). ``None``
+        otherwise: the caller makes the two calls, with their checks and errors.
+        """
+        memo, objective, joint_box = self._hessian, self.objective, self.joint_box
+        acc, potential = joint_box.acceleration_limit, objective.potential
+        if (
+            self.extra_tasks
+            or memo is None
+            or memo[0] is not objective.weight
+            or memo[1] != self.damping
+            or not memo[3]
+            or acc is None
+            or not joint_box._direct
+            or type(potential) is not JointLimitPotential
+            or objective.dt is None
+        ):
+            return None
+        gain = objective.kn if objective.gains is None else objective.gains
+        q = configuration.data.qpos
+        shape = potential._shape
+        if not (
+            _float_vector(q, shape) and isinstance(gain, np.ndarray) and _float_vector(gain, shape)
+        ):
+            return None
+        vel_lb, vel_ub = joint_box.velocity_part(configuration, dt)
+        table = joint_box._limits(vel_lb, vel_ub)
+        JA, share = acc._tracked_inputs(A, joint_box.braking_share)
+        c, out = _EMPTY(potential.nv), _EMPTY(joint_box._shapes[1])
+        clipped = objective_and_clipped_box(
+            q,
+            potential.indices,
+            potential.middle,
+            potential._half_width_squared,
+            gain,
+            float(objective.dt),
+            table,
+            JA,
+            acc._qdot_prev,
+            joint_box.configuration_limit.gain,
+            share,
+            float(dt),
+            c,
+            out,
+        )
+        return memo[2], c, joint_box._clipped_box(q, dt, out, clipped, A, vel_lb, vel_ub)
 
     def objective_terms(self, configuration: mink.Configuration) -> tuple[np.ndarray, np.ndarray]:
         """``(H, c)``: the secondary objective, the damping, then every extra task.
@@ -597,3 +677,38 @@ def _region_block(region: mink.Constraint) -> RowBlock | None:
         return None
     assert region.G is not None and region.h is not None
     return RowBlock("region", region.G, region.h)
+
+
+def _float_vector(value: object, shape: tuple[int]) -> bool:
+    """Whether ``value`` is a float64 array of ``shape`` (the kernels' inputs as they are)."""
+    return type(value) is np.ndarray and value.dtype == np.float64 and value.shape == shape
+
+
+@kernel
+def objective_and_clipped_box(
+    q: np.ndarray,
+    indices: np.ndarray,
+    middle: np.ndarray,
+    half_width_squared: np.ndarray,
+    gain: np.ndarray,
+    scale_dt: float,
+    table: np.ndarray,
+    JA: np.ndarray,
+    qdot_prev: np.ndarray,
+    limit_gain: float,
+    share: float,
+    dt: float,
+    c: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """The objective's ``c`` and the clipped joint box in one call (a kernel).
+
+    :func:`~bfr_qp.joint_limits.joint_limit_gradient` of ``q`` (the joint-limit
+    potential's ``indices``, ``middle``, ``half_width_squared``, times ``gain`` and
+    ``scale_dt``) into ``c``: ``k_n grad H dt``, the linear term ``-W qdot_n dt`` when
+    ``W = I`` (:meth:`~bfr_qp.qp.JointLimitObjective.negative_target`); then
+    :func:`clipped_joint_box` of ``q`` with the rest into ``out``, whose result it
+    returns. Both read the same configuration (``nq == nv``).
+    """
+    joint_limit_gradient(q, indices, middle, half_width_squared, gain, scale_dt, c)
+    return clipped_joint_box(q, table, JA, qdot_prev, limit_gain, share, dt, out)
