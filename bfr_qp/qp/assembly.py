@@ -531,7 +531,9 @@ class ProblemAssembler:
         elif self.tracking is not None:
             A = self.tracking.compute_jacobian(configuration)
             b = -self.tracking.gain * self.tracking.compute_error(configuration)
-        fused = self._objective_and_box(configuration, dt, A)
+        fused = None  # without acceleration limits, the two calls (no fused kernel)
+        if self.joint_box.acceleration_limit is not None:
+            fused = self._objective_and_box(configuration, dt, A)
         if fused is None:
             H, c = self.objective_terms(configuration)
             box = self.joint_box.compute(configuration, dt, A)
