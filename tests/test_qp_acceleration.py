@@ -296,11 +296,12 @@ def test_joint_box_parts_follow_the_step(panda):
 
 
 def test_objective_and_clipped_box_kernel():
-    """``objective_and_clipped_box`` = its numpy path (1e-12) = the two kernels, bit for bit."""
+    """``objective_and_clipped_box`` = its numpy path (1e-12) = the three kernels, bit for bit."""
     from bfr_qp.compiled import numpy_path
     from bfr_qp.joint_limits import JointLimitPotential, joint_limit_gradient
     from bfr_qp.qp import AccelerationLimit
     from bfr_qp.qp.assembly import JointBox, clipped_joint_box, objective_and_clipped_box
+    from bfr_qp.qp.tracking_task import tracked_rows
 
     panda = load_robot("panda")
     model = panda.model
@@ -318,19 +319,25 @@ def test_objective_and_clipped_box_kernel():
         table = box_of.limit_table(-vel, vel)
         grad = (potential.indices, potential.middle, potential._half_width_squared, gain, DT)
         rest = (table, JA, limit.qdot_prev, 0.95, 0.5, DT)
+        axes = np.sort(rng.choice(6, size=int(rng.integers(0, 4)), replace=False)).astype(np.int64)
+        delta, rate = rng.normal(size=6), rng.normal(size=6)
+        rows = (delta, rate, axes, rng.uniform(0.1, 1.0, axes.size), 10.0, -0.01)
         results = []
         for kernel in (numpy_path(objective_and_clipped_box), objective_and_clipped_box):
-            c, out = np.empty(model.nv), np.empty((11, model.nv))
-            results.append((kernel(q, *grad, *rest, c, out), c, out))
-        (k_py, c_py, out_py), (k_nb, c_nb, out_nb) = results
+            c, out, b = np.empty(model.nv), np.empty((11, model.nv)), np.empty(axes.size)
+            results.append((kernel(q, *grad, *rest, c, out, *rows, b), c, out, b))
+        (k_py, c_py, out_py, b_py), (k_nb, c_nb, out_nb, b_nb) = results
         assert k_py == k_nb
         np.testing.assert_allclose(c_nb, c_py, rtol=1e-12, atol=1e-300)
         np.testing.assert_allclose(out_nb, out_py, rtol=1e-12, atol=1e-300)
-        c_ref, out_ref = np.empty(model.nv), np.empty((11, model.nv))
+        np.testing.assert_allclose(b_nb, b_py, rtol=1e-12, atol=1e-300)
+        c_ref, out_ref, b_ref = np.empty(model.nv), np.empty((11, model.nv)), np.empty(axes.size)
         numpy_path(joint_limit_gradient)(q, *grad, c_ref)
         assert numpy_path(clipped_joint_box)(q, *rest, out_ref) == k_py
+        numpy_path(tracked_rows)(*rows, b_ref)
         np.testing.assert_array_equal(c_py, c_ref)
         np.testing.assert_array_equal(out_py, out_ref)
+        np.testing.assert_array_equal(b_py, b_ref)
         np.testing.assert_array_equal(c_py, potential.scaled_gradient(q, gain, DT))
 
 
@@ -346,9 +353,12 @@ def test_assembled_objective_and_box_by_one_call_equal_the_two(panda):
         qp.configuration.update(q)
         JA = rng.standard_normal((2, 7))
         acc.set_previous_velocity(qdot)
-        fused = assembler._objective_and_box(qp.configuration, DT, JA)
+        dev, rate = qp.evaluate_step(q, 0.5, DT, qp.feedforward)[4], rng.normal(size=6)
+        fused = assembler._objective_and_box(qp.configuration, DT, JA, (dev, rate))
         assert fused is not None
-        H, c, box = fused
+        H, c, box, b = fused
+        np.testing.assert_array_equal(b, qp.tracking_task.displacement_at(dev, rate))
+        assert assembler._objective_and_box(qp.configuration, DT, JA)[3] is None
         H_ref, c_ref = assembler.objective_terms(qp.configuration)
         box_ref = qp.box.compute(qp.configuration, DT, JA)
         assert H is H_ref

@@ -31,13 +31,14 @@ import mink
 import numpy as np
 
 from ..compiled import kernel
+from ..deviation import Deviation
 from ..exceptions import InvalidParameterError
 from ..joint_limits import JointLimitPotential, joint_limit_gradient
 from ..viability import _maximum, _minimum
 from .acceleration_limit import _NO_DOFS, AccelerationLimit, _read_only, _tracked_clipped_box
 from .region_limit import RegionLimit
 from .secondary_task import JointLimitObjective
-from .tracking_task import TrackingTask
+from .tracking_task import TrackingTask, tracked_rows
 
 UNBOUNDED = 1e7
 """Box entry standing for "no bound" (finite for every solver)."""
@@ -45,6 +46,16 @@ UNBOUNDED = 1e7
 _EMPTY = np.empty  # called with kept shape tuples on the hot path
 _NONE_CLIPPED = np.zeros(0, dtype=int)  # Box.clipped of a box no clip rule moved (shared)
 _NONE_CLIPPED.setflags(write=False)
+# objective_and_clipped_box's tracked-row inputs when it forms no b (no tracked rows).
+_NO_TRACKED_ROWS = (
+    np.zeros(6),
+    np.zeros(6),
+    np.zeros(0, dtype=np.int64),
+    np.zeros(0),
+    1.0,
+    0.0,
+    np.zeros(0),
+)
 
 
 @dataclass(slots=True)
@@ -505,7 +516,8 @@ class ProblemAssembler:
         configuration: mink.Configuration,
         dt: float,
         region: mink.Constraint | None = None,
-        tracked: tuple[np.ndarray, np.ndarray] | None = None,
+        tracked: tuple[np.ndarray, np.ndarray | None] | None = None,
+        tracked_at: tuple[Deviation, np.ndarray] | None = None,
     ) -> StepProblem:
         """The QP at the configuration's ``q`` (pieces' times and ``dt`` already set).
 
@@ -517,6 +529,9 @@ class ProblemAssembler:
             tracked: The tracked rows ``(A, b)``, if the caller built them
                 (``TrackingTask.displacement_at``); default: the tracking task's
                 ``compute_jacobian`` and ``-gain * compute_error``.
+            tracked_at: ``(deviation, rate)``: ``b`` is formed here, as
+                ``TrackingTask.displacement_at(deviation, rate)`` (in the objective's and
+                box's kernel call where that applies), and ``tracked`` gives ``A`` alone.
 
         """
         if region is not None and region.G is not None and not self.extra_limits:
@@ -531,27 +546,37 @@ class ProblemAssembler:
         elif self.tracking is not None:
             A = self.tracking.compute_jacobian(configuration)
             b = -self.tracking.gain * self.tracking.compute_error(configuration)
-        fused = None  # without acceleration limits, the two calls (no fused kernel)
+        fused = None  # without acceleration limits, the separate calls (no fused kernel)
         if self.joint_box.acceleration_limit is not None:
-            fused = self._objective_and_box(configuration, dt, A)
+            fused = self._objective_and_box(configuration, dt, A, tracked_at)
         if fused is None:
             H, c = self.objective_terms(configuration)
             box = self.joint_box.compute(configuration, dt, A)
+            if tracked_at is not None and self.tracking is not None:
+                b = self.tracking.displacement_at(*tracked_at)
         else:
-            H, c, box = fused
+            H, c, box, b_at = fused
+            if tracked_at is not None:
+                b = b_at
         return StepProblem(H, c, blocks, n_region, A, b, box, dt)
 
     def _objective_and_box(
-        self, configuration: mink.Configuration, dt: float, A: np.ndarray | None
-    ) -> tuple[np.ndarray, np.ndarray, Box] | None:
+        self,
+        configuration: mink.Configuration,
+        dt: float,
+        A: np.ndarray | None,
+        tracked_at: tuple[Deviation, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, Box, np.ndarray | None] | None:
         """:meth:`objective_terms` and ``joint_box.compute`` by one kernel call, where it applies.
 
         The common case of the default QP: no extra tasks, ``W = I`` (``c`` is
         :meth:`~bfr_qp.qp.JointLimitObjective.negative_target` of the joint-limit
         potential), a direct box with an acceleration limit, and float64 arrays of the
         model's shape. :func:`objective_and_clipped_box` fills ``c`` and the box's rows;
-        the same numbers as the two calls (one kernel entry fewer a step). ``None``
-        otherwise: the caller makes the two calls, with their checks and errors.
+        the same numbers as the two calls (one kernel entry fewer a step), and with
+        ``tracked_at`` also the tracked rows' ``b`` (:func:`~bfr_qp.qp.tracking_task.tracked_rows`
+        as ``TrackingTask.displacement_at`` calls it; ``None`` without it). ``None``
+        otherwise: the caller makes the separate calls, with their checks and errors.
         """
         memo, objective, joint_box = self._hessian, self.objective, self.joint_box
         acc, potential = joint_box.acceleration_limit, objective.potential
@@ -578,6 +603,12 @@ class ProblemAssembler:
         table = joint_box._limits(vel_lb, vel_ub)
         JA, share = acc._tracked_inputs(A, joint_box.braking_share)
         c, out = _EMPTY(potential.nv), _EMPTY(joint_box._shapes[1])
+        task, b = self.tracking, None
+        rows = _NO_TRACKED_ROWS
+        if tracked_at is not None and task is not None:
+            b = _EMPTY(task.k)
+            dev, rate = tracked_at
+            rows = (dev.delta, rate, task._axes_int, task._kp_ratio, task.kp_ref, -task.gain, b)
         clipped = objective_and_clipped_box(
             q,
             potential.indices,
@@ -593,8 +624,9 @@ class ProblemAssembler:
             float(dt),
             c,
             out,
+            *rows,
         )
-        return memo[2], c, joint_box._clipped_box(q, dt, out, clipped, A, vel_lb, vel_ub)
+        return memo[2], c, joint_box._clipped_box(q, dt, out, clipped, A, vel_lb, vel_ub), b
 
     def objective_terms(self, configuration: mink.Configuration) -> tuple[np.ndarray, np.ndarray]:
         """``(H, c)``: the secondary objective, the damping, then every extra task.
@@ -702,15 +734,26 @@ def objective_and_clipped_box(
     dt: float,
     c: np.ndarray,
     out: np.ndarray,
+    delta: np.ndarray,
+    rate: np.ndarray,
+    axes: np.ndarray,
+    ratio: np.ndarray,
+    kp_ref: float,
+    scale: float,
+    b: np.ndarray,
 ) -> int:
-    """The objective's ``c`` and the clipped joint box in one call (a kernel).
+    """The objective's ``c``, the clipped joint box and the tracked ``b`` in one call (a kernel).
 
     :func:`~bfr_qp.joint_limits.joint_limit_gradient` of ``q`` (the joint-limit
     potential's ``indices``, ``middle``, ``half_width_squared``, times ``gain`` and
     ``scale_dt``) into ``c``: ``k_n grad H dt``, the linear term ``-W qdot_n dt`` when
     ``W = I`` (:meth:`~bfr_qp.qp.JointLimitObjective.negative_target`); then
     :func:`clipped_joint_box` of ``q`` with the rest into ``out``, whose result it
-    returns. Both read the same configuration (``nq == nv``).
+    returns (both read the same configuration, ``nq == nv``); then
+    :func:`~bfr_qp.qp.tracking_task.tracked_rows` of ``delta``, ``rate``, ``axes``,
+    ``ratio``, ``kp_ref``, ``scale`` into ``b`` (nothing for empty ``axes``).
     """
     joint_limit_gradient(q, indices, middle, half_width_squared, gain, scale_dt, c)
-    return clipped_joint_box(q, table, JA, qdot_prev, limit_gain, share, dt, out)
+    clipped = clipped_joint_box(q, table, JA, qdot_prev, limit_gain, share, dt, out)
+    tracked_rows(delta, rate, axes, ratio, kp_ref, scale, b)
+    return clipped

@@ -428,16 +428,19 @@ class QPController(DeviationController):
         reported, dev = dev, step
         state = _StepState(q, t, dt, nominal, dev, bounds, self.region_limit.bounds_after(dt), ff)
         state.reported = reported
-        rate, b = self._corrected(state, correction)
+        # Without a correction the tracked b is formed by the assembler (its kernel call).
+        rate, b = (ff, None) if correction is None else self._corrected(state, correction)
         region = self.region_limit.rows_at(dev, rate, bounds, state.bounds_next, dt)
-        tracked = None
-        if self.tracking_task is not None and b is not None:
+        tracked, at = None, None if b is not None else (dev, rate)
+        if self.tracking_task is not None:
             # J_A is read, never written (a view); rows_at took it for the viability cap.
             JA = self.region_limit._tracked_jacobian
             if self.acceleration_limit is None or JA is None:
                 JA = dev.jacobian[self.tracking_task.row_index]
             tracked = (JA, b)
-        state.problem = problem = self.assembler.assemble(self.configuration, dt, region, tracked)
+        state.problem = problem = self.assembler.assemble(
+            self.configuration, dt, region, tracked, at
+        )
         if self._holds_joints:  # held joints: 0 <= dq_j <= 0 (bfr_qp.joint_selection)
             problem.box.lb = np.where(self.controlled, problem.box.lb, 0.0)
             problem.box.ub = np.where(self.controlled, problem.box.ub, 0.0)
