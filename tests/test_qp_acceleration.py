@@ -369,3 +369,49 @@ def test_assembled_objective_and_box_by_one_call_equal_the_two(panda):
         assert list(box.parts) == list(box_ref.parts)
         for key in box.parts:
             np.testing.assert_array_equal(box.parts[key], box_ref.parts[key])
+
+
+def test_objective_and_joint_box_kernel_and_route(panda):
+    """Without acceleration limits: the one call = its numpy path = the three kernels,
+    and the assembler's route = objective_terms, compute and displacement_at, bit for bit."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.qp.assembly import objective_and_joint_box
+
+    qp = QPController(panda, _circle(panda), REGION, acceleration_limits=False)
+    assembler, task = qp.assembler, qp.tracking_task
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        q = panda.lower + (panda.upper - panda.lower) * rng.uniform(0.05, 0.95, 7)
+        qp.step(q, 0.5, DT)
+        qp.configuration.update(q)
+        dev, rate = qp.evaluate_step(q, 0.5, DT, qp.feedforward)[4], rng.normal(size=6)
+        JA = dev.jacobian[task.row_index]
+        fused = assembler._objective_and_box(qp.configuration, DT, JA, (dev, rate))
+        assert fused is not None
+        H, c, box, b = fused
+        H_ref, c_ref = assembler.objective_terms(qp.configuration)
+        box_ref = qp.box.compute(qp.configuration, DT, JA)
+        assert H is H_ref
+        np.testing.assert_array_equal(c, c_ref)
+        np.testing.assert_array_equal(b, task.displacement_at(dev, rate))
+        np.testing.assert_array_equal(box.lb, box_ref.lb)
+        np.testing.assert_array_equal(box.ub, box_ref.ub)
+        assert list(box.parts) == list(box_ref.parts)
+        for key in box.parts:
+            np.testing.assert_array_equal(box.parts[key], box_ref.parts[key])
+        potential = qp.objective.potential
+        vel_lb, vel_ub = qp.box.velocity_part(qp.configuration, DT)
+        table = qp.box._limits(vel_lb, vel_ub)
+        grad = (q, potential.indices, potential.middle, potential._half_width_squared)
+        rows = (dev.delta, rate, task._axes_int, task._kp_ratio, task.kp_ref, -task.gain)
+        outs = []
+        for kernel in (numpy_path(objective_and_joint_box), objective_and_joint_box):
+            c_k, box_k, b_k = np.empty(7), np.empty((4, 7)), np.empty(task.k)
+            gains = qp.objective.gains
+            kernel(*grad, gains, DT, table, 0.95, c_k, box_k, *rows, b_k)
+            outs.append((c_k, box_k, b_k))
+        for x, y in zip(outs[0], outs[1], strict=True):
+            np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-300)
+        np.testing.assert_array_equal(outs[0][0], c_ref)
+        np.testing.assert_array_equal(outs[0][1][0], box_ref.lb)
+        np.testing.assert_array_equal(outs[0][2], b)

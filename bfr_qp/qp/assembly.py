@@ -546,9 +546,7 @@ class ProblemAssembler:
         elif self.tracking is not None:
             A = self.tracking.compute_jacobian(configuration)
             b = -self.tracking.gain * self.tracking.compute_error(configuration)
-        fused = None  # without acceleration limits, the separate calls (no fused kernel)
-        if self.joint_box.acceleration_limit is not None:
-            fused = self._objective_and_box(configuration, dt, A, tracked_at)
+        fused = self._objective_and_box(configuration, dt, A, tracked_at)
         if fused is None:
             H, c = self.objective_terms(configuration)
             box = self.joint_box.compute(configuration, dt, A)
@@ -571,8 +569,9 @@ class ProblemAssembler:
 
         The common case of the default QP: no extra tasks, ``W = I`` (``c`` is
         :meth:`~bfr_qp.qp.JointLimitObjective.negative_target` of the joint-limit
-        potential), a direct box with an acceleration limit, and float64 arrays of the
-        model's shape. :func:`objective_and_clipped_box` fills ``c`` and the box's rows;
+        potential), a direct box, and float64 arrays of the model's shape.
+        :func:`objective_and_clipped_box` (with an acceleration limit) or
+        :func:`objective_and_joint_box` (without) fills ``c`` and the box's rows;
         the same numbers as the two calls (one kernel entry fewer a step), and with
         ``tracked_at`` also the tracked rows' ``b`` (:func:`~bfr_qp.qp.tracking_task.tracked_rows`
         as ``TrackingTask.displacement_at`` calls it; ``None`` without it). ``None``
@@ -586,7 +585,6 @@ class ProblemAssembler:
             or memo[0] is not objective.weight
             or memo[1] != self.damping
             or not memo[3]
-            or acc is None
             or not joint_box._direct
             or type(potential) is not JointLimitPotential
             or objective.dt is None
@@ -601,25 +599,33 @@ class ProblemAssembler:
             return None
         vel_lb, vel_ub = joint_box.velocity_part(configuration, dt)
         table = joint_box._limits(vel_lb, vel_ub)
-        JA, share = acc._tracked_inputs(A, joint_box.braking_share)
-        c, out = _EMPTY(potential.nv), _EMPTY(joint_box._shapes[1])
         task, b = self.tracking, None
         rows = _NO_TRACKED_ROWS
         if tracked_at is not None and task is not None:
             b = _EMPTY(task.k)
             dev, rate = tracked_at
             rows = (dev.delta, rate, task._axes_int, task._kp_ratio, task.kp_ref, -task.gain, b)
+        indices, middle, hw2 = potential.indices, potential.middle, potential._half_width_squared
+        c, sdt = _EMPTY(potential.nv), float(objective.dt)
+        limit_gain = joint_box.configuration_limit.gain
+        if acc is None:
+            box = _EMPTY(joint_box._shapes[0])
+            args = (q, indices, middle, hw2, gain, sdt, table, limit_gain, c, box)
+            objective_and_joint_box(*args, *rows)
+            return memo[2], c, Box(box[0], box[1], _JointBoxParts(box, vel_lb, vel_ub)), b
+        JA, share = acc._tracked_inputs(A, joint_box.braking_share)
+        out = _EMPTY(joint_box._shapes[1])
         clipped = objective_and_clipped_box(
             q,
-            potential.indices,
-            potential.middle,
-            potential._half_width_squared,
+            indices,
+            middle,
+            hw2,
             gain,
-            float(objective.dt),
+            sdt,
             table,
             JA,
             acc._qdot_prev,
-            joint_box.configuration_limit.gain,
+            limit_gain,
             share,
             float(dt),
             c,
@@ -757,3 +763,34 @@ def objective_and_clipped_box(
     clipped = clipped_joint_box(q, table, JA, qdot_prev, limit_gain, share, dt, out)
     tracked_rows(delta, rate, axes, ratio, kp_ref, scale, b)
     return clipped
+
+
+@kernel
+def objective_and_joint_box(
+    q: np.ndarray,
+    indices: np.ndarray,
+    middle: np.ndarray,
+    half_width_squared: np.ndarray,
+    gain: np.ndarray,
+    scale_dt: float,
+    table: np.ndarray,
+    limit_gain: float,
+    c: np.ndarray,
+    out: np.ndarray,
+    delta: np.ndarray,
+    rate: np.ndarray,
+    axes: np.ndarray,
+    ratio: np.ndarray,
+    kp_ref: float,
+    scale: float,
+    b: np.ndarray,
+) -> None:
+    """:func:`objective_and_clipped_box` without acceleration limits (a kernel).
+
+    :func:`~bfr_qp.joint_limits.joint_limit_gradient` into ``c``, :func:`joint_box` of
+    ``q`` (``table`` of shape (5, nv)) into ``out`` (shape (4, nv)), then
+    :func:`~bfr_qp.qp.tracking_task.tracked_rows` into ``b``.
+    """
+    joint_limit_gradient(q, indices, middle, half_width_squared, gain, scale_dt, c)
+    joint_box(q, table, limit_gain, out)
+    tracked_rows(delta, rate, axes, ratio, kp_ref, scale, b)
