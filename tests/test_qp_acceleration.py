@@ -293,3 +293,125 @@ def test_joint_box_parts_follow_the_step(panda):
     qp.joint_box(q + 0.01, DT)  # the next evaluation leaves the first one's parts alone
     np.testing.assert_array_equal(lo, qdot * DT - acc.acceleration * DT * DT)
     assert np.all(lb <= ub)
+
+
+def test_objective_and_clipped_box_kernel():
+    """``objective_and_clipped_box`` = its numpy path (1e-12) = the three kernels, bit for bit."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.joint_limits import JointLimitPotential, joint_limit_gradient
+    from bfr_qp.qp import AccelerationLimit
+    from bfr_qp.qp.assembly import JointBox, clipped_joint_box, objective_and_clipped_box
+    from bfr_qp.qp.tracking_task import tracked_rows
+
+    panda = load_robot("panda")
+    model = panda.model
+    potential = JointLimitPotential(model)
+    limit = AccelerationLimit(model, np.full(model.nv, 10.0))
+    box_of = JointBox(mink.ConfigurationLimit(model, gain=0.95), None, limit)
+    rng = np.random.default_rng(8)
+    lower, upper = model.jnt_range[:, 0].copy(), model.jnt_range[:, 1].copy()
+    for _ in range(20):
+        q = rng.uniform(lower - 0.05, upper + 0.05)
+        limit.reset(rng.uniform(-1.0, 1.0, model.nv))
+        vel = rng.uniform(0.001, 0.01, model.nv)
+        JA = rng.standard_normal((int(rng.integers(0, 4)), model.nv))
+        gain = rng.uniform(0.0, 5.0, model.nv)
+        table = box_of.limit_table(-vel, vel)
+        grad = (potential.indices, potential.middle, potential._half_width_squared, gain, DT)
+        rest = (table, JA, limit.qdot_prev, 0.95, 0.5, DT)
+        axes = np.sort(rng.choice(6, size=int(rng.integers(0, 4)), replace=False)).astype(np.int64)
+        delta, rate = rng.normal(size=6), rng.normal(size=6)
+        rows = (delta, rate, axes, rng.uniform(0.1, 1.0, axes.size), 10.0, -0.01)
+        results = []
+        for kernel in (numpy_path(objective_and_clipped_box), objective_and_clipped_box):
+            c, out, b = np.empty(model.nv), np.empty((11, model.nv)), np.empty(axes.size)
+            results.append((kernel(q, *grad, *rest, c, out, *rows, b), c, out, b))
+        (k_py, c_py, out_py, b_py), (k_nb, c_nb, out_nb, b_nb) = results
+        assert k_py == k_nb
+        np.testing.assert_allclose(c_nb, c_py, rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(out_nb, out_py, rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(b_nb, b_py, rtol=1e-12, atol=1e-300)
+        c_ref, out_ref, b_ref = np.empty(model.nv), np.empty((11, model.nv)), np.empty(axes.size)
+        numpy_path(joint_limit_gradient)(q, *grad, c_ref)
+        assert numpy_path(clipped_joint_box)(q, *rest, out_ref) == k_py
+        numpy_path(tracked_rows)(*rows, b_ref)
+        np.testing.assert_array_equal(c_py, c_ref)
+        np.testing.assert_array_equal(out_py, out_ref)
+        np.testing.assert_array_equal(b_py, b_ref)
+        np.testing.assert_array_equal(c_py, potential.scaled_gradient(q, gain, DT))
+
+
+def test_assembled_objective_and_box_by_one_call_equal_the_two(panda):
+    """The default QP's objective and box (one kernel call) = objective_terms and compute."""
+    qp = QPController(panda, _circle(panda), REGION)
+    assembler, acc = qp.assembler, qp.acceleration_limit
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q = panda.lower + (panda.upper - panda.lower) * rng.uniform(0.05, 0.95, 7)
+        qdot = rng.normal(0.0, 0.5, 7)
+        qp.step(q, 0.5, DT)  # sets dt, gains and the Hessian memo
+        qp.configuration.update(q)
+        JA = rng.standard_normal((2, 7))
+        acc.set_previous_velocity(qdot)
+        dev, rate = qp.evaluate_step(q, 0.5, DT, qp.feedforward)[4], rng.normal(size=6)
+        fused = assembler._objective_and_box(qp.configuration, DT, JA, (dev, rate))
+        assert fused is not None
+        H, c, box, b = fused
+        np.testing.assert_array_equal(b, qp.tracking_task.displacement_at(dev, rate))
+        assert assembler._objective_and_box(qp.configuration, DT, JA)[3] is None
+        H_ref, c_ref = assembler.objective_terms(qp.configuration)
+        box_ref = qp.box.compute(qp.configuration, DT, JA)
+        assert H is H_ref
+        np.testing.assert_array_equal(c, c_ref)
+        np.testing.assert_array_equal(box.lb, box_ref.lb)
+        np.testing.assert_array_equal(box.ub, box_ref.ub)
+        np.testing.assert_array_equal(box.clipped, box_ref.clipped)
+        assert list(box.parts) == list(box_ref.parts)
+        for key in box.parts:
+            np.testing.assert_array_equal(box.parts[key], box_ref.parts[key])
+
+
+def test_objective_and_joint_box_kernel_and_route(panda):
+    """Without acceleration limits: the one call = its numpy path = the three kernels,
+    and the assembler's route = objective_terms, compute and displacement_at, bit for bit."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.qp.assembly import objective_and_joint_box
+
+    qp = QPController(panda, _circle(panda), REGION, acceleration_limits=False)
+    assembler, task = qp.assembler, qp.tracking_task
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        q = panda.lower + (panda.upper - panda.lower) * rng.uniform(0.05, 0.95, 7)
+        qp.step(q, 0.5, DT)
+        qp.configuration.update(q)
+        dev, rate = qp.evaluate_step(q, 0.5, DT, qp.feedforward)[4], rng.normal(size=6)
+        JA = dev.jacobian[task.row_index]
+        fused = assembler._objective_and_box(qp.configuration, DT, JA, (dev, rate))
+        assert fused is not None
+        H, c, box, b = fused
+        H_ref, c_ref = assembler.objective_terms(qp.configuration)
+        box_ref = qp.box.compute(qp.configuration, DT, JA)
+        assert H is H_ref
+        np.testing.assert_array_equal(c, c_ref)
+        np.testing.assert_array_equal(b, task.displacement_at(dev, rate))
+        np.testing.assert_array_equal(box.lb, box_ref.lb)
+        np.testing.assert_array_equal(box.ub, box_ref.ub)
+        assert list(box.parts) == list(box_ref.parts)
+        for key in box.parts:
+            np.testing.assert_array_equal(box.parts[key], box_ref.parts[key])
+        potential = qp.objective.potential
+        vel_lb, vel_ub = qp.box.velocity_part(qp.configuration, DT)
+        table = qp.box._limits(vel_lb, vel_ub)
+        grad = (q, potential.indices, potential.middle, potential._half_width_squared)
+        rows = (dev.delta, rate, task._axes_int, task._kp_ratio, task.kp_ref, -task.gain)
+        outs = []
+        for kernel in (numpy_path(objective_and_joint_box), objective_and_joint_box):
+            c_k, box_k, b_k = np.empty(7), np.empty((4, 7)), np.empty(task.k)
+            gains = qp.objective.gains
+            kernel(*grad, gains, DT, table, 0.95, c_k, box_k, *rows, b_k)
+            outs.append((c_k, box_k, b_k))
+        for x, y in zip(outs[0], outs[1], strict=True):
+            np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-300)
+        np.testing.assert_array_equal(outs[0][0], c_ref)
+        np.testing.assert_array_equal(outs[0][1][0], box_ref.lb)
+        np.testing.assert_array_equal(outs[0][2], b)

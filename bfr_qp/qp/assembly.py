@@ -31,12 +31,14 @@ import mink
 import numpy as np
 
 from ..compiled import kernel
+from ..deviation import Deviation
 from ..exceptions import InvalidParameterError
+from ..joint_limits import JointLimitPotential, joint_limit_gradient
 from ..viability import _maximum, _minimum
 from .acceleration_limit import _NO_DOFS, AccelerationLimit, _read_only, _tracked_clipped_box
 from .region_limit import RegionLimit
 from .secondary_task import JointLimitObjective
-from .tracking_task import TrackingTask
+from .tracking_task import TrackingTask, tracked_rows
 
 UNBOUNDED = 1e7
 """Box entry standing for "no bound" (finite for every solver)."""
@@ -44,6 +46,16 @@ UNBOUNDED = 1e7
 _EMPTY = np.empty  # called with kept shape tuples on the hot path
 _NONE_CLIPPED = np.zeros(0, dtype=int)  # Box.clipped of a box no clip rule moved (shared)
 _NONE_CLIPPED.setflags(write=False)
+# objective_and_clipped_box's tracked-row inputs when it forms no b (no tracked rows).
+_NO_TRACKED_ROWS = (
+    np.zeros(6),
+    np.zeros(6),
+    np.zeros(0, dtype=np.int64),
+    np.zeros(0),
+    1.0,
+    0.0,
+    np.zeros(0),
+)
 
 
 @dataclass(slots=True)
@@ -314,7 +326,8 @@ class JointBox:
         :func:`clipped_joint_box` fills the position, velocity and clipped boxes in one
         array, which the box's parts read when asked for (:class:`_JointBoxParts`); where
         its Gram factorisation is not safe (or a position is not finite) the clip is
-        :meth:`~bfr_qp.qp.AccelerationLimit._clip_tracked`'s, with its fallback and errors.
+        :meth:`~bfr_qp.qp.AccelerationLimit._clip_tracked`'s, with its fallback and errors
+        (:meth:`_clipped_box`).
         """
         acc = self.acceleration_limit
         assert acc is not None
@@ -323,6 +336,25 @@ class JointBox:
         out = _EMPTY(self._shapes[1])
         gain = self.configuration_limit.gain
         clipped = clipped_joint_box(qpos, table, JA, acc._qdot_prev, gain, share, float(dt), out)
+        return self._clipped_box(qpos, dt, out, clipped, tracked_jacobian, vel_lb, vel_ub)
+
+    def _clipped_box(
+        self,
+        qpos: np.ndarray,
+        dt: float,
+        out: np.ndarray,
+        clipped: int,
+        tracked_jacobian: np.ndarray | None,
+        vel_lb: np.ndarray,
+        vel_ub: np.ndarray,
+    ) -> Box:
+        """The :class:`Box` of :func:`clipped_joint_box`'s rows ``out`` and its result ``clipped``.
+
+        ``clipped < 0`` (the kernel was not ok): the clip is
+        :meth:`~bfr_qp.qp.AccelerationLimit._clip_tracked`'s, into ``out[4:]``.
+        """
+        acc = self.acceleration_limit
+        assert acc is not None
         if clipped < 0:
             acc._clip_tracked(qpos, dt, out[0], out[1], tracked_jacobian, self.braking_share)
             out[4:] = acc._rows[acc._offset : acc._offset + 7]
@@ -484,7 +516,8 @@ class ProblemAssembler:
         configuration: mink.Configuration,
         dt: float,
         region: mink.Constraint | None = None,
-        tracked: tuple[np.ndarray, np.ndarray] | None = None,
+        tracked: tuple[np.ndarray, np.ndarray | None] | None = None,
+        tracked_at: tuple[Deviation, np.ndarray] | None = None,
     ) -> StepProblem:
         """The QP at the configuration's ``q`` (pieces' times and ``dt`` already set).
 
@@ -496,9 +529,11 @@ class ProblemAssembler:
             tracked: The tracked rows ``(A, b)``, if the caller built them
                 (``TrackingTask.displacement_at``); default: the tracking task's
                 ``compute_jacobian`` and ``-gain * compute_error``.
+            tracked_at: ``(deviation, rate)``: ``b`` is formed here, as
+                ``TrackingTask.displacement_at(deviation, rate)`` (in the objective's and
+                box's kernel call where that applies), and ``tracked`` gives ``A`` alone.
 
         """
-        H, c = self.objective_terms(configuration)
         if region is not None and region.G is not None and not self.extra_limits:
             assert region.h is not None  # the region rows alone (row_blocks' result)
             blocks, n_region = [RowBlock("region", region.G, region.h)], region.h.size
@@ -511,8 +546,93 @@ class ProblemAssembler:
         elif self.tracking is not None:
             A = self.tracking.compute_jacobian(configuration)
             b = -self.tracking.gain * self.tracking.compute_error(configuration)
-        box = self.joint_box.compute(configuration, dt, A)
+        fused = self._objective_and_box(configuration, dt, A, tracked_at)
+        if fused is None:
+            H, c = self.objective_terms(configuration)
+            box = self.joint_box.compute(configuration, dt, A)
+            if tracked_at is not None and self.tracking is not None:
+                b = self.tracking.displacement_at(*tracked_at)
+        else:
+            H, c, box, b_at = fused
+            if tracked_at is not None:
+                b = b_at
         return StepProblem(H, c, blocks, n_region, A, b, box, dt)
+
+    def _objective_and_box(
+        self,
+        configuration: mink.Configuration,
+        dt: float,
+        A: np.ndarray | None,
+        tracked_at: tuple[Deviation, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, Box, np.ndarray | None] | None:
+        """:meth:`objective_terms` and ``joint_box.compute`` by one kernel call, where it applies.
+
+        The common case of the default QP: no extra tasks, ``W = I`` (``c`` is
+        :meth:`~bfr_qp.qp.JointLimitObjective.negative_target` of the joint-limit
+        potential), a direct box, and float64 arrays of the model's shape.
+        :func:`objective_and_clipped_box` (with an acceleration limit) or
+        :func:`objective_and_joint_box` (without) fills ``c`` and the box's rows;
+        the same numbers as the two calls (one kernel entry fewer a step), and with
+        ``tracked_at`` also the tracked rows' ``b`` (:func:`~bfr_qp.qp.tracking_task.tracked_rows`
+        as ``TrackingTask.displacement_at`` calls it; ``None`` without it). ``None``
+        otherwise: the caller makes the separate calls, with their checks and errors.
+        """
+        memo, objective, joint_box = self._hessian, self.objective, self.joint_box
+        acc, potential = joint_box.acceleration_limit, objective.potential
+        if (
+            self.extra_tasks
+            or memo is None
+            or memo[0] is not objective.weight
+            or memo[1] != self.damping
+            or not memo[3]
+            or not joint_box._direct
+            or type(potential) is not JointLimitPotential
+            or objective.dt is None
+        ):
+            return None
+        gain = objective.kn if objective.gains is None else objective.gains
+        q = configuration.data.qpos
+        shape = potential._shape
+        if not (
+            _float_vector(q, shape) and isinstance(gain, np.ndarray) and _float_vector(gain, shape)
+        ):
+            return None
+        vel_lb, vel_ub = joint_box.velocity_part(configuration, dt)
+        table = joint_box._limits(vel_lb, vel_ub)
+        task, b = self.tracking, None
+        rows = _NO_TRACKED_ROWS
+        if tracked_at is not None and task is not None:
+            b = _EMPTY(task.k)
+            dev, rate = tracked_at
+            rows = (dev.delta, rate, task._axes_int, task._kp_ratio, task.kp_ref, -task.gain, b)
+        indices, middle, hw2 = potential.indices, potential.middle, potential._half_width_squared
+        c, sdt = _EMPTY(potential.nv), float(objective.dt)
+        limit_gain = joint_box.configuration_limit.gain
+        if acc is None:
+            box = _EMPTY(joint_box._shapes[0])
+            args = (q, indices, middle, hw2, gain, sdt, table, limit_gain, c, box)
+            objective_and_joint_box(*args, *rows)
+            return memo[2], c, Box(box[0], box[1], _JointBoxParts(box, vel_lb, vel_ub)), b
+        JA, share = acc._tracked_inputs(A, joint_box.braking_share)
+        out = _EMPTY(joint_box._shapes[1])
+        clipped = objective_and_clipped_box(
+            q,
+            indices,
+            middle,
+            hw2,
+            gain,
+            sdt,
+            table,
+            JA,
+            acc._qdot_prev,
+            limit_gain,
+            share,
+            float(dt),
+            c,
+            out,
+            *rows,
+        )
+        return memo[2], c, joint_box._clipped_box(q, dt, out, clipped, A, vel_lb, vel_ub), b
 
     def objective_terms(self, configuration: mink.Configuration) -> tuple[np.ndarray, np.ndarray]:
         """``(H, c)``: the secondary objective, the damping, then every extra task.
@@ -597,3 +717,80 @@ def _region_block(region: mink.Constraint) -> RowBlock | None:
         return None
     assert region.G is not None and region.h is not None
     return RowBlock("region", region.G, region.h)
+
+
+def _float_vector(value: object, shape: tuple[int]) -> bool:
+    """Whether ``value`` is a float64 array of ``shape`` (the kernels' inputs as they are)."""
+    return type(value) is np.ndarray and value.dtype == np.float64 and value.shape == shape
+
+
+@kernel
+def objective_and_clipped_box(
+    q: np.ndarray,
+    indices: np.ndarray,
+    middle: np.ndarray,
+    half_width_squared: np.ndarray,
+    gain: np.ndarray,
+    scale_dt: float,
+    table: np.ndarray,
+    JA: np.ndarray,
+    qdot_prev: np.ndarray,
+    limit_gain: float,
+    share: float,
+    dt: float,
+    c: np.ndarray,
+    out: np.ndarray,
+    delta: np.ndarray,
+    rate: np.ndarray,
+    axes: np.ndarray,
+    ratio: np.ndarray,
+    kp_ref: float,
+    scale: float,
+    b: np.ndarray,
+) -> int:
+    """The objective's ``c``, the clipped joint box and the tracked ``b`` in one call (a kernel).
+
+    :func:`~bfr_qp.joint_limits.joint_limit_gradient` of ``q`` (the joint-limit
+    potential's ``indices``, ``middle``, ``half_width_squared``, times ``gain`` and
+    ``scale_dt``) into ``c``: ``k_n grad H dt``, the linear term ``-W qdot_n dt`` when
+    ``W = I`` (:meth:`~bfr_qp.qp.JointLimitObjective.negative_target`); then
+    :func:`clipped_joint_box` of ``q`` with the rest into ``out``, whose result it
+    returns (both read the same configuration, ``nq == nv``); then
+    :func:`~bfr_qp.qp.tracking_task.tracked_rows` of ``delta``, ``rate``, ``axes``,
+    ``ratio``, ``kp_ref``, ``scale`` into ``b`` (nothing for empty ``axes``).
+    """
+    joint_limit_gradient(q, indices, middle, half_width_squared, gain, scale_dt, c)
+    clipped = clipped_joint_box(q, table, JA, qdot_prev, limit_gain, share, dt, out)
+    tracked_rows(delta, rate, axes, ratio, kp_ref, scale, b)
+    return clipped
+
+
+@kernel
+def objective_and_joint_box(
+    q: np.ndarray,
+    indices: np.ndarray,
+    middle: np.ndarray,
+    half_width_squared: np.ndarray,
+    gain: np.ndarray,
+    scale_dt: float,
+    table: np.ndarray,
+    limit_gain: float,
+    c: np.ndarray,
+    out: np.ndarray,
+    delta: np.ndarray,
+    rate: np.ndarray,
+    axes: np.ndarray,
+    ratio: np.ndarray,
+    kp_ref: float,
+    scale: float,
+    b: np.ndarray,
+) -> None:
+    """:func:`objective_and_clipped_box` without acceleration limits (a kernel).
+
+    :func:`~bfr_qp.joint_limits.joint_limit_gradient` into ``c``, :func:`joint_box` of
+    ``q`` (``table`` of shape (5, nv)) into ``out`` (shape (4, nv)), then
+    :func:`~bfr_qp.qp.tracking_task.tracked_rows` into ``b``.
+    """
+    joint_limit_gradient(q, indices, middle, half_width_squared, gain, scale_dt, c)
+    joint_box(q, table, limit_gain, out)
+    tracked_rows(delta, rate, axes, ratio, kp_ref, scale, b)
