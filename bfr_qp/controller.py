@@ -18,7 +18,7 @@ import numpy as np
 
 from ._validation import as_finite_array, as_gain_vector, as_nonnegative_float, as_positive_float
 from .compiled import kernel
-from .coordinates import excess_within
+from .coordinates import excess_bounds, excess_into, excess_within
 from .deviation import (
     Deviation,
     Frame,
@@ -79,6 +79,27 @@ def within_box(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
         if not lo[i] <= x[i] <= hi[i]:
             return False
     return True
+
+
+@kernel
+def excess_and_limits_into(
+    values: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    width: np.ndarray,
+    tolerance: float,
+    out: np.ndarray,
+    q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> tuple[bool, bool]:
+    """:func:`~bfr_qp.coordinates.excess_into` and :func:`within_box` by one kernel call.
+
+    Fills ``out`` with the excess of ``values`` in bound widths and returns (whether
+    every excess is ``<= tolerance``, whether ``lower <= q <= upper``): the two tests of
+    a step's ``info`` (:meth:`DeviationController.step_info`).
+    """
+    return excess_into(values, lo, hi, width, tolerance, out), within_box(q, lower, upper)
 
 
 @kernel
@@ -523,6 +544,39 @@ class DeviationController:
             return {"joints_beyond_limits": ()}
         names = self.robot.joint_names
         return {"joints_beyond_limits": tuple(names[j] for j in beyond)}
+
+    def step_info(
+        self, q: np.ndarray, delta: np.ndarray, bounds: RegionBounds, values: np.ndarray | None
+    ) -> dict[str, Any]:
+        """:func:`region_info` and :meth:`limits_info` of a step, in one dict (in that order).
+
+        With the bounded coordinates' values at ``delta`` known (a float64 array of their
+        shape) and a float64 ``q`` of the limits' shape, both tests take one kernel call
+        (:func:`excess_and_limits_into`); anything else goes the two calls' way.
+        """
+        lower, upper = self._limit_arrays
+        if (
+            type(values) is np.ndarray
+            and values.dtype is _FLOAT
+            and type(q) is np.ndarray
+            and q.shape == lower.shape
+            and q.dtype is _FLOAT
+        ):
+            lo, hi, width = excess_bounds(self.region, bounds)
+            if lo.size and values.shape == lo.shape:
+                out = np.empty(lo.size)
+                inside, within = excess_and_limits_into(
+                    values, lo, hi, width, INSIDE_TOLERANCE, out, q, lower, upper
+                )
+                info: dict[str, Any] = {"inside": inside, "excess": out}
+                if within:
+                    info["joints_beyond_limits"] = ()
+                else:
+                    info.update(self.limits_info(q))
+                return info
+        info = region_info(self.region, delta, bounds, values)
+        info.update(self.limits_info(q))
+        return info
 
     def secondary_gains(self, dt: float | None = None) -> np.ndarray:
         """Per-joint gains of ``qdot_n`` (:func:`bfr_qp.joint_selection.secondary_gains`).

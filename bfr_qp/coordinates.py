@@ -547,6 +547,21 @@ def coordinate_excess(
     return excess_within(region, delta, bounds, math.inf, values)[0]
 
 
+def excess_bounds(
+    region: Region, bounds: RegionBounds
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(lo, hi, width)`` of the bounded coordinates for ``bounds``, as :func:`excess_within` reads them.
+
+    Read-only arrays of shape (m,) (kept for the region's last few bounds); the widths
+    are :func:`widths_of`'s. For a caller that fuses :func:`excess_into` into its own
+    kernel call (:meth:`bfr_qp.controller.DeviationController.step_info`).
+    """
+    layout = region._coordinates_cache
+    if layout is None:
+        layout = _layout(region)
+    return layout.bounds(region, bounds)
+
+
 def excess_within(
     region: Region,
     delta: np.ndarray,

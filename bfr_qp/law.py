@@ -22,7 +22,7 @@ import numpy as np
 
 from ._validation import as_finite_array, as_nonnegative_float
 from .compiled import kernel
-from .controller import ControlStep, DeviationController, region_info
+from .controller import ControlStep, DeviationController
 from .coordinates import (
     TILT_REST_FRACTION,
     BoundedCoordinates,
@@ -495,8 +495,7 @@ class AnalyticController(DeviationController):
             info["dead_zone_active"] = bounded[0] != 0.0
             info["saturated"] = bounded[3] != bounded[1]
         qdot, scale, task_scale = self._command(parts, peak, dt, info)
-        info.update(region_info(self.region, dev.delta, bounds, x[n_A:] if m else None))
-        info.update(self.limits_info(q))
+        info.update(self.step_info(q, dev.delta, bounds, x[n_A:] if m else None))
         info["damping_cost"] = 0.0
         if m and lam2 > 0.0:
             u_task, u_secondary = rows[2], rows[3]

@@ -1101,6 +1101,47 @@ def test_within_box_kernel_compiled_equal_numpy_path_and_formula(ctx) -> None:
         assert law.limits_info(q) == {"joints_beyond_limits": tuple(outside)}
 
 
+def test_step_info_one_kernel_call_equals_region_info_and_limits_info(ctx) -> None:
+    """step_info's one kernel call (controller.excess_and_limits_into): compiled = numpy
+    path (1e-12) = excess_into and within_box bit for bit; step_info = region_info then
+    limits_info (same keys in the same order, the same excess bit for bit), inside and
+    outside A and the joint limits, with a NaN entry never within."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.controller import excess_and_limits_into, region_info, within_box
+    from bfr_qp.coordinates import coordinate_values, excess_bounds, excess_into
+
+    robot, region, law = ctx.robot, ctx.region, ctx.law
+    lower, upper = np.asarray(robot.lower, float), np.asarray(robot.upper, float)
+    bounds = region.bounds(0.0)
+    lo, hi, width = excess_bounds(region, bounds)
+    assert lo.size == 2  # rx, ry
+    rng = np.random.default_rng(11)
+    for k in range(60):
+        q = rng.uniform(lower - 0.1, upper + 0.1) if k % 3 else rng.uniform(lower, upper)
+        delta = rng.normal(0.0, 0.12, 6)
+        if k % 7 == 0:
+            (q if k % 2 else delta)[rng.integers(4)] = np.nan
+        values = coordinate_values(region, delta)
+        fast, slow, parts = np.empty(2), np.empty(2), np.empty(2)
+        found = excess_and_limits_into(values, lo, hi, width, 1e-6, fast, q, lower, upper)
+        assert found == numpy_path(excess_and_limits_into)(
+            values, lo, hi, width, 1e-6, slow, q, lower, upper
+        )
+        np.testing.assert_allclose(fast, slow, rtol=0.0, atol=1e-12)
+        expected = (excess_into(values, lo, hi, width, 1e-6, parts), within_box(q, lower, upper))
+        assert found == expected
+        assert np.array_equal(fast, parts, equal_nan=True)
+        info = law.step_info(q, delta, bounds, values)
+        both = region_info(region, delta, bounds, values)
+        both.update(law.limits_info(q))
+        assert list(info) == list(both) == ["inside", "excess", "joints_beyond_limits"]
+        assert info["inside"] is both["inside"]
+        assert info["joints_beyond_limits"] == both["joints_beyond_limits"]
+        assert np.array_equal(info["excess"], both["excess"], equal_nan=True)
+        # without the values (or of another shape): the two calls' way, the same dict
+        assert law.step_info(q, delta, bounds, None)["inside"] is both["inside"]
+
+
 def test_close_to_kernel_compiled_equal_numpy_path_and_formula() -> None:
     """prediction_error's test that q follows from the last step (controller.close_to):
     compiled = numpy path = ``all(|a - b| <= tol)``, a NaN difference never within."""

@@ -50,7 +50,7 @@ import numpy as np
 
 from .._validation import as_finite_array, as_nonnegative_float, as_positive_float
 from ..compiled import kernel
-from ..controller import ControlStep, DeviationController, region_info
+from ..controller import ControlStep, DeviationController
 from ..deviation import Deviation
 from ..exceptions import InfeasibleError, InvalidParameterError
 from ..feedforward import check_feedforward
@@ -447,8 +447,7 @@ class QPController(DeviationController):
         values, coordinates = None, self.region_limit.last_coordinates
         if coordinates is not None:
             values = coordinates.value  # the rows' values: coordinate_values of delta
-        state.info = region_info(self.region, dev.delta, bounds, values)
-        state.info.update(self.limits_info(q))
+        state.info = self.step_info(q, dev.delta, bounds, values)
         return self._solve(state, dev, correction), state
 
     def _resolve(
