@@ -431,6 +431,23 @@ class DeviationController:
         step is solved again), its :class:`~bfr_qp.deviation.Deviation` carries it as
         ``step_guess`` (:meth:`_step_guess` forms it then).
         """
+        R, p, R_d, p_d = self._pose_at(q, t)
+        if self.region.rotation == "swing_twist":
+            delta = pose_deviation(R, p, R_d, p_d, "swing_twist", self._twist.twist)
+        else:
+            delta = np.empty(6)
+            rotation_vector_pose_deviation_into(R, p, R_d, p_d, delta)
+        self._note_landing(q)
+        return delta
+
+    def _pose_at(
+        self, q: np.ndarray, t: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(R, p, R_d, p_d)``: the frame's pose at ``q`` and the nominal pose at ``t``.
+
+        The inputs of :meth:`delta_at`'s deviation, from the second kinematic state
+        (``R`` and ``p`` are views into it, overwritten by the next call).
+        """
         probe = self._probe
         if probe is None:  # the pose needs mj_kinematics alone (no mj_comPos)
             model = self.robot.model
@@ -443,17 +460,17 @@ class DeviationController:
         path = self.path
         duration = path.timing.duration
         R_d, p_d = path.pose(t if t < duration else duration)
-        region = self.region
-        if region.rotation == "swing_twist":
-            delta = pose_deviation(R, p, R_d, p_d, "swing_twist", self._twist.twist)
-        else:
-            delta = np.empty(6)
-            rotation_vector_pose_deviation_into(R, p, R_d, p_d, delta)
+        return R, p, R_d, p_d
+
+    def _note_landing(self, q: np.ndarray) -> None:
+        """Remember the step to ``q`` from the last evaluated state (:meth:`delta_at`).
+
+        Only a region with a tilt cone reads it (:meth:`_step_guess`).
+        """
         evaluated = self._evaluated
-        if region.tilt_cone is not None and evaluated is not None:
+        if self.region.tilt_cone is not None and evaluated is not None:
             if evaluated[0].shape == np.shape(q):  # (evaluated q, t, where the step lands):
                 self._landing = (evaluated[0], evaluated[1], np.array(q, dtype=float))
-        return delta
 
     def reset_twist(self) -> None:
         """Forget the swing-twist chart's twist: the next step reads it in ``(-pi, pi]``."""

@@ -21,6 +21,7 @@ from bfr_qp.qp.memory import (
     clear_of_bounds,
     coordinates_within,
     landing_margins,
+    landing_within_into,
     lands_within,
     observed_curvature,
 )
@@ -223,6 +224,36 @@ def test_landing_kernels(seed: int) -> None:
         assert _both(clear_of_bounds, *args) == (ref, ref)
         ref = _within_reference(value, lo, hi, None, tol)
         assert _both(lands_within, delta, axes, False, lo, hi, tol) == (ref, ref)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_landing_within_into(seed: int) -> None:
+    """The landing check's one call: compiled = numpy path (1e-12), = the deviation kernel
+    then lands_within bit for bit, the same verdict (boxes and a tilt cone)."""
+    from scipy.spatial.transform import Rotation
+
+    from bfr_qp.deviation import rotation_vector_pose_deviation_into
+
+    rng = np.random.default_rng(seed)
+    R_d = Rotation.from_rotvec(rng.normal(size=3)).as_matrix()
+    R = R_d @ Rotation.from_rotvec(rng.normal(scale=0.2, size=3)).as_matrix()
+    p_d, p = rng.normal(size=3), rng.normal(size=3)
+    separate = np.empty(6)
+    rotation_vector_pose_deviation_into(R, p, R_d, p_d, separate)
+    for axes, tilt in (
+        (np.array([0, 1, 3, 4], dtype=np.int64), False),
+        (np.array([0, 1, 3], dtype=np.int64), True),
+    ):
+        lo, hi = _bounds(rng, axes.size)
+        expected = lands_within(separate, axes, tilt, lo, hi, 1e-9)
+        found = []
+        for kernel in (numpy_path(landing_within_into), landing_within_into):
+            out = np.empty(6)
+            found.append((kernel(R, p, R_d, p_d, out, axes, tilt, lo, hi, 1e-9), out))
+        (slow, slow_out), (fast, fast_out) = found
+        assert slow is fast is expected
+        np.testing.assert_allclose(fast_out, slow_out, rtol=RTOL, atol=1e-15)
+        assert np.array_equal(fast_out, separate)
 
 
 @pytest.mark.parametrize("seed", SEEDS)

@@ -64,7 +64,13 @@ from .backends import SolverBackend, make_backend
 from .diagnostics import ActiveConstraints
 from .fallback import CHECK_TOLERANCE, STATUSES, FallbackChain, stacked_satisfied
 from .kinematics import DeviationCache
-from .memory import LANDING_TOLERANCE, CurvatureEstimate, clear_of_bounds, lands_within
+from .memory import (
+    LANDING_TOLERANCE,
+    CurvatureEstimate,
+    clear_of_bounds,
+    landing_within_into,
+    lands_within,
+)
 from .region_limit import RegionLimit, check_gain
 from .secondary_task import JointLimitObjective
 from .solver_options import check_solver_options
@@ -339,8 +345,8 @@ class QPController(DeviationController):
                 q_next, t_next, predicted = self._last
                 if attempt == 0 and self._clear_of_bounds(q, q_next, predicted):
                     break
-                landed = self.delta_at(q_next, t_next)
-                if attempt == _LANDING_SOLVES or self._landed_inside(landed):
+                landed, inside = self._landing_at(q_next, t_next)
+                if attempt == _LANDING_SOLVES or inside:
                     break
                 # Solve again with this step's own curvature error (a fixed-point iteration),
                 # from the third on also held to the rows of the earlier ones (see _resolve).
@@ -378,19 +384,36 @@ class QPController(DeviationController):
             LANDING_TOLERANCE,
         )
 
-    def _landed_inside(self, landed: np.ndarray) -> bool:
-        """Whether the landed deviation is inside the bounds at ``t + dt`` to ``1e-9`` widths."""
+    def _landing_at(self, q_next: np.ndarray, t_next: float) -> tuple[np.ndarray, bool]:
+        """:meth:`delta_at` ``(q_next, t_next)`` and whether it is inside the bounds at ``t + dt``.
+
+        Inside to ``1e-9`` of the widths (:func:`~bfr_qp.qp.memory.lands_within`). In the
+        rotation-vector chart the deviation and the test take one kernel call
+        (:func:`~bfr_qp.qp.memory.landing_within_into`); a swing-twist chart (its twist
+        unwrapped) goes through :meth:`delta_at`.
+        """
         coordinates = self.region_limit.last_coordinates
         assert coordinates is not None
         memory = self.memory
-        return lands_within(
-            landed,
-            memory.axes,
-            memory.tilt,
-            coordinates.lo_next,
-            coordinates.hi_next,
-            LANDING_TOLERANCE,
-        )
+        if self.region.rotation == "swing_twist":
+            landed = self.delta_at(q_next, t_next)
+            inside = lands_within(
+                landed,
+                memory.axes,
+                memory.tilt,
+                coordinates.lo_next,
+                coordinates.hi_next,
+                LANDING_TOLERANCE,
+            )
+            return landed, inside
+        R, p, R_d, p_d = self._pose_at(q_next, t_next)
+        landed = np.empty(6)
+        inside = landing_within_into(
+            R, p, R_d, p_d, landed, memory.axes, memory.tilt,
+            coordinates.lo_next, coordinates.hi_next, LANDING_TOLERANCE,
+        )  # fmt: skip
+        self._note_landing(q_next)
+        return landed, inside
 
     def landing_margin(self, dq: np.ndarray) -> np.ndarray | None:
         """Estimated miss of this step's first-order prediction (see :mod:`bfr_qp.qp.memory`)."""

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..compiled import kernel
 from ..coordinates import coordinate_axes, coordinate_rows
+from ..deviation import rotation_vector_pose_deviation_into
 from ..exceptions import InvalidParameterError
 from ..region import Region
 
@@ -157,6 +158,30 @@ def lands_within(
     """Whether the coordinates of the deviation ``landed`` are within ``tolerance`` of ``[lo, hi]``."""
     values = coordinate_rows(landed.reshape(1, landed.size), axes, tilt)[0]
     return coordinates_within(values, lo, hi, None, tolerance)
+
+
+@kernel
+def landing_within_into(
+    R: np.ndarray,
+    p: np.ndarray,
+    R_d: np.ndarray,
+    p_d: np.ndarray,
+    out: np.ndarray,
+    axes: np.ndarray,
+    tilt: bool,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    tolerance: float,
+) -> bool:
+    """The landed deviation into ``out`` and :func:`lands_within` of it, by one kernel call.
+
+    ``out`` (6,) gets :func:`~bfr_qp.deviation.rotation_vector_pose_deviation_into` of the
+    landed pose ``(R, p)`` against the nominal ``(R_d, p_d)`` (the rotation-vector chart,
+    docs/conventions.md, section 1); returns whether its bounded coordinates are within
+    ``tolerance`` of ``[lo, hi]``.
+    """
+    rotation_vector_pose_deviation_into(R, p, R_d, p_d, out)
+    return lands_within(out, axes, tilt, lo, hi, tolerance)
 
 
 class CurvatureEstimate:
