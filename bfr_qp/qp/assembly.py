@@ -719,9 +719,16 @@ def _region_block(region: mink.Constraint) -> RowBlock | None:
     return RowBlock("region", region.G, region.h)
 
 
+_FLOAT = np.dtype(np.float64)
+
+
 def _float_vector(value: object, shape: tuple[int]) -> bool:
-    """Whether ``value`` is a float64 array of ``shape`` (the kernels' inputs as they are)."""
-    return type(value) is np.ndarray and value.dtype == np.float64 and value.shape == shape
+    """Whether ``value`` is a float64 array of ``shape`` (the kernels' inputs as they are).
+
+    The dtype is tested by identity with numpy's native float64 descriptor (the one
+    every float64 array made here carries; any other goes the separate calls' way).
+    """
+    return type(value) is np.ndarray and value.dtype is _FLOAT and value.shape == shape
 
 
 @kernel
