@@ -451,16 +451,19 @@ class QPController(DeviationController):
         reported, dev = dev, step
         state = _StepState(q, t, dt, nominal, dev, bounds, self.region_limit.bounds_after(dt), ff)
         state.reported = reported
-        # Without a correction the tracked b is formed by the assembler (its kernel call).
-        rate, b = (ff, None) if correction is None else self._corrected(state, correction)
+        # The rows' rate (ff + correction / dt); the tracked b at it is the assembler's.
+        rate = ff
+        if correction is not None:
+            rate = np.empty(ff.size)
+            corrected_rate(ff, correction, dt, rate)
         region = self.region_limit.rows_at(dev, rate, bounds, state.bounds_next, dt)
-        tracked, at = None, None if b is not None else (dev, rate)
+        tracked, at = None, (dev, rate)
         if self.tracking_task is not None:
             # J_A is read, never written (a view); rows_at took it for the viability cap.
             JA = self.region_limit._tracked_jacobian
             if self.acceleration_limit is None or JA is None:
                 JA = dev.jacobian[self.tracking_task.row_index]
-            tracked = (JA, b)
+            tracked = (JA, None)
         state.problem = problem = self.assembler.assemble(
             self.configuration, dt, region, tracked, at
         )
