@@ -274,10 +274,11 @@ def test_benchmark_profile_names_no_machine_path(tmp_path):
         assert row["extra_over_classic_s"] == pytest.approx(extra, rel=1e-12, abs=1e-15)
         median = row["classic_median_s"] * row["ratio_to_classic"]
         assert row["bfr_qp_median_s"] == pytest.approx(median, rel=1e-12)
-        # Plain mink ran in the lockstep: a finite median and the QP's ratio to it.
+        # Plain mink ran in a lockstep of its own with the QP: the ratio is of that run.
         assert 0.0 < row["plain_mink_median_s"] < 1.0
+        assert 0.0 < row["bfr_qp_beside_plain_mink_median_s"] < 1.0
         median = row["plain_mink_median_s"] * row["ratio_to_plain_mink"]
-        assert row["bfr_qp_median_s"] == pytest.approx(median, rel=1e-12)
+        assert row["bfr_qp_beside_plain_mink_median_s"] == pytest.approx(median, rel=1e-12)
     md = (tmp_path / "benchmark.md").read_text()
     assert "| bfr-qp - classic [µs] |" in md and "| bfr-qp / plain mink |" in md
     assert "bfr-qp / classic: target <= 1 x classic: " in proc.stdout

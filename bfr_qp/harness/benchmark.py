@@ -28,10 +28,10 @@ A closed-loop part runs ``classic`` and ``bfr-qp`` (daqp, defaults) in lockstep 
 shipped scenario (:func:`~bfr_qp.harness.runner.simulate_interleaved`, kinematic, the
 scenario's ``dt``, the first ``closed_loop_duration`` seconds), as the comparison report
 does, and compares their step times: targets ``bfr-qp / classic`` median <= 1.0 and
-``bfr-qp`` p99 / its median <= 3 on every scenario. Plain mink runs in the same lockstep
-(on its own trajectory, timed around its own step), so that the closed loop's QP step is
-also measured against the yardstick of the per-step targets (``bfr-qp / plain mink``,
-no target of its own).
+``bfr-qp`` p99 / its median <= 3 on every scenario. A second lockstep of ``bfr-qp`` and
+plain mink (on its own trajectory, timed around its own step) measures the closed loop's
+QP step against the yardstick of the per-step targets (``bfr-qp / plain mink``, no
+target of its own).
 
 A cProfile of the analytic law's and of ``bfr-qp[daqp]``'s steps says where their time
 goes. The profile names files relative to the folder they were imported from
@@ -321,8 +321,29 @@ class _LoopedPlainMink:
         return dataclasses.replace(self._record, qdot=qdot)
 
 
+def _beside_plain_mink(
+    scenario: Any, robot: Any, path: Any, region: Any, duration: float
+) -> tuple[float, float]:
+    """Medians of plain mink's and of a new ``bfr-qp``'s steps in a lockstep of the two.
+
+    A lockstep of its own, apart from classic's: a third method's steps between each
+    method's would cool the caches of both others (in a lockstep of the three, classic's
+    and the QP's medians rose by about 7-16 us), and the ratio to classic would compare
+    other conditions than it always has.
+    """
+    plain = _LoopedPlainMink(
+        PlainMink(robot, path, scenario.gains["kp"]), robot, path, region, scenario
+    )
+    qp = build_method("bfr-qp", robot, path, region, scenario.gains, "daqp")
+    runs = simulate_interleaved(
+        {"bfr-qp": qp, "plain-mink": plain}, scenario.start, scenario.dt, duration
+    )
+    plain_med = float(np.median(plain.times)) if plain.times else float("nan")
+    return plain_med, float(np.median(runs["bfr-qp"][0].step_time))
+
+
 def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict[str, Any]:
-    """``classic``, ``bfr-qp`` (daqp) and plain mink in lockstep on each scenario, step times compared.
+    """``classic`` and ``bfr-qp`` (daqp) in lockstep on each scenario, step times compared.
 
     Args:
         duration: Seconds of each run (at most the scenario's duration), kinematic.
@@ -337,8 +358,11 @@ def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict
         step beyond the law's: work both methods share (forward kinematics, an objective
         such as obstacle clearance) cancels from it, while the ratio rises when that
         shared work gets faster. ``ratio_to_plain_mink`` measures the QP against plain
-        mink (:class:`PlainMink`, run in the same lockstep on its own trajectory, timed
-        around its own step), the yardstick of the per-step targets.
+        mink (:class:`PlainMink` on its own trajectory, timed around its own step), the
+        yardstick of the per-step targets: ``bfr_qp_beside_plain_mink_median_s`` over
+        ``plain_mink_median_s``, from a second lockstep of a new ``bfr-qp`` and plain
+        mink alone (:func:`_beside_plain_mink`), so that each ratio compares two methods
+        stepping under the same conditions.
 
     """
     rows: dict[str, Any] = {}
@@ -348,13 +372,11 @@ def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict
         controllers = {
             m: build_method(m, robot, path, region, sc.gains, "daqp") for m in ("classic", "bfr-qp")
         }
-        plain = _LoopedPlainMink(PlainMink(robot, path, sc.gains["kp"]), robot, path, region, sc)
-        runs = simulate_interleaved(
-            {**controllers, "plain-mink": plain}, sc.start, sc.dt, min(duration, sc.duration)
-        )
+        length = min(duration, sc.duration)
+        runs = simulate_interleaved(controllers, sc.start, sc.dt, length)
         classic, qp = runs["classic"][0].step_time, runs["bfr-qp"][0].step_time
         qp_med, classic_med = float(np.median(qp)), float(np.median(classic))
-        plain_med = float(np.median(plain.times)) if plain.times else float("nan")
+        plain_med, qp_beside_plain = _beside_plain_mink(sc, robot, path, region, length)
         rows[sc.name] = {
             "steps": int(qp.size),
             "classic_median_s": classic_med,
@@ -363,7 +385,8 @@ def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict
             "plain_mink_median_s": plain_med,
             "ratio_to_classic": qp_med / classic_med,
             "extra_over_classic_s": qp_med - classic_med,
-            "ratio_to_plain_mink": qp_med / plain_med,
+            "bfr_qp_beside_plain_mink_median_s": qp_beside_plain,
+            "ratio_to_plain_mink": qp_beside_plain / plain_med,
             "p99_over_median": float(np.percentile(qp, 99)) / qp_med,
             "error": runs["bfr-qp"][1] or runs["classic"][1],
         }

@@ -84,9 +84,9 @@ def closed_loop_lines(closed: dict[str, Any] | None) -> list[str]:
         return []
     targets = closed["targets"]
     md = [
-        f"Closed loop: `classic`, `bfr-qp` (daqp, defaults) and plain mink in lockstep, the "
-        f"first {closed['duration_s']:g} s of every scenario (kinematic, the scenario's dt), "
-        "one process.",
+        f"Closed loop: `classic` and `bfr-qp` (daqp, defaults) in lockstep, the first "
+        f"{closed['duration_s']:g} s of every scenario (kinematic, the scenario's dt), one "
+        "process; then `bfr-qp` and plain mink in a lockstep of their own.",
         "",
         "| scenario | steps | plain mink median [µs] | classic median [µs] "
         "| bfr-qp median [µs] | bfr-qp p99 [µs] | bfr-qp - classic [µs] | bfr-qp / classic "
@@ -115,7 +115,9 @@ def closed_loop_lines(closed: dict[str, Any] | None) -> list[str]:
         "medians): work both share, such as the forward kinematics or an obstacle-clearance "
         "objective, cancels from it, while the ratio rises when that shared work gets faster.",
         "- bfr-qp / plain mink measures the closed loop's QP step with the yardstick of the "
-        "per-step targets (plain mink on its own trajectory in the same lockstep; no target).",
+        "per-step targets, from the second lockstep (plain mink on its own trajectory, "
+        "timed around its own step; no target): a third method between each method's "
+        "steps would cool the others' caches.",
         "",
     ]
     return md
