@@ -192,7 +192,34 @@ class Line(PositionCurve):
         return _frozen3(x + s * dx, y + s * dy, z + s * dz)
 
 
-class Circle(PositionCurve):
+class _ScalarCurve(PositionCurve):
+    """A position curve computed in scalar arithmetic: :meth:`_point` gives six floats.
+
+    :meth:`evaluate`, :meth:`sample` and :meth:`position_at` build their arrays from
+    ``p_d(s)`` and ``dp_d/ds`` as floats, with no numpy per sample.
+    """
+
+    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(p_d(s), dp_d/ds)`` (``p_d`` read-only)."""
+        x, y, z, dx, dy, dz = self._point(s)
+        return _frozen3(x, y, z), np.array([dx, dy, dz])
+
+    def sample(self, s: float, sdot: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(p_d(s), dp_d/ds * sdot)``, read-only (:meth:`evaluate`'s, entry by entry)."""
+        x, y, z, dx, dy, dz = self._point(s)
+        return _frozen3(x, y, z), _frozen3(dx * sdot, dy * sdot, dz * sdot)
+
+    def position_at(self, s: float) -> np.ndarray:
+        """Return ``p_d(s)``, read-only (:meth:`evaluate`'s, without the derivative)."""
+        x, y, z, _, _, _ = self._point(s)
+        return _frozen3(x, y, z)
+
+    @abc.abstractmethod
+    def _point(self, s: float) -> tuple[float, float, float, float, float, float]:
+        """``p_d(s)`` and ``dp_d/ds`` as six floats."""
+
+
+class Circle(_ScalarCurve):
     """Circle (or arc) of ``radius`` about ``center`` in the plane normal to ``normal``.
 
     The point at angle ``a`` is ``center + radius (cos a e1 + sin a e2)`` where ``e1`` is
@@ -224,21 +251,6 @@ class Circle(PositionCurve):
         self.turns = turns_f
         self._scalars = (*self.center.tolist(), *self.e1.tolist(), *self.e2.tolist())
 
-    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(p_d(s), dp_d/ds)`` (``p_d`` read-only)."""
-        x, y, z, dx, dy, dz = self._point(s)
-        return _frozen3(x, y, z), np.array([dx, dy, dz])
-
-    def sample(self, s: float, sdot: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(p_d(s), dp_d/ds * sdot)``, read-only (:meth:`evaluate`'s, entry by entry)."""
-        x, y, z, dx, dy, dz = self._point(s)
-        return _frozen3(x, y, z), _frozen3(dx * sdot, dy * sdot, dz * sdot)
-
-    def position_at(self, s: float) -> np.ndarray:
-        """Return ``p_d(s)``, read-only (:meth:`evaluate`'s, without the derivative)."""
-        x, y, z, _, _, _ = self._point(s)
-        return _frozen3(x, y, z)
-
     def _point(self, s: float) -> tuple[float, float, float, float, float, float]:
         """``p_d(s)`` and ``dp_d/ds`` as six floats, in scalar arithmetic."""
         span = 2.0 * math.pi * self.turns
@@ -259,7 +271,7 @@ class Circle(PositionCurve):
         )
 
 
-class Waypoints(PositionCurve):
+class Waypoints(_ScalarCurve):
     """Straight segments through waypoints, each traversed with minimum-jerk timing.
 
     The parameter is split among segments in proportion to their lengths; within a
@@ -283,21 +295,6 @@ class Waypoints(PositionCurve):
         self._segments = [
             (*a, *d) for a, d in zip(pts[:-1].tolist(), np.diff(pts, axis=0).tolist())
         ]
-
-    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(p_d(s), dp_d/ds)`` (``p_d`` read-only)."""
-        x, y, z, dx, dy, dz = self._point(s)
-        return _frozen3(x, y, z), np.array([dx, dy, dz])
-
-    def sample(self, s: float, sdot: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(p_d(s), dp_d/ds * sdot)``, read-only (:meth:`evaluate`'s, entry by entry)."""
-        x, y, z, dx, dy, dz = self._point(s)
-        return _frozen3(x, y, z), _frozen3(dx * sdot, dy * sdot, dz * sdot)
-
-    def position_at(self, s: float) -> np.ndarray:
-        """Return ``p_d(s)``, read-only (:meth:`evaluate`'s, without the derivative)."""
-        x, y, z, _, _, _ = self._point(s)
-        return _frozen3(x, y, z)
 
     def _point(self, s: float) -> tuple[float, float, float, float, float, float]:
         """``p_d(s) = a + blend (b - a)`` and ``dp_d/ds = dblend (b - a)``, in scalar arithmetic.
