@@ -172,6 +172,20 @@ def test_list():
     assert proc.returncode == 0
     for name in available_scenarios() + available_methods():
         assert name in proc.stdout
+    # Each section's second column starts at one place, whatever the longest name (a name
+    # as long as its column used to push its line out of line).
+    lines = proc.stdout.splitlines()
+    split = lines.index("methods:")
+    sections = ((lines[1:split], available_scenarios()), (lines[split + 1 :], available_methods()))
+    for section, names in sections:
+        assert [line.split()[0] for line in section] == names
+        assert len({_second_column(line) for line in section}) == 1, section
+
+
+def _second_column(line: str) -> int:
+    """Where the second field of a ``--list`` line (after two spaces and a name) starts."""
+    end = 2 + len(line[2:].split()[0])
+    return end + len(line[end:]) - len(line[end:].lstrip())
 
 
 BROKEN_QP = """

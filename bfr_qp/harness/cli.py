@@ -122,18 +122,21 @@ def _list() -> int:
     from .scenarios import available_scenarios, load_scenario
 
     print("scenarios:")
-    for name in available_scenarios():
+    names = available_scenarios()
+    width = max((len(name) for name in names), default=0)
+    for name in names:
         sc = load_scenario(name)
-        print(f"  {name:18s} {sc.robot_name:8s} {sc.title}")
+        print(f"  {name:{width}s}  {sc.robot_name:8s} {sc.title}")
     print("methods:")
     unavailable = 0
+    width = max(len(name) for name in METHODS)
     for name, m in METHODS.items():
         try:
             check_method(name)
             note = ""
         except MethodUnavailableError as exc:
             note, unavailable = f"  [unavailable: {exc}]", unavailable + 1
-        print(f"  {name:13s} {m.description}{note}")
+        print(f"  {name:{width}s}  {m.description}{note}")
     return 1 if unavailable else 0
 
 
