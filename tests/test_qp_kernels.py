@@ -256,28 +256,59 @@ def test_landing_within_into(seed: int) -> None:
         assert np.array_equal(fast_out, separate)
 
 
+def _box_and_tilt(x: np.ndarray, axes: np.ndarray, tilt: bool) -> np.ndarray:
+    """The coordinates of ``|x|``: the box axes, and with a tilt cone ``hypot(x_3, x_4)``."""
+    ref = np.abs(x)[axes].copy()
+    if tilt:
+        ref[1] = np.hypot(x[3], x[4])
+    return ref
+
+
 @pytest.mark.parametrize("seed", SEEDS)
 def test_observed_curvature(seed: int) -> None:
     rng = np.random.default_rng(seed)
     error = rng.normal(scale=1e-6, size=6)
+    before = rng.normal(scale=1e-6, size=(2, 6))  # the errors of the two steps before
+    # The aims of orders 0, 1, 2 (docs/theory.md, "Aiming the correction").
+    aims = (error, 2 * error - before[0], 3 * error - 3 * before[0] + before[1])
     for axes, tilt in (
         (np.array([2, 3, 4], dtype=np.int64), False),
         (np.array([2, 3], dtype=np.int64), True),
     ):
-        for kappa in (None, rng.uniform(0, 10, axes.size)):
-            py, nb = np.full((2, axes.size), np.nan), np.full((2, axes.size), np.nan)
-            assert numpy_path(observed_curvature)(error, axes, tilt, 1e-7, kappa, 0.9, py) is None
-            observed_curvature(error, axes, tilt, 1e-7, kappa, 0.9, nb)
+        for kappa, (rows, count) in zip(
+            (None, rng.uniform(0, 10, axes.size), None, rng.uniform(0, 10, axes.size)),
+            ((0, 0), (1, 1), (2, 1), (2, 2)),
+            strict=True,
+        ):
+            results = []
+            for kernel in (numpy_path(observed_curvature), observed_curvature):
+                out, aim, history = (
+                    np.full((2, axes.size), np.nan),
+                    np.full(6, np.nan),
+                    before[:rows].copy(),
+                )
+                assert kernel(error, history, count, axes, tilt, 1e-7, kappa, 0.9, out, aim) is None
+                results.append((out, aim, history))
+            (py, aim_py, history_py), (nb, aim_nb, history_nb) = results
             (miss_py, k_py), (miss_nb, k_nb) = py, nb
-            np.testing.assert_array_equal(miss_py, miss_nb)
+            np.testing.assert_allclose(miss_nb, miss_py, rtol=RTOL, atol=1e-300)
             np.testing.assert_allclose(k_py, k_nb, rtol=RTOL)
-            e = np.abs(error)
-            ref = e[axes].copy()
-            if tilt:
-                ref[1] = np.hypot(e[3], e[4])
-            np.testing.assert_array_equal(miss_py, ref)
+            np.testing.assert_allclose(aim_nb, aim_py, rtol=RTOL, atol=1e-300)
+            # The aim of the order the history allows; the history shifted, error in front.
+            np.testing.assert_allclose(aim_py, aims[count], rtol=1e-12, atol=1e-21)
+            if count == 0:
+                assert np.array_equal(aim_py, error)
+            shifted = np.vstack((error, before[: rows - 1]))[:rows]
+            assert np.array_equal(history_py, shifted) and np.array_equal(history_nb, shifted)
+            np.testing.assert_allclose(
+                miss_py, _box_and_tilt(aim_py, axes, tilt), rtol=1e-15, atol=0
+            )
+            ref = _box_and_tilt(error, axes, tilt)
             ref_k = ref / 1e-7 if kappa is None else np.maximum(ref / 1e-7, 0.9 * kappa)
-            np.testing.assert_array_equal(k_py, ref_k)
+            np.testing.assert_allclose(k_py, ref_k, rtol=1e-15)
+            if count == 0:  # the last error itself, to the bit (as without an aim)
+                np.testing.assert_array_equal(miss_py, ref)
+                np.testing.assert_array_equal(k_py, ref_k)
 
 
 @pytest.mark.parametrize("seed", SEEDS)

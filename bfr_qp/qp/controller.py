@@ -109,6 +109,11 @@ class QPController(DeviationController):
         active_tolerance: Slack (displacement units) below which a row counts as active.
         curvature_correction: Feed the last step's prediction error into the region rows
             and check by forward kinematics where a step near a bound lands.
+        correction_order: How the correction is aimed
+            (:class:`~bfr_qp.qp.memory.CurvatureEstimate`): ``0`` (default) feeds the
+            last step's error as it is; ``1`` or ``2`` extrapolate the errors of the
+            last two or three steps (beyond the paper: docs/theory.md, "Aiming the
+            correction").
         feedforward: Discrete feedforward of the nominal's motion, shared with the law
             (:func:`bfr_qp.feedforward.step_feedforward`): ``"step"`` (default) or the
             paper's literal ``"derivative"``.
@@ -173,6 +178,7 @@ class QPController(DeviationController):
         braking_share: float = 0.5,
         joints: Sequence[str] | None = None,
         objective: SecondaryObjective | None = None,
+        correction_order: int = 0,
     ):
         super().__init__(robot, path, region, kp, kn, joints, objective)
         robot = self.robot
@@ -211,7 +217,8 @@ class QPController(DeviationController):
             self.slack_weight,
             self.check_tolerance,
         )
-        self.memory = CurvatureEstimate(region)
+        self.memory = CurvatureEstimate(region, correction_order)
+        self.correction_order = self.memory.order
         self.last_qdot: np.ndarray | None = None
         self._kept_qdot = np.zeros(self.nv)  # the last solve's copy of its velocity (_solve)
         self._dt_set = -1.0  # dt last passed to the objective's and tracking's set_dt
@@ -298,7 +305,7 @@ class QPController(DeviationController):
         elif qdot is not None and not _finite_floats(qdot):
             as_finite_array(qdot, "qdot")  # raises, naming the argument
         self.forget_prediction()
-        self.memory = CurvatureEstimate(self.region)
+        self.memory = CurvatureEstimate(self.region, self.correction_order)
         self.last_qdot = None
 
     def previous_velocity(self, q: np.ndarray, t: float) -> np.ndarray | None:
@@ -445,8 +452,8 @@ class QPController(DeviationController):
         q = self.check_step_arguments(q, t, dt)
         nominal, dev, bounds, ff, step = self.evaluate_step(q, t, dt, self.feedforward)
         self.cache.store(self.configuration, t, nominal, dev)
-        correction = self.prediction_error(q, t, dev.delta)
-        self.memory.observe(correction)
+        # The last step's prediction error, aimed (extrapolated) by the memory.
+        correction = self.memory.observe(self.prediction_error(q, t, dev.delta))
         self._set_pieces(t, dt, correction)
         reported, dev = dev, step
         state = _StepState(q, t, dt, nominal, dev, bounds, self.region_limit.bounds_after(dt), ff)

@@ -32,6 +32,9 @@ KAPPA_DECAY = 0.9
 LANDING_TOLERANCE = 1e-9
 """Excess (in bound widths) a checked landing may leave to the next step."""
 
+CORRECTION_ORDERS = (0, 1, 2)
+"""Orders of the aimed correction :class:`CurvatureEstimate` accepts."""
+
 
 def lands_inside(value: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
     """Whether coordinates ``value`` are within ``[lo, hi]`` to :data:`LANDING_TOLERANCE` widths.
@@ -91,26 +94,50 @@ def coordinates_within(
 @kernel
 def observed_curvature(
     error: np.ndarray,
+    history: np.ndarray,
+    count: int,
     axes: np.ndarray,
     tilt: bool,
     last_dq_sq: float,
     kappa: np.ndarray | None,
     decay: float,
     out: np.ndarray,
+    aim: np.ndarray,
 ) -> None:
-    """``[miss, kappa]`` of :meth:`CurvatureEstimate.observe`, filled into ``out``, shape (2, m).
+    """``[miss, kappa]`` of :meth:`CurvatureEstimate.observe` into ``out``, shape (2, m), and the aim.
 
-    ``miss`` bounds the error of each bounded coordinate: the coordinates of ``|error|``
-    (:func:`~bfr_qp.coordinates.coordinate_rows`; exact for a box axis, and the
-    coordinates are 1-Lipschitz in ``delta``). The new coefficient is
-    ``miss / |dq_prev|^2``, at least ``decay`` times the last one (``kappa``, if any;
-    not a view of ``out``). A caller's array, not one handed back (numba boxes a
-    returned array for about 1 us).
+    ``history`` (shape (p, 6)) holds the errors of the steps before, newest first, the
+    first ``count`` rows valid (``count <= p``). ``aim`` (6,) gets the extrapolation of
+    order ``count`` of ``error`` and those rows (docs/theory.md, "Aiming the
+    correction"): ``error``, ``2 error - h_0``, ``3 error - 3 h_0 + h_1``, the
+    coefficients ``(-1)^j C(count + 1, j + 1)``. ``miss`` is the coordinates of
+    ``|aim|`` (:func:`~bfr_qp.coordinates.coordinate_rows`; exact for a box axis, and
+    the coordinates are 1-Lipschitz in ``delta``): the next step's error ``e`` is at
+    most ``kappa |dq|^2``, so the aim misses it by at most ``kappa |dq|^2 + |aim|``.
+    The new coefficient is the coordinates of ``|error|`` over ``|dq_prev|^2``, at
+    least ``decay`` times the last one (``kappa``, if any; not a view of ``out``).
+    Then ``history`` is shifted by one row and ``error`` put in front. Caller's
+    arrays, none handed back (numba boxes a returned array for about 1 us).
     """
-    out[0] = coordinate_rows(np.abs(error).reshape(1, error.size), axes, tilt)[0]
-    out[1] = out[0] / max(last_dq_sq, 1e-300)
+    out[1] = coordinate_rows(np.abs(error).reshape(1, error.size), axes, tilt)[0]
+    out[1] = out[1] / max(last_dq_sq, 1e-300)
     if kappa is not None:
         out[1] = np.maximum(out[1], decay * kappa)
+    coefficient = float(count + 1)  # C(count + 1, j + 1), j = 0
+    if count == 0:
+        aim[:] = error
+    else:
+        aim[:] = coefficient * error
+    sign = 1.0
+    for j in range(1, count + 1):
+        coefficient = coefficient * (count + 1 - j) / (j + 1)
+        sign = -sign
+        aim[:] = aim + sign * coefficient * history[j - 1]
+    out[0] = coordinate_rows(np.abs(aim).reshape(1, aim.size), axes, tilt)[0]
+    for r in range(history.shape[0] - 1, 0, -1):
+        history[r] = history[r - 1]
+    if history.shape[0]:
+        history[0] = error
 
 
 @kernel
@@ -185,45 +212,87 @@ def landing_within_into(
 
 
 class CurvatureEstimate:
-    """Last prediction error and the curvature coefficient it implies.
+    """Last prediction error, the curvature coefficient it implies and the step's aim.
 
     The coefficient is ``kappa = |e| / |dq_prev|^2`` per bounded coordinate, kept as a
     slowly decaying maximum. Call :meth:`observe` with the prediction error seen at the
-    start of a step (``None`` after a jump or on a new run) and :meth:`record_step` with
-    the displacement the step applied.
+    start of a step (``None`` after a jump or on a new run): it returns the correction
+    the step's rows aim with (the *aim*, docs/theory.md, "Aiming the correction"); call
+    :meth:`record_step` with the displacement the step applied.
 
     Args:
         region: Region A (its bounded coordinates).
+        order: Order of the aim (:data:`CORRECTION_ORDERS`): ``0`` (default), the last
+            error ``e_1`` itself (the correction of docs/theory.md, "Discrete time:
+            step feedforward and drift correction"); ``1``, its first-order
+            extrapolation ``2 e_1 - e_2``; ``2``, ``3 e_1 - 3 e_2 + e_3`` (beyond the
+            paper), from the errors of the last steps that follow each other.
 
     Attributes:
         last_error: The last observed prediction error of ``delta``, or ``None``.
         kappa: Curvature coefficient per bounded coordinate, or ``None``.
+        miss: What the aim may miss of the next error beyond ``kappa |dq|^2``, per
+            bounded coordinate (the coordinates of ``|aim|``), or ``None``.
         applied_correction: The correction fed into the current step's rows.
+
+    Raises:
+        InvalidParameterError: ``order`` is not one of :data:`CORRECTION_ORDERS`.
 
     """
 
-    def __init__(self, region: Region):
+    def __init__(self, region: Region, order: int = 0):
+        if (
+            isinstance(order, bool)
+            or not isinstance(order, int | np.integer)
+            or order not in CORRECTION_ORDERS
+        ):
+            raise InvalidParameterError(
+                f"correction_order must be one of {CORRECTION_ORDERS}, got {order!r}"
+            )
         self.region = region
+        self.order = int(order)
         self.axes = np.array(coordinate_axes(region))  # writable: faster into numba
         self.tilt = region.tilt_cone is not None
         self.last_error: np.ndarray | None = None
         self.kappa: np.ndarray | None = None
         self.applied_correction: np.ndarray | None = None
         self._last_dq_sq = 0.0
-        self.miss: np.ndarray | None = None  # the last error on the bounded coordinates
+        self.miss: np.ndarray | None = None
         self._shape = (2, self.axes.size)  # of observed_curvature's rows
+        self._history = np.zeros((self.order, 6))  # the errors before the last, newest first
+        self._count = 0  # how many of them follow each other up to the last
 
-    def observe(self, error: np.ndarray | None) -> None:
-        """Record the prediction error of the last step (``None``: no estimate)."""
+    def observe(self, error: np.ndarray | None) -> np.ndarray | None:
+        """Record the prediction error of the last step; the correction to aim with.
+
+        ``None`` (no estimate, no correction) for ``error=None``, which also forgets the
+        errors before. The aim is ``error`` itself with ``order=0``, else the
+        extrapolation of the errors of the last steps that follow each other, of the
+        order they allow (:func:`observed_curvature`; a new array).
+        """
         self.last_error = error
         if error is None:
             self.kappa = self.miss = None
-            return
+            self._count = 0
+            return None
         observed = np.empty(self._shape)  # a new one: readers may hold the last miss, kappa
+        count = self._count
+        aim = error if count == 0 else np.empty(6)
         observed_curvature(
-            error, self.axes, self.tilt, self._last_dq_sq, self.kappa, KAPPA_DECAY, observed
+            error,
+            self._history,
+            count,
+            self.axes,
+            self.tilt,
+            self._last_dq_sq,
+            self.kappa,
+            KAPPA_DECAY,
+            observed,
+            aim,
         )
+        self._count = min(count + 1, self.order)
         self.miss, self.kappa = observed[0], observed[1]
+        return aim
 
     def record_step(self, dq: np.ndarray, dq_sq: float | None = None) -> None:
         """Record the displacement of the step just solved (``dq_sq``: ``|dq|^2`` if known)."""
@@ -233,7 +302,8 @@ class CurvatureEstimate:
         """Estimated miss of a step ``dq``'s prediction on the bounded coordinates.
 
         After the correction by the last error ``e`` the miss is at most
-        ``kappa |dq|^2 + |e|``; the margin is twice that (:func:`landing_margins`).
+        ``kappa |dq|^2 + |e|`` (``+ |e - e_prev|`` when the aim extrapolates,
+        :attr:`miss`); the margin is twice that (:func:`landing_margins`).
         ``None`` without an estimate (first step of a run, after a jump): the landing is
         then always checked.
         """
