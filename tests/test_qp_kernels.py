@@ -18,6 +18,7 @@ from bfr_qp.qp.backends import DaqpBuffers, daqp_rows
 from bfr_qp.qp.controller import accepted_step, checked_step
 from bfr_qp.qp.fallback import rows_satisfied, stacked_satisfied, velocity_rows, velocity_units
 from bfr_qp.qp.memory import (
+    aimed_curvature,
     clear_of_bounds,
     coordinates_within,
     landing_margins,
@@ -256,6 +257,30 @@ def test_landing_within_into(seed: int) -> None:
         assert np.array_equal(fast_out, separate)
 
 
+@pytest.mark.parametrize("seed", SEEDS)
+def test_observed_curvature(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    error = rng.normal(scale=1e-6, size=6)
+    for axes, tilt in (
+        (np.array([2, 3, 4], dtype=np.int64), False),
+        (np.array([2, 3], dtype=np.int64), True),
+    ):
+        for kappa in (None, rng.uniform(0, 10, axes.size)):
+            py, nb = np.full((2, axes.size), np.nan), np.full((2, axes.size), np.nan)
+            assert numpy_path(observed_curvature)(error, axes, tilt, 1e-7, kappa, 0.9, py) is None
+            observed_curvature(error, axes, tilt, 1e-7, kappa, 0.9, nb)
+            (miss_py, k_py), (miss_nb, k_nb) = py, nb
+            np.testing.assert_array_equal(miss_py, miss_nb)
+            np.testing.assert_allclose(k_py, k_nb, rtol=RTOL)
+            e = np.abs(error)
+            ref = e[axes].copy()
+            if tilt:
+                ref[1] = np.hypot(e[3], e[4])
+            np.testing.assert_array_equal(miss_py, ref)
+            ref_k = ref / 1e-7 if kappa is None else np.maximum(ref / 1e-7, 0.9 * kappa)
+            np.testing.assert_array_equal(k_py, ref_k)
+
+
 def _box_and_tilt(x: np.ndarray, axes: np.ndarray, tilt: bool) -> np.ndarray:
     """The coordinates of ``|x|``: the box axes, and with a tilt cone ``hypot(x_3, x_4)``."""
     ref = np.abs(x)[axes].copy()
@@ -265,7 +290,7 @@ def _box_and_tilt(x: np.ndarray, axes: np.ndarray, tilt: bool) -> np.ndarray:
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_observed_curvature(seed: int) -> None:
+def test_aimed_curvature(seed: int) -> None:
     rng = np.random.default_rng(seed)
     error = rng.normal(scale=1e-6, size=6)
     before = rng.normal(scale=1e-6, size=(2, 6))  # the errors of the two steps before
@@ -277,11 +302,11 @@ def test_observed_curvature(seed: int) -> None:
     ):
         for kappa, (rows, count) in zip(
             (None, rng.uniform(0, 10, axes.size), None, rng.uniform(0, 10, axes.size)),
-            ((0, 0), (1, 1), (2, 1), (2, 2)),
+            ((1, 0), (1, 1), (2, 1), (2, 2)),
             strict=True,
         ):
             results = []
-            for kernel in (numpy_path(observed_curvature), observed_curvature):
+            for kernel in (numpy_path(aimed_curvature), aimed_curvature):
                 out, aim, history = (
                     np.full((2, axes.size), np.nan),
                     np.full(6, np.nan),
@@ -306,9 +331,10 @@ def test_observed_curvature(seed: int) -> None:
             ref = _box_and_tilt(error, axes, tilt)
             ref_k = ref / 1e-7 if kappa is None else np.maximum(ref / 1e-7, 0.9 * kappa)
             np.testing.assert_allclose(k_py, ref_k, rtol=1e-15)
-            if count == 0:  # the last error itself, to the bit (as without an aim)
-                np.testing.assert_array_equal(miss_py, ref)
-                np.testing.assert_array_equal(k_py, ref_k)
+            if count == 0:  # the last error itself: observed_curvature's numbers, to the bit
+                plain = np.full((2, axes.size), np.nan)
+                observed_curvature(error, axes, tilt, 1e-7, kappa, 0.9, plain)
+                np.testing.assert_array_equal(nb, plain)
 
 
 @pytest.mark.parametrize("seed", SEEDS)

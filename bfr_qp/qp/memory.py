@@ -94,6 +94,31 @@ def coordinates_within(
 @kernel
 def observed_curvature(
     error: np.ndarray,
+    axes: np.ndarray,
+    tilt: bool,
+    last_dq_sq: float,
+    kappa: np.ndarray | None,
+    decay: float,
+    out: np.ndarray,
+) -> None:
+    """``[miss, kappa]`` of :meth:`CurvatureEstimate.observe`, filled into ``out``, shape (2, m).
+
+    ``miss`` bounds the error of each bounded coordinate: the coordinates of ``|error|``
+    (:func:`~bfr_qp.coordinates.coordinate_rows`; exact for a box axis, and the
+    coordinates are 1-Lipschitz in ``delta``). The new coefficient is
+    ``miss / |dq_prev|^2``, at least ``decay`` times the last one (``kappa``, if any;
+    not a view of ``out``). A caller's array, not one handed back (numba boxes a
+    returned array for about 1 us).
+    """
+    out[0] = coordinate_rows(np.abs(error).reshape(1, error.size), axes, tilt)[0]
+    out[1] = out[0] / max(last_dq_sq, 1e-300)
+    if kappa is not None:
+        out[1] = np.maximum(out[1], decay * kappa)
+
+
+@kernel
+def aimed_curvature(
+    error: np.ndarray,
     history: np.ndarray,
     count: int,
     axes: np.ndarray,
@@ -104,40 +129,33 @@ def observed_curvature(
     out: np.ndarray,
     aim: np.ndarray,
 ) -> None:
-    """``[miss, kappa]`` of :meth:`CurvatureEstimate.observe` into ``out``, shape (2, m), and the aim.
+    """:func:`observed_curvature` with the aim of an extrapolated correction, by one call.
 
-    ``history`` (shape (p, 6)) holds the errors of the steps before, newest first, the
-    first ``count`` rows valid (``count <= p``). ``aim`` (6,) gets the extrapolation of
-    order ``count`` of ``error`` and those rows (docs/theory.md, "Aiming the
-    correction"): ``error``, ``2 error - h_0``, ``3 error - 3 h_0 + h_1``, the
-    coefficients ``(-1)^j C(count + 1, j + 1)``. ``miss`` is the coordinates of
-    ``|aim|`` (:func:`~bfr_qp.coordinates.coordinate_rows`; exact for a box axis, and
-    the coordinates are 1-Lipschitz in ``delta``): the next step's error ``e`` is at
-    most ``kappa |dq|^2``, so the aim misses it by at most ``kappa |dq|^2 + |aim|``.
-    The new coefficient is the coordinates of ``|error|`` over ``|dq_prev|^2``, at
-    least ``decay`` times the last one (``kappa``, if any; not a view of ``out``).
-    Then ``history`` is shifted by one row and ``error`` put in front. Caller's
-    arrays, none handed back (numba boxes a returned array for about 1 us).
+    ``history`` (shape (p, 6), ``p >= 1``) holds the errors of the steps before, newest
+    first, the first ``count`` rows valid (``count <= p``). ``aim`` (6,) gets the
+    extrapolation of order ``count`` of ``error`` and those rows (docs/theory.md,
+    "Aiming the correction"): ``error``, ``2 error - h_0``, ``3 error - 3 h_0 + h_1``,
+    the coefficients ``(-1)^j C(count + 1, j + 1)``. ``out`` gets
+    :func:`observed_curvature`'s ``[miss, kappa]`` of ``error``, then ``miss`` the
+    coordinates of ``|aim|``: the next step's error ``e`` is at most ``kappa |dq|^2``,
+    so the aim misses it by at most ``kappa |dq|^2 + |aim|``. Then ``history`` is
+    shifted by one row and ``error`` put in front.
     """
-    out[1] = coordinate_rows(np.abs(error).reshape(1, error.size), axes, tilt)[0]
-    out[1] = out[1] / max(last_dq_sq, 1e-300)
-    if kappa is not None:
-        out[1] = np.maximum(out[1], decay * kappa)
-    coefficient = float(count + 1)  # C(count + 1, j + 1), j = 0
-    if count == 0:
+    observed_curvature(error, axes, tilt, last_dq_sq, kappa, decay, out)
+    if count == 0:  # the aim is error itself: miss is out[0] already
         aim[:] = error
     else:
+        coefficient = float(count + 1)  # C(count + 1, j + 1), j = 0
         aim[:] = coefficient * error
-    sign = 1.0
-    for j in range(1, count + 1):
-        coefficient = coefficient * (count + 1 - j) / (j + 1)
-        sign = -sign
-        aim[:] = aim + sign * coefficient * history[j - 1]
-    out[0] = coordinate_rows(np.abs(aim).reshape(1, aim.size), axes, tilt)[0]
+        sign = 1.0
+        for j in range(1, count + 1):
+            coefficient = coefficient * (count + 1 - j) / (j + 1)
+            sign = -sign
+            aim[:] = aim + sign * coefficient * history[j - 1]
+        out[0] = coordinate_rows(np.abs(aim).reshape(1, aim.size), axes, tilt)[0]
     for r in range(history.shape[0] - 1, 0, -1):
         history[r] = history[r - 1]
-    if history.shape[0]:
-        history[0] = error
+    history[0] = error
 
 
 @kernel
@@ -268,7 +286,7 @@ class CurvatureEstimate:
         ``None`` (no estimate, no correction) for ``error=None``, which also forgets the
         errors before. The aim is ``error`` itself with ``order=0``, else the
         extrapolation of the errors of the last steps that follow each other, of the
-        order they allow (:func:`observed_curvature`; a new array).
+        order they allow (:func:`aimed_curvature`; a new array).
         """
         self.last_error = error
         if error is None:
@@ -276,9 +294,15 @@ class CurvatureEstimate:
             self._count = 0
             return None
         observed = np.empty(self._shape)  # a new one: readers may hold the last miss, kappa
+        if not self.order:
+            observed_curvature(
+                error, self.axes, self.tilt, self._last_dq_sq, self.kappa, KAPPA_DECAY, observed
+            )
+            self.miss, self.kappa = observed[0], observed[1]
+            return error
         count = self._count
         aim = error if count == 0 else np.empty(6)
-        observed_curvature(
+        aimed_curvature(
             error,
             self._history,
             count,
@@ -290,7 +314,8 @@ class CurvatureEstimate:
             observed,
             aim,
         )
-        self._count = min(count + 1, self.order)
+        if count < self.order:
+            self._count = count + 1
         self.miss, self.kappa = observed[0], observed[1]
         return aim
 
