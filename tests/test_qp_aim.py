@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from bfr_qp.exceptions import InvalidParameterError
-from bfr_qp.harness.methods import build_method
 from bfr_qp.harness.scenarios import load_scenario
 from bfr_qp.qp import QPController
 from bfr_qp.qp.memory import CORRECTION_ORDERS, CurvatureEstimate
@@ -27,19 +26,11 @@ def _held_run(order: int, seconds: float = 1.0) -> tuple[int, int, float]:
     """
     scenario = load_scenario("iiwa14_weld_narrowing")
     robot, path, region = scenario.build()
-    controller = build_method("bfr-qp", robot, path, region, scenario.gains, "daqp")
-    assert isinstance(controller, QPController)
-    if order:
-        aimed = QPController(
-            robot,
-            path,
-            region,
-            kp=scenario.gains["kp"],
-            kn=scenario.gains["kn"],
-            correction_order=order,
-        )
-        assert aimed.correction_order == order
-        controller = aimed
+    gains = scenario.gains
+    controller = QPController(
+        robot, path, region, kp=gains["kp"], kn=gains["kn"], correction_order=order
+    )
+    assert controller.correction_order == order
     resolves = 0
     resolve = controller._resolve
 
