@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TypeGuard
 
 import mink
 import numpy as np
@@ -593,9 +594,7 @@ class ProblemAssembler:
         gain = objective.kn if objective.gains is None else objective.gains
         q = configuration.data.qpos
         shape = potential._shape
-        if not (
-            _float_vector(q, shape) and isinstance(gain, np.ndarray) and _float_vector(gain, shape)
-        ):
+        if not (_float_vector(q, shape) and _float_vector(gain, shape)):
             return None
         vel_lb, vel_ub = joint_box.velocity_part(configuration, dt)
         table = joint_box._limits(vel_lb, vel_ub)
@@ -722,7 +721,7 @@ def _region_block(region: mink.Constraint) -> RowBlock | None:
 _FLOAT = np.dtype(np.float64)
 
 
-def _float_vector(value: object, shape: tuple[int]) -> bool:
+def _float_vector(value: object, shape: tuple[int]) -> TypeGuard[np.ndarray]:
     """Whether ``value`` is a float64 array of ``shape`` (the kernels' inputs as they are).
 
     The dtype is tested by identity with numpy's native float64 descriptor (the one

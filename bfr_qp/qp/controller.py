@@ -221,6 +221,7 @@ class QPController(DeviationController):
         self.correction_order = self.memory.order
         self.last_qdot: np.ndarray | None = None
         self._kept_qdot = np.zeros(self.nv)  # the last solve's copy of its velocity (_solve)
+        self._landed = np.empty(6)  # the landing check's deviation (_landing_at), read at once
         self._dt_set = -1.0  # dt last passed to the objective's and tracking's set_dt
 
     def _build_pieces(self, weight: np.ndarray | None, velocity_limits: bool) -> None:
@@ -414,12 +415,13 @@ class QPController(DeviationController):
             )
             return landed, inside
         R, p, R_d, p_d = self._pose_at(q_next, t_next)
-        landed = np.empty(6)
+        landed = self._landed  # overwritten by the next check: the caller reads it at once
         inside = landing_within_into(
             R, p, R_d, p_d, landed, memory.axes, memory.tilt,
             coordinates.lo_next, coordinates.hi_next, LANDING_TOLERANCE,
         )  # fmt: skip
-        self._note_landing(q_next)
+        if memory.tilt:  # only a tilt cone reads the noted landing (_note_landing)
+            self._note_landing(q_next)
         return landed, inside
 
     def landing_margin(self, dq: np.ndarray) -> np.ndarray | None:
@@ -559,7 +561,7 @@ class QPController(DeviationController):
         assert problem is not None
         t, dt, q, ff = state.t, state.dt, state.q, state.feedforward
         self.memory.applied_correction = correction
-        self.forget_prediction()
+        self._last = None  # forget_prediction: the step is not taken until it is accepted
         self.last_qdot = None
         chain = self.chain
         box = problem.box
