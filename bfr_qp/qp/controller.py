@@ -616,15 +616,23 @@ class QPController(DeviationController):
             if self.tracking_task is not None:
                 self.tracking_task.set_dt(dt)
             self._dt_set = dt
-        self.region_limit.set_time(t)
+        limit, task = self.region_limit, self.tracking_task
+        limit.t = t = float(t)  # set_time's
         if self.acceleration_limit is not None:
             # The kept copy itself (a contiguous float64 array, never written).
-            self.region_limit.previous_velocity = self.acceleration_limit._qdot_prev
-        # The rows hold the prediction corrected by the last step's error (drift correction).
-        self.region_limit.set_prediction_error(correction)
-        if self.tracking_task is not None:
-            self.tracking_task.set_time(t)
-            self.tracking_task.set_prediction_error(correction)
+            limit.previous_velocity = self.acceleration_limit._qdot_prev
+        # The rows hold the prediction corrected by the last step's error (drift correction);
+        # no correction (a first step, after a jump) is set_prediction_error(None)'s.
+        if correction is None:
+            limit.prediction_error = None
+        else:
+            limit.set_prediction_error(correction)
+        if task is not None:
+            task.t = t  # set_time's
+            if correction is None:
+                task.prediction_error = None
+            else:
+                task.set_prediction_error(correction)
 
     def _finished_info(self, state: _StepState) -> dict[str, Any]:
         """The ``info`` of ``state``'s last solve (active constraints computed when read).
