@@ -700,6 +700,8 @@ class _StepState:
 class _LazyRowNames(Sequence[str]):
     """The region limit's row names of this step, built on first access."""
 
+    __slots__ = ("_rows", "_coordinates", "_names")  # one per step: no instance dict to build
+
     def __init__(self, limit: RegionLimit):
         self._rows = limit.last_rows
         self._coordinates = limit.last_coordinates

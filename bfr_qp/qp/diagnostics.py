@@ -34,6 +34,8 @@ class ActiveConstraints(Mapping[str, list[str]]):
 
     """
 
+    __slots__ = ("_args", "_names")  # one per step: no instance dict to build
+
     def __init__(
         self,
         dq: np.ndarray,
