@@ -126,6 +126,7 @@ class AccelerationLimit(mink.Limit):
             self._lower[pos], self._upper[pos] = lower[pos], upper[pos]
         self._open = (np.full(nv, -np.inf), np.full(nv, np.inf))  # passed, never written
         self._has_rows = self.viable and pos.size > 0
+        self._share_memo: tuple[float, float] | None = None  # (share given, checked)
         # qpos is the dofs' positions, in order (hinge and slide joints only).
         qpos = self._pos_qpos
         self._q_is_dofs = isinstance(qpos, slice) and qpos == slice(0, nv) == slice(0, model.nq)
@@ -325,10 +326,17 @@ class AccelerationLimit(mink.Limit):
         """``(JA, share)`` of :meth:`_clip_inputs`: the tracked rows and the checked share.
 
         No rows when no joint has viability rows (the deceleration is not used); the
-        share is checked whenever tracked rows are given.
+        share is checked whenever tracked rows are given (once per value given: a step
+        passes the same ``braking_share`` object every time).
         """
         JA = _tracked(tracked_jacobian, self.nv)
-        share = _checked_share(share) if JA.shape[0] else 1.0
+        if JA.shape[0]:
+            checked = self._share_memo
+            if checked is None or checked[0] is not share:  # checked once per value given
+                checked = self._share_memo = (share, _checked_share(share))
+            share = checked[1]
+        else:
+            share = 1.0
         if not self._has_rows:
             JA = _tracked(None, self.nv)
         return JA, share

@@ -511,6 +511,7 @@ class ProblemAssembler:
         self.extra_tasks = tuple(extra_tasks)
         self.extra_limits = tuple(extra_limits)
         self._hessian: tuple | None = None  # W, damping, H, whether W = I
+        self._qpos: tuple | None = None  # (MjData, its qpos view), kept: _objective_and_box
 
     def assemble(
         self,
@@ -592,7 +593,10 @@ class ProblemAssembler:
         ):
             return None
         gain = objective.kn if objective.gains is None else objective.gains
-        q = configuration.data.qpos
+        data, view = configuration.data, self._qpos
+        if view is None or view[0] is not data:  # MjData.qpos makes a new view at each read
+            view = self._qpos = (data, data.qpos)
+        q = view[1]
         shape = potential._shape
         if not (_float_vector(q, shape) and _float_vector(gain, shape)):
             return None
