@@ -77,6 +77,7 @@ from .solver_options import check_solver_options
 from .tracking_task import TrackingTask, corrected_rate
 
 _LANDING_SOLVES = 4  # Re-solves at most per step when a step lands outside A.
+_EMPTY = np.empty  # called with a size on the hot path (_solve)
 
 __all__ = ["STATUSES", "QPController"]
 
@@ -567,7 +568,7 @@ class QPController(DeviationController):
         box = problem.box
         found = chain.direct(problem)
         n = problem.c.size
-        step = np.empty(4 * n + dev.delta.size + 1)  # v, dq, q + dq, v, predicted, |dq|^2
+        step = _EMPTY(4 * n + 7)  # v, dq, q + dq, v, predicted (6), |dq|^2
         if found is not None and checked_step(
             found[0],
             found[1].rows,
@@ -597,7 +598,7 @@ class QPController(DeviationController):
         v, x = step[:n], step[n : 2 * n]
         state.solved = (status, tried, slack, x)
         if self.curvature_correction:
-            self.remember_prediction(step[2 * n : 3 * n], t + dt, step[4 * n : -1])
+            self._last = (step[2 * n : 3 * n], t + dt, step[4 * n : -1])  # remember_prediction
             self.memory.record_step(x, float(step[-1]))
         self.last_qdot = v
         self._kept_qdot = step[3 * n : 4 * n]  # v's own copy, for the acceleration limit
