@@ -18,6 +18,7 @@ from bfr_qp.qp.backends import DaqpBuffers, daqp_rows
 from bfr_qp.qp.controller import accepted_step, checked_step
 from bfr_qp.qp.fallback import rows_satisfied, stacked_satisfied, velocity_rows, velocity_units
 from bfr_qp.qp.memory import (
+    aimed_curvature,
     clear_of_bounds,
     coordinates_within,
     landing_margins,
@@ -278,6 +279,62 @@ def test_observed_curvature(seed: int) -> None:
             np.testing.assert_array_equal(miss_py, ref)
             ref_k = ref / 1e-7 if kappa is None else np.maximum(ref / 1e-7, 0.9 * kappa)
             np.testing.assert_array_equal(k_py, ref_k)
+
+
+def _box_and_tilt(x: np.ndarray, axes: np.ndarray, tilt: bool) -> np.ndarray:
+    """The coordinates of ``|x|``: the box axes, and with a tilt cone ``hypot(x_3, x_4)``."""
+    ref = np.abs(x)[axes].copy()
+    if tilt:
+        ref[1] = np.hypot(x[3], x[4])
+    return ref
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_aimed_curvature(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    error = rng.normal(scale=1e-6, size=6)
+    before = rng.normal(scale=1e-6, size=(2, 6))  # the errors of the two steps before
+    # The aims of orders 0, 1, 2 (docs/theory.md, "Aiming the correction").
+    aims = (error, 2 * error - before[0], 3 * error - 3 * before[0] + before[1])
+    for axes, tilt in (
+        (np.array([2, 3, 4], dtype=np.int64), False),
+        (np.array([2, 3], dtype=np.int64), True),
+    ):
+        for kappa, (rows, count) in zip(
+            (None, rng.uniform(0, 10, axes.size), None, rng.uniform(0, 10, axes.size)),
+            ((1, 0), (1, 1), (2, 1), (2, 2)),
+            strict=True,
+        ):
+            results = []
+            for kernel in (numpy_path(aimed_curvature), aimed_curvature):
+                out, aim, history = (
+                    np.full((2, axes.size), np.nan),
+                    np.full(6, np.nan),
+                    before[:rows].copy(),
+                )
+                assert kernel(error, history, count, axes, tilt, 1e-7, kappa, 0.9, out, aim) is None
+                results.append((out, aim, history))
+            (py, aim_py, history_py), (nb, aim_nb, history_nb) = results
+            (miss_py, k_py), (miss_nb, k_nb) = py, nb
+            np.testing.assert_allclose(miss_nb, miss_py, rtol=RTOL, atol=1e-300)
+            np.testing.assert_allclose(k_py, k_nb, rtol=RTOL)
+            np.testing.assert_allclose(aim_nb, aim_py, rtol=RTOL, atol=1e-300)
+            # The aim of the order the history allows; the history shifted, error in front.
+            np.testing.assert_allclose(aim_py, aims[count], rtol=1e-12, atol=1e-21)
+            if count == 0:
+                assert np.array_equal(aim_py, error)
+            shifted = np.vstack((error, before[: rows - 1]))[:rows]
+            assert np.array_equal(history_py, shifted) and np.array_equal(history_nb, shifted)
+            np.testing.assert_allclose(
+                miss_py, _box_and_tilt(aim_py, axes, tilt), rtol=1e-15, atol=0
+            )
+            ref = _box_and_tilt(error, axes, tilt)
+            ref_k = ref / 1e-7 if kappa is None else np.maximum(ref / 1e-7, 0.9 * kappa)
+            np.testing.assert_allclose(k_py, ref_k, rtol=1e-15)
+            if count == 0:  # the last error itself: observed_curvature's numbers, to the bit
+                plain = np.full((2, axes.size), np.nan)
+                observed_curvature(error, axes, tilt, 1e-7, kappa, 0.9, plain)
+                np.testing.assert_array_equal(nb, plain)
 
 
 @pytest.mark.parametrize("seed", SEEDS)

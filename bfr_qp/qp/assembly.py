@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TypeGuard
 
 import mink
 import numpy as np
@@ -510,6 +511,7 @@ class ProblemAssembler:
         self.extra_tasks = tuple(extra_tasks)
         self.extra_limits = tuple(extra_limits)
         self._hessian: tuple | None = None  # W, damping, H, whether W = I
+        self._qpos: tuple | None = None  # (MjData, its qpos view), kept: _objective_and_box
 
     def assemble(
         self,
@@ -591,11 +593,12 @@ class ProblemAssembler:
         ):
             return None
         gain = objective.kn if objective.gains is None else objective.gains
-        q = configuration.data.qpos
+        data, view = configuration.data, self._qpos
+        if view is None or view[0] is not data:  # MjData.qpos makes a new view at each read
+            view = self._qpos = (data, data.qpos)
+        q = view[1]
         shape = potential._shape
-        if not (
-            _float_vector(q, shape) and isinstance(gain, np.ndarray) and _float_vector(gain, shape)
-        ):
+        if not (_float_vector(q, shape) and _float_vector(gain, shape)):
             return None
         vel_lb, vel_ub = joint_box.velocity_part(configuration, dt)
         table = joint_box._limits(vel_lb, vel_ub)
@@ -722,7 +725,7 @@ def _region_block(region: mink.Constraint) -> RowBlock | None:
 _FLOAT = np.dtype(np.float64)
 
 
-def _float_vector(value: object, shape: tuple[int]) -> bool:
+def _float_vector(value: object, shape: tuple[int]) -> TypeGuard[np.ndarray]:
     """Whether ``value`` is a float64 array of ``shape`` (the kernels' inputs as they are).
 
     The dtype is tested by identity with numpy's native float64 descriptor (the one

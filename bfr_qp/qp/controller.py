@@ -77,6 +77,7 @@ from .solver_options import check_solver_options
 from .tracking_task import TrackingTask, corrected_rate
 
 _LANDING_SOLVES = 4  # Re-solves at most per step when a step lands outside A.
+_EMPTY = np.empty  # called with a size on the hot path (_solve)
 
 __all__ = ["STATUSES", "QPController"]
 
@@ -109,6 +110,11 @@ class QPController(DeviationController):
         active_tolerance: Slack (displacement units) below which a row counts as active.
         curvature_correction: Feed the last step's prediction error into the region rows
             and check by forward kinematics where a step near a bound lands.
+        correction_order: How the correction is aimed
+            (:class:`~bfr_qp.qp.memory.CurvatureEstimate`): ``0`` (default) feeds the
+            last step's error as it is; ``1`` or ``2`` extrapolate the errors of the
+            last two or three steps (beyond the paper: docs/theory.md, "Aiming the
+            correction").
         feedforward: Discrete feedforward of the nominal's motion, shared with the law
             (:func:`bfr_qp.feedforward.step_feedforward`): ``"step"`` (default) or the
             paper's literal ``"derivative"``.
@@ -173,6 +179,7 @@ class QPController(DeviationController):
         braking_share: float = 0.5,
         joints: Sequence[str] | None = None,
         objective: SecondaryObjective | None = None,
+        correction_order: int = 0,
     ):
         super().__init__(robot, path, region, kp, kn, joints, objective)
         robot = self.robot
@@ -211,9 +218,11 @@ class QPController(DeviationController):
             self.slack_weight,
             self.check_tolerance,
         )
-        self.memory = CurvatureEstimate(region)
+        self.memory = CurvatureEstimate(region, correction_order)
+        self.correction_order = self.memory.order
         self.last_qdot: np.ndarray | None = None
         self._kept_qdot = np.zeros(self.nv)  # the last solve's copy of its velocity (_solve)
+        self._landed = np.empty(6)  # the landing check's deviation (_landing_at), read at once
         self._dt_set = -1.0  # dt last passed to the objective's and tracking's set_dt
 
     def _build_pieces(self, weight: np.ndarray | None, velocity_limits: bool) -> None:
@@ -298,7 +307,7 @@ class QPController(DeviationController):
         elif qdot is not None and not _finite_floats(qdot):
             as_finite_array(qdot, "qdot")  # raises, naming the argument
         self.forget_prediction()
-        self.memory = CurvatureEstimate(self.region)
+        self.memory = CurvatureEstimate(self.region, self.correction_order)
         self.last_qdot = None
 
     def previous_velocity(self, q: np.ndarray, t: float) -> np.ndarray | None:
@@ -407,12 +416,13 @@ class QPController(DeviationController):
             )
             return landed, inside
         R, p, R_d, p_d = self._pose_at(q_next, t_next)
-        landed = np.empty(6)
+        landed = self._landed  # overwritten by the next check: the caller reads it at once
         inside = landing_within_into(
             R, p, R_d, p_d, landed, memory.axes, memory.tilt,
             coordinates.lo_next, coordinates.hi_next, LANDING_TOLERANCE,
         )  # fmt: skip
-        self._note_landing(q_next)
+        if memory.tilt:  # only a tilt cone reads the noted landing (_note_landing)
+            self._note_landing(q_next)
         return landed, inside
 
     def landing_margin(self, dq: np.ndarray) -> np.ndarray | None:
@@ -445,8 +455,8 @@ class QPController(DeviationController):
         q = self.check_step_arguments(q, t, dt)
         nominal, dev, bounds, ff, step = self.evaluate_step(q, t, dt, self.feedforward)
         self.cache.store(self.configuration, t, nominal, dev)
-        correction = self.prediction_error(q, t, dev.delta)
-        self.memory.observe(correction)
+        # The last step's prediction error, aimed (extrapolated) by the memory.
+        correction = self.memory.observe(self.prediction_error(q, t, dev.delta))
         self._set_pieces(t, dt, correction)
         reported, dev = dev, step
         state = _StepState(q, t, dt, nominal, dev, bounds, self.region_limit.bounds_after(dt), ff)
@@ -552,13 +562,13 @@ class QPController(DeviationController):
         assert problem is not None
         t, dt, q, ff = state.t, state.dt, state.q, state.feedforward
         self.memory.applied_correction = correction
-        self.forget_prediction()
+        self._last = None  # forget_prediction: the step is not taken until it is accepted
         self.last_qdot = None
         chain = self.chain
         box = problem.box
         found = chain.direct(problem)
         n = problem.c.size
-        step = np.empty(4 * n + dev.delta.size + 1)  # v, dq, q + dq, v, predicted, |dq|^2
+        step = _EMPTY(4 * n + 7)  # v, dq, q + dq, v, predicted (6), |dq|^2
         if found is not None and checked_step(
             found[0],
             found[1].rows,
@@ -588,7 +598,7 @@ class QPController(DeviationController):
         v, x = step[:n], step[n : 2 * n]
         state.solved = (status, tried, slack, x)
         if self.curvature_correction:
-            self.remember_prediction(step[2 * n : 3 * n], t + dt, step[4 * n : -1])
+            self._last = (step[2 * n : 3 * n], t + dt, step[4 * n : -1])  # remember_prediction
             self.memory.record_step(x, float(step[-1]))
         self.last_qdot = v
         self._kept_qdot = step[3 * n : 4 * n]  # v's own copy, for the acceleration limit
@@ -607,15 +617,23 @@ class QPController(DeviationController):
             if self.tracking_task is not None:
                 self.tracking_task.set_dt(dt)
             self._dt_set = dt
-        self.region_limit.set_time(t)
+        limit, task = self.region_limit, self.tracking_task
+        limit.t = t = float(t)  # set_time's
         if self.acceleration_limit is not None:
             # The kept copy itself (a contiguous float64 array, never written).
-            self.region_limit.previous_velocity = self.acceleration_limit._qdot_prev
-        # The rows hold the prediction corrected by the last step's error (drift correction).
-        self.region_limit.set_prediction_error(correction)
-        if self.tracking_task is not None:
-            self.tracking_task.set_time(t)
-            self.tracking_task.set_prediction_error(correction)
+            limit.previous_velocity = self.acceleration_limit._qdot_prev
+        # The rows hold the prediction corrected by the last step's error (drift correction);
+        # no correction (a first step, after a jump) is set_prediction_error(None)'s.
+        if correction is None:
+            limit.prediction_error = None
+        else:
+            limit.set_prediction_error(correction)
+        if task is not None:
+            task.t = t  # set_time's
+            if correction is None:
+                task.prediction_error = None
+            else:
+                task.set_prediction_error(correction)
 
     def _finished_info(self, state: _StepState) -> dict[str, Any]:
         """The ``info`` of ``state``'s last solve (active constraints computed when read).
@@ -682,6 +700,8 @@ class _StepState:
 
 class _LazyRowNames(Sequence[str]):
     """The region limit's row names of this step, built on first access."""
+
+    __slots__ = ("_rows", "_coordinates", "_names")  # one per step: no instance dict to build
 
     def __init__(self, limit: RegionLimit):
         self._rows = limit.last_rows
