@@ -54,6 +54,9 @@ BoundsRateFunction = Callable[
 RATE_STEP = 1e-5
 
 _RECENT = 4  # evaluations of a bounds function kept (Region.bounds)
+#: Relative difference (4 ulps) within which two times, or two path parameters, are
+#: taken as equal up to rounding (Region.bounds): ``k dt + dt`` and ``(k + 1) dt``.
+_ROUNDING = 4.0 * np.finfo(float).eps
 _NO_BOUNDS = np.zeros(0)  # a value that is not six bounds (Region._call)
 
 
@@ -374,7 +377,8 @@ class Region:
             codes[3] = codes[4] = _KIND_CODES[AxisKind.FREE]
         self._function_kinds = np.array(codes, dtype=np.int64)
         # The last few evaluations of the bounds function, by (t, s): a step asks for the
-        # bounds at t several times (and for those at t + dt, the next step's t).
+        # bounds at t several times (and for those at t + dt, the next step's t up to
+        # rounding: Region._entry).
         self._recent: list[tuple[float, float, RegionBounds]] = []
 
     def _cone_box(self, lo: object, hi: object, where: str) -> tuple[Any, Any]:
@@ -530,18 +534,35 @@ class Region:
         A ``bounds(t, s)`` function is evaluated once per ``(t, s)`` among the last few
         asked for (a step reads the bounds of ``t`` several times): the same
         :class:`RegionBounds` is returned again, as a constant region's always is.
+        Times and parameters equal up to rounding (within 4 ulps, relative) count as
+        the same: the bounds at ``t + dt`` a step reads (where it lands) are those of
+        the next step at its ``t``, though a loop's ``k dt + dt`` and ``(k + 1) dt``
+        differ in the last bit now and then (:meth:`_entry`).
         """
         if self._constant is not None:
             return self._constant
         for entry in self._recent:
             if entry[0] == t and entry[1] == s:
                 return entry[2]
-        bounds = self._call(t, s, self.kinds)
+        return self._entry(t, s)[2]
+
+    def _entry(self, t: float, s: float) -> tuple[float, float, RegionBounds]:
+        """``(t0, s0, bounds)``: a kept evaluation at ``(t, s)`` up to rounding, else a new one.
+
+        A kept ``(t0, s0)`` with ``|t - t0| <= 4 eps |t|`` and ``|s - s0| <= 4 eps |s|``
+        (``eps`` the float64 machine epsilon) is returned as it is (:meth:`bounds`);
+        otherwise the bounds function is evaluated at ``(t, s)`` and kept.
+        """
         recent = self._recent
+        tol_t, tol_s = _ROUNDING * abs(t), _ROUNDING * abs(s)
+        for entry in recent:
+            if -tol_t <= entry[0] - t <= tol_t and -tol_s <= entry[1] - s <= tol_s:
+                return entry
+        entry = (t, s, self._call(t, s, self.kinds))
         if len(recent) == _RECENT:
             del recent[0]
-        recent.append((t, s, bounds))
-        return bounds
+        recent.append(entry)
+        return entry
 
     def bound_rates(self, t: float = 0.0, s: float = 0.0, sdot: float = 0.0) -> BoundRates:
         """Bounds at ``(t, s)`` and their rates along a path moving at ``ds/dt = sdot``.
@@ -551,17 +572,19 @@ class Region:
         the central difference ``(b(t + h, s + sdot h) - b(t - h, s - sdot h)) / (2 h)``
         with ``h = RATE_STEP`` (one-sided where ``t - h < 0`` or ``s`` would leave
         ``[0, 1]``). Rates are 0 on tracked and free axes, on infinite sides and for a
-        constant region.
+        constant region. Bounds kept for a ``(t, s)`` equal to this one up to rounding
+        (:meth:`bounds`) come with the rates at that kept ``(t, s)``.
 
         Raises:
             InvalidRegionError: ``bounds_rate`` returning the wrong shape or non-finite
                 values; the message names the entry and ``(t, s)``.
 
         """
-        b = self.bounds(t, s)
         if self._function is None:
+            b = self.bounds(t, s)
             zero = np.zeros(6)
             return BoundRates(b.lo, b.hi, zero, zero.copy())
+        t, s, b = self._entry(t, s)  # (the kept t, s where the bounds were evaluated)
         if self._rate_function is not None:
             return self._given_rates(b, t, s, sdot)
         finite_lo = np.isfinite(b.lo) & self._bounded_flags

@@ -290,3 +290,39 @@ def test_knot_region_rates_are_its_rate_functions() -> None:
         a, b = own.bound_rates(0.1, s, 0.3), plain.bound_rates(0.1, s, 0.3)
         for name in ("lo", "hi", "lo_rate", "hi_rate"):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
+def test_bounds_at_times_equal_up_to_rounding_are_evaluated_once() -> None:
+    """A loop's k dt + dt and (k + 1) dt differ in the last bit now and then: the bounds
+    a step reads at t + dt (and s(t + dt)) serve the next step at its t, one evaluation
+    (the same RegionBounds, and bound_rates' rates of the kept (t, s)); times or
+    parameters that differ by more than rounding (1e-12 relative) are evaluated anew."""
+    calls: list[tuple[float, float]] = []
+
+    def bounds(t: float, s: float):
+        calls.append((t, s))
+        w = 0.01 + 0.02 * s + 0.001 * t
+        return [0, 0, -w, -0.1, 0, -INF], [0, 0, w, 0.1, 0, INF]
+
+    def rate(t: float, s: float):
+        return ([0, 0, -0.001, 0, 0, 0], [0, 0, 0.001, 0, 0, 0]), (
+            [0, 0, -0.02, 0, 0, 0],
+            [0, 0, 0.02, 0, 0, 0],
+        )
+
+    region = Region(bounds=bounds, bounds_rate=rate)
+    dt, duration = 0.001, 8.0
+    differ = [k for k in range(1, 3000) if (k - 1) * dt + dt != k * dt]
+    assert len(differ) > 300  # the case this is for
+    for k in differ[:50]:
+        t_after, t = (k - 1) * dt + dt, k * dt
+        s_after, s = t_after / duration, t / duration
+        calls.clear()
+        after = region.bounds(t_after, s_after)
+        assert calls == [(t_after, s_after)]
+        assert region.bounds(t, s) is after and len(calls) == 1
+        rates = region.bound_rates(t, s, 1.0 / duration)
+        assert rates.lo is after.lo and rates.hi is after.hi and len(calls) == 1
+        assert rates.hi_rate[2] == pytest.approx(0.001 + 0.02 / duration, rel=1e-12)
+        assert region.bounds(t * (1.0 + 1e-12), s) is not after and len(calls) == 2
+        assert region.bounds(t, s * (1.0 + 1e-12)) is not after and len(calls) == 3
