@@ -114,6 +114,62 @@ def close_to(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
     return True
 
 
+@kernel
+def step_prediction_into(
+    q: np.ndarray,
+    qdot: np.ndarray,
+    dt: float,
+    delta: np.ndarray,
+    jacobian: np.ndarray,
+    rate: np.ndarray,
+    q_out: np.ndarray,
+    predicted_out: np.ndarray,
+) -> None:
+    """Where a step ``qdot`` held over ``dt`` from ``q`` lands, and its prediction (a kernel).
+
+    Fills ``q_out`` with ``q + qdot dt`` and ``predicted_out`` with the first-order
+    prediction ``delta + (J qdot + rate) dt`` of the deviation there (``J = jacobian``,
+    ``rate`` the nominal's; docs/conventions.md, section 1): entry by entry the
+    operations of ``q + qdot * dt`` and ``delta + (jacobian.dot(qdot) + rate) * dt``
+    (the same numbers, without temporaries; :meth:`DeviationController.remember_step`).
+    """
+    for j in range(q.size):
+        q_out[j] = q[j] + qdot[j] * dt
+    moved = np.dot(jacobian, qdot)
+    for i in range(delta.size):
+        predicted_out[i] = delta[i] + (moved[i] + rate[i]) * dt
+
+
+@kernel
+def prediction_error_into(
+    q: np.ndarray,
+    q_last: np.ndarray,
+    qdot: np.ndarray,
+    dt: float,
+    delta_last: np.ndarray,
+    jacobian: np.ndarray,
+    rate: np.ndarray,
+    delta: np.ndarray,
+    tolerance: float,
+    out: np.ndarray,
+) -> bool:
+    """Whether ``q`` follows from the step ``qdot`` over ``dt`` from ``q_last``; its error (a kernel).
+
+    :func:`step_prediction_into` of the step from ``(q_last, delta_last)``, then
+    :func:`close_to` of ``q`` and where it lands; when that holds, ``out`` gets the
+    error ``delta - predicted`` and True is returned, else ``out`` is left as it is and
+    False returned (:meth:`DeviationController.prediction_error`).
+    """
+    q_next = np.empty(q_last.size)
+    predicted = np.empty(delta_last.size)
+    step_prediction_into(q_last, qdot, dt, delta_last, jacobian, rate, q_next, predicted)
+    if not close_to(q, q_next, tolerance):
+        return False
+    for i in range(delta.size):
+        out[i] = delta[i] - predicted[i]
+    return True
+
+
 @dataclass
 class ControlStep:
     """Result of one controller step.
@@ -492,9 +548,10 @@ class DeviationController:
         """:meth:`remember_prediction` of the step ``qdot`` held over ``dt`` from ``(q, t)``.
 
         The prediction is ``delta + (J_delta qdot + rate) dt`` for ``(q + qdot dt, t + dt)``
-        (``rate``: the nominal's), formed only when read: when the next step follows
-        from this one (:meth:`prediction_error`). ``q`` must not change afterwards (the
-        controller's own copy of the step's configuration).
+        (``rate``: the nominal's, :func:`step_prediction_into`), formed only when read:
+        :meth:`prediction_error` forms its error from the kept step by one kernel call
+        (:func:`prediction_error_into`), without it. ``q`` must not change afterwards
+        (the controller's own copy of the step's configuration).
         """
         self._stored = None
         self._pending = (q, t + dt, deviation, qdot, rate, dt)
@@ -506,8 +563,9 @@ class DeviationController:
         if pending is not None:
             q, t_next, dev, qdot, rate, dt = pending
             self._pending = None
-            predicted = dev.delta + (dev.jacobian.dot(qdot) + rate) * dt
-            self._stored = (q + qdot * dt, t_next, predicted)
+            q_next, predicted = np.empty(q.shape), np.empty(dev.delta.shape)
+            step_prediction_into(q, qdot, dt, dev.delta, dev.jacobian, rate, q_next, predicted)
+            self._stored = (q_next, t_next, predicted)
         return self._stored
 
     @_last.setter
@@ -526,11 +584,19 @@ class DeviationController:
         the curvature of ``delta(q, t)``, O(dt^2) per step; at a bound held by eq. 12 (or
         by a QP row) those misses accumulate to an O(dt) offset. Feeding the error of the
         previous step forward cancels the slowly varying part. ``None`` when ``q`` or
-        ``t`` do not follow from the last step (a jump, a new run).
+        ``t`` do not follow from the last step (a jump, a new run). After
+        :meth:`remember_step` (a float64 ``q``) one kernel call tests and forms it
+        (:func:`prediction_error_into`).
         """
         pending = self._pending  # formed only when the time follows
-        if pending is not None and abs(t - pending[1]) > 1e-9:
-            return None
+        if pending is not None:
+            q_last, t_next, dev, qdot, rate, dt = pending
+            if abs(t - t_next) > 1e-9:
+                return None
+            if type(q) is np.ndarray and q.dtype is _FLOAT and q.shape == q_last.shape:
+                error = np.empty(delta.shape)  # one kernel call (the pending stays pending)
+                args = (q_last, qdot, dt, dev.delta, dev.jacobian, rate, delta, 1e-12, error)
+                return error if prediction_error_into(q, *args) else None
         last = self._last
         if last is None:
             return None
