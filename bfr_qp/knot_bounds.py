@@ -96,6 +96,13 @@ class KnotBounds:
         ).reshape(-1, 3)
         self._smooth = interpolation == "smooth"
         self._last: tuple[float, np.ndarray] | None = None  # (s, knot_values_into at s)
+        # checked_bounds' next output buffer (never handed out until filled with new
+        # values), and the values it compares against (NaN: none yet).
+        self._spare = np.empty((4, 6))
+        self._unset = np.full((4, 6), np.nan)
+        self._unset.setflags(write=False)
+        # (values, (lo, hi)): the last values checked_bounds gave, and their views.
+        self._given: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
 
     def _values(self, s: float) -> np.ndarray:
         """:func:`knot_values_into` at ``s`` (read-only); the last ``s`` is not evaluated again."""
@@ -116,20 +123,32 @@ class KnotBounds:
         :class:`~bfr_qp.region.Region` validates every evaluation of its bounds function
         (docs/conventions.md, section 2); this gives it the same arrays as ``self(t, s)``
         (read-only, never changed afterwards) and the check's outcome from one kernel
-        call, :func:`knot_bounds_into`. ``None`` when they do not pass: the region then
-        validates ``self(t, s)`` itself, naming what is wrong.
+        call, :func:`knot_bounds_into`. Where the knots give the same values (bounds
+        and rates) as at the last ``s`` (a stretch of constant bounds), the last arrays
+        are given again, the same objects. ``None`` when they do not pass: the region
+        then validates ``self(t, s)`` itself, naming what is wrong.
         """
         last = self._last
         if last is not None and last[0] == s:
             values = last[1]
             holds = bounds_hold(values[0], values[1], kinds)
         else:
-            values = np.empty((4, 6))
+            values, before = self._spare, self._unset if last is None else last[1]
             args = (self._base, self._packed, self._layout, self._smooth)
-            holds = knot_bounds_into(float(s), *args, kinds, values)
-            values.setflags(write=False)
+            found = knot_bounds_into(float(s), *args, kinds, values, before)
+            if found == _SAME:
+                values = before  # (the spare stays spare)
+            else:
+                values.setflags(write=False)
+                self._spare = np.empty((4, 6))
+            holds = found != _FAILS
             self._last = (s, values)
-        return (values[0], values[1]) if holds else None
+        if not holds:
+            return None
+        given = self._given
+        if given is None or given[0] is not values:  # (views of new values)
+            given = self._given = (values, (values[0], values[1]))
+        return given[1]
 
     def __call__(self, t: float, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Bounds ``(lo, hi)`` at path parameter ``s`` (any ``t``), read-only arrays."""
@@ -209,6 +228,9 @@ def knot_values_into(
                 out[2 + side, i] = (v[k + 1] - v[k]) * dw / width
 
 
+_FAILS, _NEW, _SAME = 0, 1, 2  # knot_bounds_into's outcomes
+
+
 @kernel
 def knot_bounds_into(
     s: float,
@@ -218,10 +240,22 @@ def knot_bounds_into(
     smooth: bool,
     kinds: np.ndarray,
     out: np.ndarray,
-) -> bool:
-    """:func:`knot_values_into`, then whether its bounds pass :func:`~bfr_qp.region.bounds_hold`."""
+    before: np.ndarray,
+) -> int:
+    """:func:`knot_values_into`, its :func:`~bfr_qp.region.bounds_hold` and a comparison (a kernel).
+
+    Returns 0 when the bounds in ``out`` do not pass ``bounds_hold`` with ``kinds``; 1
+    when they do; 2 when they do and every entry of ``out`` (4, 6) equals ``before``'s
+    (the values of an earlier evaluation; a NaN entry never equals).
+    """
     knot_values_into(s, base, packed, layout, smooth, out)
-    return bounds_hold(out[0], out[1], kinds)
+    if not bounds_hold(out[0], out[1], kinds):
+        return 0
+    for r in range(4):
+        for i in range(6):
+            if out[r, i] != before[r, i]:
+                return 1
+    return 2
 
 
 def _check_knots(name: str, table: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -341,6 +341,7 @@ class Region:
         # the region sets no cone box into its values.
         checked = getattr(bounds, "checked_bounds", None) if self.tilt_cone is None else None
         self._checked: Callable[..., tuple[np.ndarray, np.ndarray] | None] | None = checked
+        self._checked_last: RegionBounds | None = None  # of the last arrays it gave
         if self.tilt_cone is not None and bounds is None and lo is not None and hi is not None:
             lo, hi = self._cone_box(lo, hi, "the bounds")
         if bounds is None:
@@ -409,14 +410,19 @@ class Region:
         with a ``checked_bounds(t, s, kinds)`` method (a
         :class:`~bfr_qp.knot_bounds.KnotBounds`) evaluates and checks itself: it returns
         its bounds (arrays it never changes afterwards) when they pass
-        :func:`bounds_hold` with ``kinds``, else ``None`` (then validated as above).
+        :func:`bounds_hold` with ``kinds``, else ``None`` (then validated as above);
+        the same arrays as its last ones (bounds that did not change) give the same
+        :class:`RegionBounds` (what is computed from them is kept by identity).
         """
         assert self._function is not None
         checked = self._checked
         if checked is not None and kinds is not None:  # a function that checks itself
             pair = checked(t, s, self._function_kinds)
             if pair is not None:
-                return _bounds_of(pair[0], pair[1])
+                kept = self._checked_last  # the same arrays again: the same RegionBounds
+                if kept is None or kept.lo is not pair[0] or kept.hi is not pair[1]:
+                    kept = self._checked_last = _bounds_of(pair[0], pair[1])
+                return kept
         value = self._function(t, s)
         if kinds is not None and type(value) in (tuple, list) and len(value) == 2:
             try:
@@ -541,9 +547,6 @@ class Region:
         """
         if self._constant is not None:
             return self._constant
-        for entry in self._recent:
-            if entry[0] == t and entry[1] == s:
-                return entry[2]
         return self._entry(t, s)[2]
 
     def _entry(self, t: float, s: float) -> tuple[float, float, RegionBounds]:
@@ -555,7 +558,7 @@ class Region:
         """
         recent = self._recent
         tol_t, tol_s = _ROUNDING * abs(t), _ROUNDING * abs(s)
-        for entry in recent:
+        for entry in reversed(recent):  # (the latest first: most often the one)
             if -tol_t <= entry[0] - t <= tol_t and -tol_s <= entry[1] - s <= tol_s:
                 return entry
         entry = (t, s, self._call(t, s, self.kinds))

@@ -161,7 +161,8 @@ def test_knot_values_kernel_equals_its_numpy_path_and_the_formula(interpolation:
 
 @pytest.mark.parametrize("interpolation", ["linear", "smooth"])
 def test_checked_bounds_kernel_equals_numpy_path_and_the_plain_call(interpolation: str) -> None:
-    """knot_bounds_into compiled = its numpy path (bit for bit), its flag = bounds_hold's;
+    """knot_bounds_into compiled = its numpy path (bit for bit), its outcome = bounds_hold's
+    (0 fails, else 1; 2 when every value equals the earlier ones given, never for NaN);
     checked_bounds gives the plain call's arrays when they hold, None when they do not."""
     from bfr_qp.compiled import numpy_path
     from bfr_qp.knot_bounds import knot_bounds_into, knot_values_into
@@ -175,15 +176,20 @@ def test_checked_bounds_kernel_equals_numpy_path_and_the_plain_call(interpolatio
     wrong[2] = 0  # z claimed tracked: never holds
     args = (kb._base, kb._packed, kb._layout, kb._smooth)
     for s in [*np.linspace(-0.1, 1.1, 121).tolist(), *Z_KNOTS[0]]:
+        plain = np.full((4, 6), np.nan)
+        knot_values_into(s, *args, plain)
+        other = plain.copy()
+        other[3, 2] += 1e-9  # one rate differs
         for codes in (kinds, wrong):
-            fast, slow = np.full((4, 6), np.nan), np.full((4, 6), np.nan)
-            holds = knot_bounds_into(s, *args, codes, fast)
-            assert holds is numpy_path(knot_bounds_into)(s, *args, codes, slow)
-            np.testing.assert_array_equal(fast, slow)
-            plain = np.full((4, 6), np.nan)
-            knot_values_into(s, *args, plain)
-            np.testing.assert_array_equal(fast, plain)
-            assert holds is bounds_hold(fast[0], fast[1], codes) is (codes is kinds)
+            for before, same in ((np.full((4, 6), np.nan), False), (plain, True), (other, False)):
+                fast, slow = np.full((4, 6), np.nan), np.full((4, 6), np.nan)
+                found = knot_bounds_into(s, *args, codes, fast, before)
+                assert found == numpy_path(knot_bounds_into)(s, *args, codes, slow, before)
+                np.testing.assert_array_equal(fast, slow)
+                np.testing.assert_array_equal(fast, plain)
+                holds = bounds_hold(fast[0], fast[1], codes)
+                assert holds is (codes is kinds)
+                assert found == (0 if not holds else 2 if same else 1)
         kb._last = None
         lo, hi = kb.checked_bounds(0.0, s, kinds)
         np.testing.assert_array_equal(np.stack([lo, hi]), np.stack(kb(0.0, s)))
@@ -199,3 +205,26 @@ def test_knot_bounds_values_are_read_only_and_fresh_per_s() -> None:
         hi[2] = 1.0
     assert kb(0.0, 0.45)[1][2] == hi[2] and kb(0.0, 0.3)[1][2] == 0.004
     assert kb(3.0, 0.45)[1][2] == hi[2]  # constant in t
+
+
+def test_checked_bounds_on_a_constant_stretch_give_the_same_arrays_and_region_bounds() -> None:
+    """Where the knots give the same bounds and rates as at the last s (a stretch between
+    equal knots), checked_bounds gives the same read-only arrays again and the region
+    the same RegionBounds; where they change, new arrays (the earlier ones unchanged)."""
+    kb = KnotBounds(LO, HI, {"z": Z_KNOTS}, "smooth")
+    region = kb.region()
+    kinds = region._function_kinds
+    first = region.bounds(0.0, 0.05)
+    kept = (first.lo.copy(), first.hi.copy())
+    flat = region.bounds(0.004, 0.1)  # z's knots equal up to 0.4: the same values
+    assert flat is first and flat.lo.tolist() == kb(0.0, 0.1)[0].tolist()
+    pair = kb.checked_bounds(0.0, 0.2, kinds)
+    assert pair is not None and pair[0] is first.lo and pair[1] is first.hi
+    moved = region.bounds(0.5, 0.45)  # inside the narrowing: other values
+    assert moved is not first and moved.hi[2] < first.hi[2]
+    assert not moved.lo.flags.writeable and not moved.hi.flags.writeable
+    np.testing.assert_array_equal(first.lo, kept[0])
+    np.testing.assert_array_equal(first.hi, kept[1])
+    rates = region.bound_rates(0.6, 0.46, 0.2)
+    expected = kb.rate(0.6, 0.46)[1]
+    assert rates.hi_rate[2] == pytest.approx(expected[1][2] * 0.2, rel=1e-15)
