@@ -437,6 +437,8 @@ class NominalPath:
         self._last_sample: NominalPose | None = None  # sample's one-entry memo
         # pose's memo: (t, R, p, s, sdot); its (s, sdot) serve a later sample at that t.
         self._last_pose: tuple[float, np.ndarray, np.ndarray, float, float] | None = None
+        # (t, s, sdot) of the last sample (parameter's memo; NaN: none yet).
+        self._sampled: tuple[float, float, float] = (math.nan, 0.0, 0.0)
 
     @property
     def duration(self) -> float:
@@ -451,10 +453,24 @@ class NominalPath:
     def parameter(self, t: float) -> tuple[float, float]:
         """Return ``(s, ds/dt)`` at time ``t``, validating ``t``.
 
+        At the ``t`` of the last :meth:`pose` or :meth:`sample` (a step reads the
+        parameter where it lands, and at its own ``t``) those are that call's, not
+        evaluated again (the same numbers).
+
         Raises:
             InvalidPathError: If ``t`` is not finite or lies outside ``[0, duration]``.
 
         """
+        kept = self._last_pose
+        if kept is not None and kept[0] == t:
+            return kept[3], kept[4]
+        sampled = self._sampled
+        if sampled[0] == t:
+            return sampled[1], sampled[2]
+        return self._parameter(t)
+
+    def _parameter(self, t: float) -> tuple[float, float]:
+        """:meth:`parameter` evaluated: ``t`` validated, then the timing's ``(s, ds/dt)``."""
         duration = self.timing.duration
         if not -_TIME_TOLERANCE <= t <= duration + _TIME_TOLERANCE:  # also NaN
             raise InvalidPathError(f"t={t!r} is outside the path's time range [0, {duration}]")
@@ -474,7 +490,7 @@ class NominalPath:
         kept = self._last_pose
         if kept is not None and kept[0] == t:
             return kept[1], kept[2]
-        s, sdot = self.parameter(t)
+        s, sdot = self._parameter(t)
         R, p = self._rotation_at(s), self._position_at(s)
         self._last_pose = (t, R, p, s, sdot)
         return R, p
@@ -494,11 +510,12 @@ class NominalPath:
         if kept is not None and kept[0] == t:
             s, sdot = kept[3], kept[4]
         else:
-            s, sdot = self.parameter(t)
+            s, sdot = self._parameter(t)
         p, v = self._position_sample(s, sdot)
         R, w = self._orientation_sample(s, sdot)
         pose = _new_pose(NominalPose, (float(t), s, R, p, v, w))
         self._last_sample = pose
+        self._sampled = (t, s, sdot)
         return pose
 
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import enum
 import math
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -56,7 +57,7 @@ RATE_STEP = 1e-5
 _RECENT = 4  # evaluations of a bounds function kept (Region.bounds)
 #: Relative difference (4 ulps) within which two times, or two path parameters, are
 #: taken as equal up to rounding (Region.bounds): ``k dt + dt`` and ``(k + 1) dt``.
-_ROUNDING = 4.0 * np.finfo(float).eps
+_ROUNDING = 4.0 * sys.float_info.epsilon
 _NO_BOUNDS = np.zeros(0)  # a value that is not six bounds (Region._call)
 
 
@@ -557,8 +558,12 @@ class Region:
         otherwise the bounds function is evaluated at ``(t, s)`` and kept.
         """
         recent = self._recent
+        if recent:  # the latest evaluation, most often the one asked for
+            entry = recent[-1]
+            if entry[0] == t and entry[1] == s:
+                return entry
         tol_t, tol_s = _ROUNDING * abs(t), _ROUNDING * abs(s)
-        for entry in reversed(recent):  # (the latest first: most often the one)
+        for entry in reversed(recent):
             if -tol_t <= entry[0] - t <= tol_t and -tol_s <= entry[1] - s <= tol_s:
                 return entry
         entry = (t, s, self._call(t, s, self.kinds))

@@ -220,8 +220,8 @@ def test_a_sample_at_the_last_poses_time_takes_its_parameter(
     path = NominalPath(POSITIONS[position](), ORIENTATIONS[orientation](), MinimumJerkTiming(3.0))
     fresh = NominalPath(POSITIONS[position](), ORIENTATIONS[orientation](), MinimumJerkTiming(3.0))
     calls = []
-    parameter = path.parameter
-    monkeypatch.setattr(path, "parameter", lambda t: calls.append(t) or parameter(t))
+    parameter = path._parameter  # (the evaluation behind parameter's memo)
+    monkeypatch.setattr(path, "_parameter", lambda t: calls.append(t) or parameter(t))
     for t in (0.4, 1.2, 3.0):
         path.sample(t - 0.1)
         path.pose(t)
@@ -349,3 +349,22 @@ def test_waypoints_sample_and_position_are_the_segment_formula_bit_for_bit() -> 
         assert p_s.tolist() == p.tolist() and v.tolist() == (dp * 0.37).tolist()
         assert curve.position_at(s).tolist() == p.tolist()
         assert not (p.flags.writeable or p_s.flags.writeable or v.flags.writeable)
+
+
+def test_parameter_at_the_last_pose_or_sample_is_the_timings() -> None:
+    """parameter(t) at the t of the last pose or sample (kept, not evaluated again) is
+    the timing's (s, ds/dt) bit for bit, and still validates any other t."""
+    path = NominalPath(
+        Line([0, 0, 0], [0.1, 0.2, 0.0]), FixedOrientation(np.eye(3)), MinimumJerkTiming(2.0)
+    )
+    for t in (0.0, 0.3, 1.1, 2.0):
+        expected = path.timing.evaluate(t)
+        path.pose(t)
+        assert path.parameter(t) == expected
+        path.sample(t + 1e-3 if t < 2.0 else t)
+        assert path.parameter(t) == expected  # (the pose's, then the sample's)
+        t_next = min(t + 1e-3, 2.0)
+        path.sample(t_next)
+        assert path.parameter(t_next) == path.timing.evaluate(t_next)
+    with pytest.raises(InvalidPathError, match="outside"):
+        path.parameter(2.5)
