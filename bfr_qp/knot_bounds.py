@@ -101,8 +101,12 @@ class KnotBounds:
         self._spare = np.empty((4, 6))
         self._unset = np.full((4, 6), np.nan)
         self._unset.setflags(write=False)
-        # (values, (lo, hi)): the last values checked_bounds gave, and their views.
-        self._given: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
+        # (values, (lo, hi), kinds, a, b): the last values checked_bounds gave, their
+        # views, the kinds they passed, and the stretch a <= s < b of equal knots they
+        # hold on (NaN: none); flat_interval's output buffer.
+        self._given: tuple[np.ndarray, tuple[np.ndarray, np.ndarray], Any, float, float] | None
+        self._given = None
+        self._flat = np.empty(2)
 
     def _values(self, s: float) -> np.ndarray:
         """:func:`knot_values_into` at ``s`` (read-only); the last ``s`` is not evaluated again."""
@@ -124,18 +128,26 @@ class KnotBounds:
         (docs/conventions.md, section 2); this gives it the same arrays as ``self(t, s)``
         (read-only, never changed afterwards) and the check's outcome from one kernel
         call, :func:`knot_bounds_into`. Where the knots give the same values (bounds
-        and rates) as at the last ``s`` (a stretch of constant bounds), the last arrays
-        are given again, the same objects. ``None`` when they do not pass: the region
-        then validates ``self(t, s)`` itself, naming what is wrong.
+        and rates) as those it gave last (a stretch of constant bounds), the same
+        arrays are given again; within the stretch of equal knots those lie on
+        (:func:`flat_interval`), for the same ``kinds``, without a kernel call. ``None``
+        when they do not pass: the region then validates ``self(t, s)`` itself, naming
+        what is wrong.
         """
+        given = self._given
+        if given is not None and given[2] is kinds and given[3] <= s < given[4]:
+            self._last = (s, given[0])  # the same values (a stretch of equal knots)
+            return given[1]
         last = self._last
+        flat = self._flat
         if last is not None and last[0] == s:
             values = last[1]
             holds = bounds_hold(values[0], values[1], kinds)
+            flat[:] = math.nan  # (not known here)
         else:
             values, before = self._spare, self._unset if last is None else last[1]
             args = (self._base, self._packed, self._layout, self._smooth)
-            found = knot_bounds_into(float(s), *args, kinds, values, before)
+            found = knot_bounds_into(float(s), *args, kinds, values, before, flat)
             if found == _SAME:
                 values = before  # (the spare stays spare)
             else:
@@ -145,10 +157,9 @@ class KnotBounds:
             self._last = (s, values)
         if not holds:
             return None
-        given = self._given
-        if given is None or given[0] is not values:  # (views of new values)
-            given = self._given = (values, (values[0], values[1]))
-        return given[1]
+        pair = (values[0], values[1]) if given is None or given[0] is not values else given[1]
+        self._given = (values, pair, kinds, float(flat[0]), float(flat[1]))
+        return pair
 
     def __call__(self, t: float, s: float) -> tuple[np.ndarray, np.ndarray]:
         """Bounds ``(lo, hi)`` at path parameter ``s`` (any ``t``), read-only arrays."""
@@ -241,14 +252,17 @@ def knot_bounds_into(
     kinds: np.ndarray,
     out: np.ndarray,
     before: np.ndarray,
+    flat: np.ndarray,
 ) -> int:
     """:func:`knot_values_into`, its :func:`~bfr_qp.region.bounds_hold` and a comparison (a kernel).
 
     Returns 0 when the bounds in ``out`` do not pass ``bounds_hold`` with ``kinds``; 1
     when they do; 2 when they do and every entry of ``out`` (4, 6) equals ``before``'s
-    (the values of an earlier evaluation; a NaN entry never equals).
+    (the values of an earlier evaluation; a NaN entry never equals). ``flat`` (2,)
+    gets :func:`flat_interval` at ``s``.
     """
     knot_values_into(s, base, packed, layout, smooth, out)
+    flat_interval(s, packed, layout, flat)
     if not bounds_hold(out[0], out[1], kinds):
         return 0
     for r in range(4):
@@ -256,6 +270,39 @@ def knot_bounds_into(
             if out[r, i] != before[r, i]:
                 return 1
     return 2
+
+
+@kernel
+def flat_interval(s: float, packed: np.ndarray, layout: np.ndarray, out: np.ndarray) -> None:
+    """The stretch ``out[0] <= s' < out[1]`` around ``s`` where the knots give the same values (a kernel).
+
+    Per knotted axis (``packed``, ``layout`` as in :func:`knot_values_into`) the
+    segment that holds ``s``: before the first knot, ``s_k <= s < s_k+1``, or from the
+    last knot on; on it the axis' bounds are constant (slope 0) when both sides are
+    constant there (outside the knots always; between knots when ``v_k == v_k+1`` on
+    each side, an infinite side included), since ``v_k + (v_k+1 - v_k) w = v_k`` for
+    every ``w``. ``out`` is the intersection of those segments, or NaN (no such stretch)
+    when an axis' bounds change on its segment or ``s`` is NaN.
+    """
+    a, b = -math.inf, math.inf
+    if not s == s:
+        a = b = math.nan
+    for ax in range(layout.shape[0] if s == s else 0):
+        first, end = layout[ax, 1], layout[ax, 2]
+        if s < packed[0, first]:
+            b = min(b, packed[0, first])
+        elif s >= packed[0, end - 1]:
+            a = max(a, packed[0, end - 1])
+        else:
+            k = first
+            while packed[0, k + 1] <= s:
+                k += 1
+            same = packed[1, k] == packed[1, k + 1] and packed[2, k] == packed[2, k + 1]
+            if not same:
+                a = b = math.nan
+                break
+            a, b = max(a, packed[0, k]), min(b, packed[0, k + 1])
+    out[0], out[1] = a, b
 
 
 def _check_knots(name: str, table: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

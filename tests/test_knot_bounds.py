@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 import sys
 
 import numpy as np
@@ -183,8 +184,12 @@ def test_checked_bounds_kernel_equals_numpy_path_and_the_plain_call(interpolatio
         for codes in (kinds, wrong):
             for before, same in ((np.full((4, 6), np.nan), False), (plain, True), (other, False)):
                 fast, slow = np.full((4, 6), np.nan), np.full((4, 6), np.nan)
-                found = knot_bounds_into(s, *args, codes, fast, before)
-                assert found == numpy_path(knot_bounds_into)(s, *args, codes, slow, before)
+                flat_fast, flat_slow = np.empty(2), np.empty(2)
+                found = knot_bounds_into(s, *args, codes, fast, before, flat_fast)
+                assert found == numpy_path(knot_bounds_into)(
+                    s, *args, codes, slow, before, flat_slow
+                )
+                np.testing.assert_array_equal(flat_fast, flat_slow)
                 np.testing.assert_array_equal(fast, slow)
                 np.testing.assert_array_equal(fast, plain)
                 holds = bounds_hold(fast[0], fast[1], codes)
@@ -228,3 +233,38 @@ def test_checked_bounds_on_a_constant_stretch_give_the_same_arrays_and_region_bo
     rates = region.bound_rates(0.6, 0.46, 0.2)
     expected = kb.rate(0.6, 0.46)[1]
     assert rates.hi_rate[2] == pytest.approx(expected[1][2] * 0.2, rel=1e-15)
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "smooth"])
+def test_flat_interval_is_where_the_knots_give_the_same_values(interpolation: str) -> None:
+    """flat_interval compiled = its numpy path bit for bit; on the stretch a <= s' < b it
+    gives around s, knot_values_into(s') = knot_values_into(s) (bounds and rates) bit
+    for bit; NaN where a knotted axis' bounds change around s (or s is NaN)."""
+    from bfr_qp.compiled import numpy_path
+    from bfr_qp.knot_bounds import flat_interval, knot_values_into
+
+    ry = ([0.2, 0.6, 0.8], [-INF, -INF, -INF], [0.3, 0.3, 0.1])
+    kb = KnotBounds(LO, HI, {"z": Z_KNOTS, "ry": ry}, interpolation)
+    packed, layout = kb._packed, kb._layout
+    args = (kb._base, packed, layout, kb._smooth)
+    rng = np.random.default_rng(7)
+    flat_count = 0
+    for s in [*np.linspace(-0.2, 1.2, 141).tolist(), 0.2, 0.4, 0.6, 1.0, math.nan]:
+        fast, slow = np.empty(2), np.empty(2)
+        flat_interval(s, packed, layout, fast)
+        numpy_path(flat_interval)(s, packed, layout, slow)
+        np.testing.assert_array_equal(fast, slow)
+        a, b = fast.tolist()
+        moving = 0.4 <= s < 1.0 or 0.6 <= s < 0.8  # z moves on [0.4, 1), ry on [0.6, 0.8)
+        if math.isnan(s) or moving:
+            assert math.isnan(a) and math.isnan(b)
+            continue
+        assert a <= s < b
+        flat_count += 1
+        here = np.empty((4, 6))
+        knot_values_into(s, *args, here)
+        for u in rng.uniform(max(a, -5.0), min(b, 5.0), 20).tolist():
+            there = np.empty((4, 6))
+            knot_values_into(u, *args, there)
+            assert (there == here).all()
+    assert flat_count > 40
