@@ -338,8 +338,7 @@ class Region:
         self._derivatives: Callable[[float, float], tuple[np.ndarray, np.ndarray]] | None = own
         self.rotation = check_chart(rotation)
         self.tilt_cone = _check_tilt_cone(tilt_cone, self.rotation)
-        # A bounds function's own checked evaluation (Region._call), where it has one and
-        # the region sets no cone box into its values.
+        # A bounds function's own checked evaluation (_call) if any, and no cone box is set.
         checked = getattr(bounds, "checked_bounds", None) if self.tilt_cone is None else None
         self._checked: Callable[..., tuple[np.ndarray, np.ndarray] | None] | None = checked
         self._checked_last: RegionBounds | None = None  # of the last arrays it gave
@@ -378,9 +377,8 @@ class Region:
         if self.tilt_cone is not None:
             codes[3] = codes[4] = _KIND_CODES[AxisKind.FREE]
         self._function_kinds = np.array(codes, dtype=np.int64)
-        # The last few evaluations of the bounds function, by (t, s): a step asks for the
-        # bounds at t several times (and for those at t + dt, the next step's t up to
-        # rounding: Region._entry).
+        # The last few evaluations of the bounds function, by (t, s) up to rounding: a step
+        # asks for the bounds at t several times, and at t + dt, the next step's t.
         self._recent: list[tuple[float, float, RegionBounds]] = []
 
     def _cone_box(self, lo: object, hi: object, where: str) -> tuple[Any, Any]:
