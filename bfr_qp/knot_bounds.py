@@ -107,6 +107,7 @@ class KnotBounds:
         self._given: tuple[np.ndarray, tuple[np.ndarray, np.ndarray], Any, float, float] | None
         self._given = None
         self._flat = np.empty(2)
+        self._slopes: tuple[np.ndarray, np.ndarray] | None = None  # (values, values[2:])
 
     def _values(self, s: float) -> np.ndarray:
         """:func:`knot_values_into` at ``s`` (read-only); the last ``s`` is not evaluated again."""
@@ -181,9 +182,14 @@ class KnotBounds:
         """:meth:`rate` as two read-only (2, 6) arrays, rows lo, hi: ``d_t`` (0) and ``d_s``.
 
         What :meth:`~bfr_qp.region.Region.bound_rates` takes when :meth:`rate` is the
-        region's ``bounds_rate`` (no conversion of the pairs).
+        region's ``bounds_rate`` (no conversion of the pairs). The same values (a
+        stretch of equal knots, :meth:`checked_bounds`) give the same ``d_s`` array.
         """
-        return _ZERO26, self._values(s)[2:]
+        values = self._values(s)
+        kept = self._slopes
+        if kept is None or kept[0] is not values:
+            kept = self._slopes = (values, values[2:])
+        return _ZERO26, kept[1]
 
     def region(self, rotation: str = "rotation_vector", tilt_cone: float | None = None) -> Region:
         """The :class:`~bfr_qp.region.Region` with these bounds and their exact rates.

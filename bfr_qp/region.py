@@ -311,6 +311,11 @@ class Region:
 
     """
 
+    # The RegionBounds of the last arrays a checked evaluation gave (_call), and the last
+    # rates _given_rates formed, with what they came from (set per instance when formed).
+    _checked_last: RegionBounds | None = None
+    _rates_kept: tuple[Any, Any, Any, float, BoundRates] | None = None
+
     def __init__(
         self,
         lo: Sequence[float] | np.ndarray | None = None,
@@ -341,7 +346,6 @@ class Region:
         # A bounds function's own checked evaluation (_call) if any, and no cone box is set.
         checked = getattr(bounds, "checked_bounds", None) if self.tilt_cone is None else None
         self._checked: Callable[..., tuple[np.ndarray, np.ndarray] | None] | None = checked
-        self._checked_last: RegionBounds | None = None  # of the last arrays it gave
         if self.tilt_cone is not None and bounds is None and lo is not None and hi is not None:
             lo, hi = self._cone_box(lo, hi, "the bounds")
         if bounds is None:
@@ -623,18 +627,27 @@ class Region:
         A :class:`~bfr_qp.knot_bounds.KnotBounds`' own rate hands its partial derivatives
         over as arrays (``partial_derivatives``): taken as they are when every rate comes
         out finite, else (never for finite knots) ``bounds_rate`` is called and checked.
+        The rates (read-only) are kept: the same bounds and derivative arrays (a stretch
+        of equal knots) at the same ``sdot`` give the same :class:`BoundRates` again.
         """
         rates = np.empty((2, 6))
         derivatives = self._derivatives
         if derivatives is not None:
             d_t, d_s = derivatives(t, s)
+            kept = self._rates_kept  # the same bounds, derivative arrays and sdot: the same
+            if kept is not None and kept[0] is b and kept[1] is d_t and kept[2] is d_s:
+                if kept[3] == sdot:
+                    return kept[4]
             if not rates_along(b.lo, b.hi, d_t, d_s, sdot, self._bounded_flags, rates):
                 derivatives = None
         if derivatives is None:
             d_t, d_s = self._call_rate(t, s)
             rates_along(b.lo, b.hi, d_t, d_s, sdot, self._bounded_flags, rates)
+        rates.setflags(write=False)
         out = object.__new__(BoundRates)
         out.__dict__.update(lo=b.lo, hi=b.hi, lo_rate=rates[0], hi_rate=rates[1])
+        if derivatives is not None:
+            self._rates_kept = (b, d_t, d_s, sdot, out)
         return out
 
     def _call_rate(self, t: float, s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -233,6 +233,14 @@ def test_checked_bounds_on_a_constant_stretch_give_the_same_arrays_and_region_bo
     rates = region.bound_rates(0.6, 0.46, 0.2)
     expected = kb.rate(0.6, 0.46)[1]
     assert rates.hi_rate[2] == pytest.approx(expected[1][2] * 0.2, rel=1e-15)
+    assert not rates.lo_rate.flags.writeable and not rates.hi_rate.flags.writeable
+    assert region.bound_rates(0.61, 0.47, 0.2) is not rates  # the knots move: new rates
+    flat_rates = region.bound_rates(0.0, 0.1, 0.2)  # (new arrays: not the last values)
+    assert flat_rates.lo.tolist() == first.lo.tolist()
+    assert flat_rates.hi_rate.tolist() == [0.0] * 6
+    assert region.bound_rates(0.01, 0.2, 0.2) is flat_rates  # the same stretch, same sdot
+    other = region.bound_rates(0.02, 0.3, 0.25)
+    assert other is not flat_rates and other.lo is flat_rates.lo  # another sdot: formed again
 
 
 @pytest.mark.parametrize("interpolation", ["linear", "smooth"])
