@@ -109,10 +109,10 @@ class _Layout:
         self.names = tuple("tilt" if cone and i == 3 else AXIS_NAMES[i] for i in self.axes)
         self.zero = _read_only(np.zeros(self.axes.size))
         self._shape: tuple[int, int] = (self.axes.size, 0)  # of the tilt's Jacobian rows
-        # The fields of the last coordinates without rates that do not depend on the
-        # deviation, and the (bounds, bounds_next) they are for.
+        # The fields of the last coordinates that do not depend on the deviation, and
+        # the (bounds, bounds_next, rates) they are for.
         self._fields: dict[str, object] = {}
-        self._fields_of: tuple[object, object] = (None, None)
+        self._fields_of: tuple[object, object, object] = (None, None, None)
         # (bounds, (lo, hi, width)) of the last few bounds: a step of bounds that move
         # reads those of t and of t + dt.
         self._recent: list[tuple[RegionBounds, tuple[np.ndarray, np.ndarray, np.ndarray]]] = []
@@ -144,12 +144,12 @@ class _Layout:
         """The fields of :class:`BoundedCoordinates` but ``value``, ``jacobian``, ``feedforward``.
 
         Names, axes, the bounds at ``t`` and ``t + dt`` (read-only, :meth:`bounds`) and
-        their rates (new arrays, or the shared zeros without ``rates``); kept for the
-        last ``(bounds, bounds_next)`` without rates (a constant region's every step:
-        the same objects).
+        their rates (read-only, or the shared zeros without ``rates``); kept for the
+        last ``(bounds, bounds_next, rates)`` (the same objects: a constant region's
+        every step, moving bounds on a stretch where they do not change).
         """
         of = self._fields_of
-        if rates is None and of[0] is bounds and of[1] is bounds_next:
+        if of[0] is bounds and of[1] is bounds_next and of[2] is rates:
             return self._fields
         lo, hi, _ = self.bounds(region, bounds)
         if bounds_next is None or bounds_next is bounds:
@@ -162,6 +162,8 @@ class _Layout:
             lo_rate, hi_rate = rates.lo_rate[self.axes], rates.hi_rate[self.axes]
             if region.tilt_cone is not None:  # the cone's bound is constant
                 lo_rate[self.k] = hi_rate[self.k] = 0.0
+            lo_rate.setflags(write=False)
+            hi_rate.setflags(write=False)
         fields: dict[str, object] = {
             "names": self.names,
             "axes": self.axes,
@@ -172,8 +174,7 @@ class _Layout:
             "lo_rate": lo_rate,
             "hi_rate": hi_rate,
         }
-        if rates is None:
-            self._fields_of, self._fields = (bounds, bounds_next), fields
+        self._fields_of, self._fields = (bounds, bounds_next, rates), fields
         return fields
 
     def select(self, values: np.ndarray) -> np.ndarray:
