@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import enum
 import math
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -54,6 +55,9 @@ BoundsRateFunction = Callable[
 RATE_STEP = 1e-5
 
 _RECENT = 4  # evaluations of a bounds function kept (Region.bounds)
+#: Relative difference (4 ulps) within which two times, or two path parameters, are
+#: taken as equal up to rounding (Region.bounds): ``k dt + dt`` and ``(k + 1) dt``.
+_ROUNDING = 4.0 * sys.float_info.epsilon
 _NO_BOUNDS = np.zeros(0)  # a value that is not six bounds (Region._call)
 
 
@@ -307,6 +311,11 @@ class Region:
 
     """
 
+    # The RegionBounds of the last arrays a checked evaluation gave (_call), and the last
+    # rates _given_rates formed, with what they came from (set per instance when formed).
+    _checked_last: RegionBounds | None = None
+    _rates_kept: tuple[Any, Any, Any, float, BoundRates] | None = None
+
     def __init__(
         self,
         lo: Sequence[float] | np.ndarray | None = None,
@@ -334,8 +343,7 @@ class Region:
         self._derivatives: Callable[[float, float], tuple[np.ndarray, np.ndarray]] | None = own
         self.rotation = check_chart(rotation)
         self.tilt_cone = _check_tilt_cone(tilt_cone, self.rotation)
-        # A bounds function's own checked evaluation (Region._call), where it has one and
-        # the region sets no cone box into its values.
+        # A bounds function's own checked evaluation (_call) if any, and no cone box is set.
         checked = getattr(bounds, "checked_bounds", None) if self.tilt_cone is None else None
         self._checked: Callable[..., tuple[np.ndarray, np.ndarray] | None] | None = checked
         if self.tilt_cone is not None and bounds is None and lo is not None and hi is not None:
@@ -373,8 +381,8 @@ class Region:
         if self.tilt_cone is not None:
             codes[3] = codes[4] = _KIND_CODES[AxisKind.FREE]
         self._function_kinds = np.array(codes, dtype=np.int64)
-        # The last few evaluations of the bounds function, by (t, s): a step asks for the
-        # bounds at t several times (and for those at t + dt, the next step's t).
+        # The last few evaluations of the bounds function, by (t, s) up to rounding: a step
+        # asks for the bounds at t several times, and at t + dt, the next step's t.
         self._recent: list[tuple[float, float, RegionBounds]] = []
 
     def _cone_box(self, lo: object, hi: object, where: str) -> tuple[Any, Any]:
@@ -405,14 +413,19 @@ class Region:
         with a ``checked_bounds(t, s, kinds)`` method (a
         :class:`~bfr_qp.knot_bounds.KnotBounds`) evaluates and checks itself: it returns
         its bounds (arrays it never changes afterwards) when they pass
-        :func:`bounds_hold` with ``kinds``, else ``None`` (then validated as above).
+        :func:`bounds_hold` with ``kinds``, else ``None`` (then validated as above);
+        the same arrays as its last ones (bounds that did not change) give the same
+        :class:`RegionBounds` (what is computed from them is kept by identity).
         """
         assert self._function is not None
         checked = self._checked
         if checked is not None and kinds is not None:  # a function that checks itself
             pair = checked(t, s, self._function_kinds)
             if pair is not None:
-                return _bounds_of(pair[0], pair[1])
+                kept = self._checked_last  # the same arrays again: the same RegionBounds
+                if kept is None or kept.lo is not pair[0] or kept.hi is not pair[1]:
+                    kept = self._checked_last = _bounds_of(pair[0], pair[1])
+                return kept
         value = self._function(t, s)
         if kinds is not None and type(value) in (tuple, list) and len(value) == 2:
             try:
@@ -530,18 +543,36 @@ class Region:
         A ``bounds(t, s)`` function is evaluated once per ``(t, s)`` among the last few
         asked for (a step reads the bounds of ``t`` several times): the same
         :class:`RegionBounds` is returned again, as a constant region's always is.
+        Times and parameters equal up to rounding (within 4 ulps, relative) count as
+        the same: the bounds at ``t + dt`` a step reads (where it lands) are those of
+        the next step at its ``t``, though a loop's ``k dt + dt`` and ``(k + 1) dt``
+        differ in the last bit now and then (:meth:`_entry`).
         """
         if self._constant is not None:
             return self._constant
-        for entry in self._recent:
-            if entry[0] == t and entry[1] == s:
-                return entry[2]
-        bounds = self._call(t, s, self.kinds)
+        return self._entry(t, s)[2]
+
+    def _entry(self, t: float, s: float) -> tuple[float, float, RegionBounds]:
+        """``(t0, s0, bounds)``: a kept evaluation at ``(t, s)`` up to rounding, else a new one.
+
+        A kept ``(t0, s0)`` with ``|t - t0| <= 4 eps |t|`` and ``|s - s0| <= 4 eps |s|``
+        (``eps`` the float64 machine epsilon) is returned as it is (:meth:`bounds`);
+        otherwise the bounds function is evaluated at ``(t, s)`` and kept.
+        """
         recent = self._recent
+        if recent:  # the latest evaluation, most often the one asked for
+            entry = recent[-1]
+            if entry[0] == t and entry[1] == s:
+                return entry
+        tol_t, tol_s = _ROUNDING * abs(t), _ROUNDING * abs(s)
+        for entry in reversed(recent):
+            if -tol_t <= entry[0] - t <= tol_t and -tol_s <= entry[1] - s <= tol_s:
+                return entry
+        entry = (t, s, self._call(t, s, self.kinds))
         if len(recent) == _RECENT:
             del recent[0]
-        recent.append((t, s, bounds))
-        return bounds
+        recent.append(entry)
+        return entry
 
     def bound_rates(self, t: float = 0.0, s: float = 0.0, sdot: float = 0.0) -> BoundRates:
         """Bounds at ``(t, s)`` and their rates along a path moving at ``ds/dt = sdot``.
@@ -551,17 +582,19 @@ class Region:
         the central difference ``(b(t + h, s + sdot h) - b(t - h, s - sdot h)) / (2 h)``
         with ``h = RATE_STEP`` (one-sided where ``t - h < 0`` or ``s`` would leave
         ``[0, 1]``). Rates are 0 on tracked and free axes, on infinite sides and for a
-        constant region.
+        constant region. Bounds kept for a ``(t, s)`` equal to this one up to rounding
+        (:meth:`bounds`) come with the rates at that kept ``(t, s)``.
 
         Raises:
             InvalidRegionError: ``bounds_rate`` returning the wrong shape or non-finite
                 values; the message names the entry and ``(t, s)``.
 
         """
-        b = self.bounds(t, s)
         if self._function is None:
+            b = self.bounds(t, s)
             zero = np.zeros(6)
             return BoundRates(b.lo, b.hi, zero, zero.copy())
+        t, s, b = self._entry(t, s)  # (the kept t, s where the bounds were evaluated)
         if self._rate_function is not None:
             return self._given_rates(b, t, s, sdot)
         finite_lo = np.isfinite(b.lo) & self._bounded_flags
@@ -594,18 +627,27 @@ class Region:
         A :class:`~bfr_qp.knot_bounds.KnotBounds`' own rate hands its partial derivatives
         over as arrays (``partial_derivatives``): taken as they are when every rate comes
         out finite, else (never for finite knots) ``bounds_rate`` is called and checked.
+        The rates (read-only) are kept: the same bounds and derivative arrays (a stretch
+        of equal knots) at the same ``sdot`` give the same :class:`BoundRates` again.
         """
         rates = np.empty((2, 6))
         derivatives = self._derivatives
         if derivatives is not None:
             d_t, d_s = derivatives(t, s)
+            kept = self._rates_kept  # the same bounds, derivative arrays and sdot: the same
+            if kept is not None and kept[0] is b and kept[1] is d_t and kept[2] is d_s:
+                if kept[3] == sdot:
+                    return kept[4]
             if not rates_along(b.lo, b.hi, d_t, d_s, sdot, self._bounded_flags, rates):
                 derivatives = None
         if derivatives is None:
             d_t, d_s = self._call_rate(t, s)
             rates_along(b.lo, b.hi, d_t, d_s, sdot, self._bounded_flags, rates)
+        rates.setflags(write=False)
         out = object.__new__(BoundRates)
         out.__dict__.update(lo=b.lo, hi=b.hi, lo_rate=rates[0], hi_rate=rates[1])
+        if derivatives is not None:
+            self._rates_kept = (b, d_t, d_s, sdot, out)
         return out
 
     def _call_rate(self, t: float, s: float) -> tuple[np.ndarray, np.ndarray]:
