@@ -97,3 +97,49 @@ def test_a_bad_correction_order_is_refused_by_name(order):
     with pytest.raises(InvalidParameterError, match="correction_order"):
         QPController(robot, path, region, correction_order=order)
     assert CORRECTION_ORDERS == (0, 1, 2)
+
+
+def test_step_info_counts_the_landing_checks_and_solves():
+    """``info["solves"]`` is 1 plus the re-solves; ``info["landing_checks"]`` the FK checks."""
+    scenario = load_scenario("iiwa14_weld_narrowing")
+    robot, path, region = scenario.build()
+    controller = QPController(robot, path, region, kp=scenario.gains["kp"], kn=scenario.gains["kn"])
+    calls = {"resolve": 0, "landing": 0}
+    resolve, landing = controller._resolve, controller._landing_at
+
+    def counting_resolve(*args, **kwargs):
+        calls["resolve"] += 1
+        return resolve(*args, **kwargs)
+
+    def counting_landing(*args, **kwargs):
+        calls["landing"] += 1
+        return landing(*args, **kwargs)
+
+    controller._resolve = counting_resolve  # type: ignore[method-assign]
+    controller._landing_at = counting_landing  # type: ignore[method-assign]
+    dt, q = scenario.dt, np.array(scenario.start, dtype=float)
+    for k in range(125):
+        before = dict(calls)
+        step = controller.step(q, k * dt, dt)
+        assert step.info["solves"] == 1 + calls["resolve"] - before["resolve"]
+        assert step.info["landing_checks"] == calls["landing"] - before["landing"]
+        # A re-solve follows a check that found the step outside; the last check passed
+        # (or was the fifth): at most one check more than re-solves, never fewer.
+        assert step.info["solves"] - 1 <= step.info["landing_checks"] <= step.info["solves"]
+        q = q + step.qdot * dt
+    assert calls["resolve"] > 0 and calls["landing"] > calls["resolve"]
+
+
+def test_a_step_clear_of_every_bound_is_solved_once_unchecked():
+    """planar3_polish's bounds are not approached on its first steps: 1 solve, no check.
+
+    Only the first step of a run is checked (it lands inside): no curvature estimate yet.
+    """
+    scenario = load_scenario("planar3_polish")
+    robot, path, region = scenario.build()
+    controller = QPController(robot, path, region, kp=scenario.gains["kp"], kn=scenario.gains["kn"])
+    dt, q = scenario.dt, np.array(scenario.start, dtype=float)
+    for k in range(50):
+        step = controller.step(q, k * dt, dt)
+        assert (step.info["solves"], step.info["landing_checks"]) == (1, int(k == 0)), k
+        q = q + step.qdot * dt

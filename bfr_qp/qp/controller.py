@@ -331,8 +331,11 @@ class QPController(DeviationController):
         (an estimate of that miss) is checked by forward kinematics at
         ``(q + dq, t + dt)``; if it lands outside by more than ``1e-9`` of the bound
         width, its own prediction error is fed into the region rows and the step is
-        solved again (at most four times; each solve is checked). See
-        :meth:`_solve_step` for arguments, return value and exceptions.
+        solved again (at most four times; each solve is checked). The step's ``info``
+        counts both: ``landing_checks`` (forward kinematics where the step lands, 0 when
+        its prediction stayed clear of every bound) and ``solves`` (1, plus one per
+        re-solve). See :meth:`_solve_step` for arguments, the rest of the return value
+        and exceptions.
         """
         result = self._checked_landing(q, t, dt)
         if self.acceleration_limit is not None:
@@ -348,6 +351,7 @@ class QPController(DeviationController):
         rows of the first solve are reused (:meth:`_resolve`).
         """
         result, state = self._solve_step(q, t, dt)
+        checks, solves = 0, 1
         if self.curvature_correction and self.region.bounded.size and self._last is not None:
             cuts: list[mink.Constraint] = []
             for attempt in range(_LANDING_SOLVES + 1):
@@ -355,6 +359,7 @@ class QPController(DeviationController):
                 if attempt == 0 and self._clear_of_bounds(q, q_next, predicted):
                     break
                 landed, inside = self._landing_at(q_next, t_next)
+                checks += 1
                 if attempt == _LANDING_SOLVES or inside:
                     break
                 # Solve again with this step's own curvature error (a fixed-point iteration),
@@ -362,9 +367,12 @@ class QPController(DeviationController):
                 # (the step's displacement: only a tilt cone's row reads it, see _resolve)
                 guess = None if self.region.tilt_cone is None else q_next - state.q
                 result = self._resolve(state, guess, landed - predicted, cuts, attempt >= 2)
+                solves += 1
                 if self._last is None:
                     break
-        result.info = self._finished_info(state)
+        result.info = info = self._finished_info(state)
+        info["landing_checks"] = checks  # each a forward kinematics where the step lands
+        info["solves"] = solves  # the first solve and its re-solves
         return result
 
     def _clear_of_bounds(self, q: np.ndarray, q_next: np.ndarray, predicted: np.ndarray) -> bool:
