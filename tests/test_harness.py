@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from bfr_qp import compiled
-from bfr_qp.harness.benchmark import ACCEL_OFF
+from bfr_qp.harness.benchmark import ACCEL_OFF, run_closed_loop
 from bfr_qp.harness.cli import main_compare
-from bfr_qp.harness.methods import available_methods, get_method
+from bfr_qp.harness.methods import available_methods, build_method, get_method
 from bfr_qp.harness.scenarios import available_scenarios, load_scenario
 from bfr_qp.simulation import simulate
 
@@ -293,8 +293,10 @@ def test_benchmark_profile_names_no_machine_path(tmp_path):
         assert 0.0 < row["bfr_qp_beside_plain_mink_median_s"] < 1.0
         median = row["plain_mink_median_s"] * row["ratio_to_plain_mink"]
         assert row["bfr_qp_beside_plain_mink_median_s"] == pytest.approx(median, rel=1e-12)
+        assert 1.0 <= row["bfr_qp_solves_per_step"] <= 5.0
     md = (tmp_path / "benchmark.md").read_text()
     assert "| bfr-qp - classic [µs] |" in md and "| bfr-qp / plain mink |" in md
+    assert "| bfr-qp solves per step |" in md
     assert "bfr-qp / classic: target <= 1 x classic: " in proc.stdout
     assert "bfr-qp p99 / median: target <= 3 x median: " in proc.stdout
     # What ran the kernels (bfr_qp.compiled) is on record: numba in CI (the fast extra).
@@ -303,6 +305,22 @@ def test_benchmark_profile_names_no_machine_path(tmp_path):
     assert (
         f"Kernels (`bfr_qp.compiled`): {doc['kernels']}" in (tmp_path / "benchmark.md").read_text()
     )
+
+
+def test_closed_loop_counts_the_qps_solves():
+    """``bfr_qp_solves_per_step`` is the mean of the QP's ``info["solves"]`` on its run."""
+    name = "iiwa14_weld_narrowing"
+    row = run_closed_loop(0.5, [name])["scenarios"][name]
+    sc = load_scenario(name)
+    robot, path, region = sc.build()
+    qp = build_method("bfr-qp", robot, path, region, sc.gains, "daqp")
+    q, solves = np.array(sc.start, dtype=float), []
+    for k in range(row["steps"]):  # the closed loop's Euler run (bfr_qp.simulate's)
+        step = qp.step(q, min(k * sc.dt, path.duration), sc.dt)
+        solves.append(step.info["solves"])
+        q = q + step.qdot * sc.dt
+    assert row["bfr_qp_solves_per_step"] == pytest.approx(np.mean(solves), rel=1e-12)
+    assert row["bfr_qp_solves_per_step"] > 1.1  # a held bound: the landing check re-solves
 
 
 @pytest.mark.parametrize("option", ["--states", "--rounds"])

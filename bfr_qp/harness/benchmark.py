@@ -352,7 +352,8 @@ def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict
     Returns:
         ``{"duration_s", "targets", "scenarios": {name: {"classic_median_s",
         "bfr_qp_median_s", "bfr_qp_p99_s", "plain_mink_median_s", "ratio_to_classic",
-        "extra_over_classic_s", "ratio_to_plain_mink", "p99_over_median", "steps"}},
+        "extra_over_classic_s", "ratio_to_plain_mink", "p99_over_median",
+        "bfr_qp_solves_per_step", "steps"}},
         "worst_ratio_to_classic", "worst_p99_over_median", "meets_targets"}``.
         ``extra_over_classic_s`` is the difference of the medians, the QP's own work a
         step beyond the law's: work both methods share (forward kinematics, an objective
@@ -362,7 +363,8 @@ def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict
         yardstick of the per-step targets: ``bfr_qp_beside_plain_mink_median_s`` over
         ``plain_mink_median_s``, from a second lockstep of a new ``bfr-qp`` and plain
         mink alone (:func:`_beside_plain_mink`), so that each ratio compares two methods
-        stepping under the same conditions.
+        stepping under the same conditions. ``bfr_qp_solves_per_step`` is the mean of the
+        QP's ``info["solves"]`` (1 plus the landing check's re-solves).
 
     """
     rows: dict[str, Any] = {}
@@ -388,6 +390,7 @@ def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict
             "bfr_qp_beside_plain_mink_median_s": qp_beside_plain,
             "ratio_to_plain_mink": qp_beside_plain / plain_med,
             "p99_over_median": float(np.percentile(qp, 99)) / qp_med,
+            "bfr_qp_solves_per_step": _mean_solves(runs["bfr-qp"][0].info),
             "error": runs["bfr-qp"][1] or runs["classic"][1],
         }
     worst_ratio = max(r["ratio_to_classic"] for r in rows.values())
@@ -404,6 +407,11 @@ def run_closed_loop(duration: float, scenarios: list[str] | None = None) -> dict
             "p99_over_median": bool(worst_tail <= targets["p99_over_median"]),
         },
     }
+
+
+def _mean_solves(infos: list[dict[str, Any]]) -> float:
+    """Mean of the steps' ``info["solves"]`` (what the harness keeps of each QP step)."""
+    return float(np.mean([info["solves"] for info in infos])) if infos else float("nan")
 
 
 def _profile(controller: Any, points: list[tuple], dt: float, reset: bool, top: int = 18) -> str:

@@ -90,8 +90,8 @@ def closed_loop_lines(closed: dict[str, Any] | None) -> list[str]:
         "",
         "| scenario | steps | plain mink median [µs] | classic median [µs] "
         "| bfr-qp median [µs] | bfr-qp p99 [µs] | bfr-qp - classic [µs] | bfr-qp / classic "
-        "| bfr-qp / plain mink | bfr-qp p99 / median |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| bfr-qp / plain mink | bfr-qp p99 / median | bfr-qp solves per step |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in closed["scenarios"].items():
         md.append(
@@ -99,7 +99,8 @@ def closed_loop_lines(closed: dict[str, Any] | None) -> list[str]:
             f"| {r['classic_median_s'] * 1e6:.1f} "
             f"| {r['bfr_qp_median_s'] * 1e6:.1f} | {r['bfr_qp_p99_s'] * 1e6:.1f} "
             f"| {_us(r, 'extra_over_classic_s')} | {r['ratio_to_classic']:.2f} "
-            f"| {_ratio(r, 'ratio_to_plain_mink')} | {r['p99_over_median']:.2f} |"
+            f"| {_ratio(r, 'ratio_to_plain_mink')} | {r['p99_over_median']:.2f} "
+            f"| {_ratio(r, 'bfr_qp_solves_per_step')} |"
         )
     ratio = target_words(
         closed["worst_ratio_to_classic"], targets["ratio_to_classic"], "x classic (worst scenario)"
@@ -118,6 +119,10 @@ def closed_loop_lines(closed: dict[str, Any] | None) -> list[str]:
         "per-step targets, from the second lockstep (plain mink on its own trajectory, "
         "timed around its own step; no target): a third method between each method's "
         "steps would cool the others' caches.",
+        '- bfr-qp solves per step: the mean of `info["solves"]` over the QP\'s steps, 1 plus '
+        "the landing check's re-solves (a step that would land outside A is solved again "
+        "with its own prediction error); each re-solve adds its rows, its QP solve and "
+        "another landing check to the step.",
         "",
     ]
     return md
@@ -155,7 +160,8 @@ def benchmark_summary(result: dict[str, Any]) -> list[str]:
                 f"  {name:24s} bfr-qp / classic {r['ratio_to_classic']:5.2f}   "
                 f"bfr-qp - classic {_us(r, 'extra_over_classic_s'):>6s} us   "
                 f"bfr-qp / plain mink {_ratio(r, 'ratio_to_plain_mink'):>5s}   "
-                f"bfr-qp p99 / median {r['p99_over_median']:5.2f}"
+                f"bfr-qp p99 / median {r['p99_over_median']:5.2f}   "
+                f"solves per step {_ratio(r, 'bfr_qp_solves_per_step'):>4s}"
             )
         targets = closed["targets"]
         lines.append(

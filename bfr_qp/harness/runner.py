@@ -78,7 +78,7 @@ _ScenarioArgs = tuple[Any, list[str], str, "float | None", "str | None", bool]
 def _small_info(info: dict[str, Any]) -> dict[str, Any]:
     """The part of a step's ``info`` the report uses (keeps results small across processes)."""
     small: dict[str, Any] = {
-        key: info[key] for key in ("status", "fallback", "speed_scale") if key in info
+        key: info[key] for key in ("status", "fallback", "speed_scale", "solves") if key in info
     }
     if "saturated" in info:
         small["saturated"] = bool(np.count_nonzero(info["saturated"]))  # any(), faster
