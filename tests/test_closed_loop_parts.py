@@ -49,3 +49,15 @@ def test_table_lists_every_part() -> None:
     for label, _, _ in (*closed_loop_parts.QP_PARTS, *closed_loop_parts.CLASSIC_PARTS):
         assert label in text
     assert "WARNING" not in text
+
+
+def test_correction_order_reaches_the_qp() -> None:
+    """``--correction-order 2`` runs the QP with that order: its run differs, classic's not."""
+    from bfr_qp.harness.scenarios import load_scenario
+
+    scenario = load_scenario("iiwa14_weld_narrowing")
+    plain = closed_loop_parts._lockstep(scenario, 0.5, None)
+    aimed = closed_loop_parts._lockstep(scenario, 0.5, None, order=2)
+    assert (plain["q"]["classic"] == aimed["q"]["classic"]).all()
+    # Another aim, the same task: the two runs part by micro-radians (5.8e-6 rad at 0.5 s).
+    assert 0.0 < abs(plain["q"]["bfr-qp"] - aimed["q"]["bfr-qp"]).max() < 1e-4

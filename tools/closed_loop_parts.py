@@ -23,7 +23,7 @@ re-solve, and the instrumented total is above the plain mean by the timers' cost
 Usage::
 
     python tools/closed_loop_parts.py [--scenarios iiwa14_weld_narrowing panda_spray]
-        [--seconds 2] [--repeats 3] [--json FILE]
+        [--seconds 2] [--repeats 3] [--correction-order 2] [--json FILE]
 """
 
 from __future__ import annotations
@@ -136,8 +136,13 @@ def _restore(undo: list[tuple[Any, str, Any]]) -> None:
             setattr(owner, name, own)
 
 
-def _lockstep(scenario: Any, seconds: float, timers: dict[str, _Timers] | None) -> dict:
-    """One lockstep run of classic and bfr-qp; per method its steps' times (s) and ``q``."""
+def _lockstep(
+    scenario: Any, seconds: float, timers: dict[str, _Timers] | None, order: int = 0
+) -> dict:
+    """One lockstep run of classic and bfr-qp; per method its steps' times (s) and ``q``.
+
+    ``order``: the QP's ``correction_order`` (docs/theory.md, "Aiming the correction").
+    """
     robot, path, region = scenario.build()
     dt = scenario.dt
     n = int(round(min(seconds, scenario.duration) / dt))
@@ -145,6 +150,9 @@ def _lockstep(scenario: Any, seconds: float, timers: dict[str, _Timers] | None) 
         name: build_method(name, robot, path, region, scenario.gains, "daqp")
         for name in ("classic", "bfr-qp")
     }
+    if order:  # the memory is made again with the order on reset (at rest, as built)
+        controllers["bfr-qp"].correction_order = order
+        controllers["bfr-qp"].reset()
     undo = []
     if timers is not None:
         undo += _instrument(controllers["classic"], CLASSIC_PARTS, timers["classic"])
@@ -183,7 +191,7 @@ def _means(steps: list[dict[str, float]], labels: list[str]) -> dict[str, float]
     return {label: float(np.mean([s.get(label, 0.0) for s in steps])) for label in labels}
 
 
-def measure(name: str, seconds: float = 2.0, repeats: int = 3) -> dict:
+def measure(name: str, seconds: float = 2.0, repeats: int = 3, order: int = 0) -> dict:
     """Medians of the plain lockstep and the parts of the instrumented one, in seconds.
 
     Returns:
@@ -193,13 +201,13 @@ def measure(name: str, seconds: float = 2.0, repeats: int = 3) -> dict:
         instrumented step's mean) and ``rest`` (total minus its top-level parts).
     """
     scenario = load_scenario(name)
-    _lockstep(scenario, min(seconds, 0.2), None)  # warm: kernels, caches
+    _lockstep(scenario, min(seconds, 0.2), None, order)  # warm: kernels, caches
     plain: dict[str, list[float]] = {"classic": [], "bfr-qp": []}
     steps = {"classic": _Timers(), "bfr-qp": _Timers()}
     equal = True
     for _ in range(repeats):
-        run = _lockstep(scenario, seconds, None)
-        timed = _lockstep(scenario, seconds, steps)
+        run = _lockstep(scenario, seconds, None, order)
+        timed = _lockstep(scenario, seconds, steps, order)
         for method in plain:
             plain[method] += run["times"][method]
             equal &= bool(np.array_equal(run["q"][method], timed["q"][method]))
@@ -212,6 +220,7 @@ def measure(name: str, seconds: float = 2.0, repeats: int = 3) -> dict:
         parts[method] = means
     return {
         "scenario": name,
+        "correction_order": order,
         "steps": len(plain["classic"]) // repeats,
         "median": {method: float(np.median(values)) for method, values in plain.items()},
         "mean": {method: _trimmed_mean(values) for method, values in plain.items()},
@@ -225,7 +234,9 @@ def measure(name: str, seconds: float = 2.0, repeats: int = 3) -> dict:
 def table(result: dict) -> str:
     """A Markdown table of one scenario's parts, microseconds and shares."""
     lines = [
-        f"### {result['scenario']} ({result['steps']} steps; plain run, median / mean: "
+        f"### {result['scenario']}"
+        + (f", correction_order={result['correction_order']}" if result["correction_order"] else "")
+        + f" ({result['steps']} steps; plain run, median / mean: "
         + ", ".join(
             f"{m} {result['median'][m] * 1e6:.1f} / {result['mean'][m] * 1e6:.1f} us"
             for m in ("classic", "bfr-qp")
@@ -256,12 +267,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenarios", nargs="+", default=None, help="default: every scenario")
     parser.add_argument("--seconds", type=float, default=2.0, help="path time per run, s")
     parser.add_argument("--repeats", type=int, default=3, help="runs of each kind")
+    parser.add_argument(
+        "--correction-order", type=int, default=0, help="the QP's correction_order (0: default)"
+    )
     parser.add_argument("--json", default=None, help="also write the figures here")
     args = parser.parse_args(argv)
     names = args.scenarios or available_scenarios()
     results = []
     for name in names:
-        result = measure(name, args.seconds, args.repeats)
+        result = measure(name, args.seconds, args.repeats, args.correction_order)
         results.append(result)
         print(table(result), end="\n\n", flush=True)
     if args.json:
