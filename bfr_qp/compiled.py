@@ -159,7 +159,7 @@ def kernel(function: F) -> F:
     """
     compiled = function
     if _NUMBA is not None:
-        compiled = _NUMBA.njit(cache=_CACHED, nogil=True)(function)
+        compiled = _NUMBA.njit(cache=_CACHED)(function)
         _guard_cache(compiled)
     KERNELS[f"{function.__module__}.{function.__qualname__}"] = (function, compiled)
     return compiled
