@@ -365,3 +365,30 @@ def test_closed_loop_times_plain_mink_on_its_own_run():
     for k in range(traj.t.size):
         np.testing.assert_allclose(traj.q[k], q, rtol=0, atol=1e-12)
         q = q + alone.step(q, float(traj.t[k]), sc.dt) * sc.dt
+
+
+def test_step_times_are_cpu_time_not_waiting():
+    """A step that waits (pre-empted, or here asleep) does not count the wait."""
+    import time
+
+    from bfr_qp.harness.runner import simulate_interleaved
+
+    sc = load_scenario("planar3_polish")
+    robot, path, region = sc.build()
+    classic = build_method("classic", robot, path, region, sc.gains, "daqp")
+
+    class Sleepy:
+        def __init__(self, inner):
+            self.robot, self.path, self.region, self.inner = robot, path, region, inner
+
+        def step(self, q, t, dt):
+            time.sleep(0.005)  # 5 ms of waiting, no CPU
+            return self.inner.step(q, t, dt)
+
+    sleepy = Sleepy(build_method("classic", robot, path, region, sc.gains, "daqp"))
+    runs = simulate_interleaved({"classic": classic, "sleepy": sleepy}, sc.start, sc.dt, 0.04)
+    awake, asleep = runs["classic"][0].step_time, runs["sleepy"][0].step_time
+    assert np.array_equal(runs["classic"][0].q, runs["sleepy"][0].q)  # the same steps
+    # Wall-clock times would be above the 5 ms of sleep; CPU times are classic's own.
+    assert np.median(asleep) < 0.002
+    assert np.median(awake) < 0.002

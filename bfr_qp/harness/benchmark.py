@@ -19,6 +19,9 @@ The composition is fixed (ratios depend on it; docs/comparison.md, "Benchmark"):
   acceleration limit measures from that velocity and it has no step memory, so every
   step is checked by forward kinematics where it lands (as the first step of a run).
   The law controllers and the mink baselines keep whatever state the last state left.
+- **Clock**: a step's time is its thread's CPU time (``time.thread_time``), here and in
+  the closed loop: a step that another process pre-empts does not count its wait, so the
+  tails measure the controller, not the machine's load.
 
 Targets (issue 11), as ratios of medians to plain mink's: ``classic``, ``bfr-analytic``
 and ``bfr-qp[daqp,accel-off]`` <= 0.45; ``bfr-qp[daqp]`` <= 0.55 with acceleration limits
@@ -187,7 +190,7 @@ def _time_states(entries: dict[str, Any], points: list[tuple], dt: float, rounds
     qp = {n for n in names if n.startswith("bfr-qp")}
     times: dict[str, list[float]] = {n: [] for n in names}
     failures: dict[str, int] = {n: 0 for n in names}
-    clock = time.perf_counter
+    clock = time.thread_time  # CPU time of the thread (see the module docstring)
     for r in range(rounds + 1):
         for i, (q, t, v) in enumerate(points):
             shift = (i + r) % len(names)
@@ -315,9 +318,9 @@ class _LoopedPlainMink:
 
     def step(self, q: np.ndarray, t: float, dt: float) -> Any:
         """Plain mink's step at ``(q, t)``, timed; the fixed record with its velocity."""
-        start = time.perf_counter()
+        start = time.thread_time()
         qdot = self.plain.step(q, t, dt)
-        self.times.append(time.perf_counter() - start)
+        self.times.append(time.thread_time() - start)
         return dataclasses.replace(self._record, qdot=qdot)
 
 

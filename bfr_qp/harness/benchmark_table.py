@@ -57,6 +57,7 @@ def benchmark_lines(result: dict[str, Any]) -> list[str]:
         f"{result['states']} states along a classic run, {result['rounds']} timed round(s), "
         "all methods interleaved round robin in one process (one rotation for all); each "
         "bfr-qp step starts from `reset(qdot=v)`, `v` the classic run's velocity there. "
+        "Step times are the thread's CPU time (a pre-empted step does not count its wait). "
         "Plain mink = FrameTask + PostureTask + prebuilt ConfigurationLimit, daqp, "
         f"`mink.solve_ik`. `bfr-qp[daqp]` is the default controller (acceleration limits "
         f"{accel}); `bfr-qp[daqp,accel-off]` has `acceleration_limits=False`. "

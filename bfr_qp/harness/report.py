@@ -604,8 +604,9 @@ def _header(results: dict[str, Any], command: str, ver: dict[str, Any]) -> list[
         "μ < 0.05 is the time some joint spends within 5 % of its range of a limit "
         '(docs/comparison.md, "Reading the proximity measures"). Step times come from the '
         "simulation runs, the methods of a scenario interleaved step by step in one process, "
-        f"with {results['jobs']} job(s) sharing the machine (their 95th percentiles include "
-        "that contention); see `benchmark.md` for the dedicated benchmark.",
+        f"with {results['jobs']} job(s) sharing the machine; they are each step's CPU time "
+        "(a step another process pre-empts does not count its wait, but shared caches still "
+        "show in the 95th percentiles); see `benchmark.md` for the dedicated benchmark.",
         "",
     ]
 

@@ -157,7 +157,9 @@ def simulate_interleaved(
     plants, n_sub = _plants(controllers, q, dt) if physics else ({}, 0)
     every = max(1, n // 50)
     spent = {m: 0.0 for m in names}
-    clock = time.perf_counter
+    # Step times are the stepping thread's CPU time: a step another process pre-empts does
+    # not count its wait (the tails measure the controller, not the machine's load).
+    clock = time.thread_time
     for k in range(n + 1):
         t = min(k * dt, path_duration)
         shift = k % len(names)
