@@ -77,7 +77,6 @@ from .solver_options import check_solver_options
 from .tracking_task import TrackingTask, corrected_rate
 
 _LANDING_SOLVES = 4  # Re-solves at most per step when a step lands outside A.
-_EMPTY = np.empty  # called with a size on the hot path (_solve)
 
 __all__ = ["STATUSES", "QPController"]
 
@@ -570,13 +569,13 @@ class QPController(DeviationController):
         assert problem is not None
         t, dt, q, ff = state.t, state.dt, state.q, state.feedforward
         self.memory.applied_correction = correction
-        self._last = None  # forget_prediction: the step is not taken until it is accepted
+        self.forget_prediction()  # the step is not taken until it is accepted
         self.last_qdot = None
         chain = self.chain
         box = problem.box
         found = chain.direct(problem)
         n = problem.c.size
-        step = _EMPTY(4 * n + 7)  # v, dq, q + dq, v, predicted (6), |dq|^2
+        step = np.empty(4 * n + 7)  # v, dq, q + dq, v, predicted (6), |dq|^2
         if found is not None and checked_step(
             found[0],
             found[1].rows,
@@ -606,7 +605,7 @@ class QPController(DeviationController):
         v, x = step[:n], step[n : 2 * n]
         state.solved = (status, tried, slack, x)
         if self.curvature_correction:
-            self._last = (step[2 * n : 3 * n], t + dt, step[4 * n : -1])  # remember_prediction
+            self.remember_prediction(step[2 * n : 3 * n], t + dt, step[4 * n : -1])
             self.memory.record_step(x, float(step[-1]))
         self.last_qdot = v
         self._kept_qdot = step[3 * n : 4 * n]  # v's own copy, for the acceleration limit
@@ -625,23 +624,15 @@ class QPController(DeviationController):
             if self.tracking_task is not None:
                 self.tracking_task.set_dt(dt)
             self._dt_set = dt
-        limit, task = self.region_limit, self.tracking_task
-        limit.t = t = float(t)  # set_time's
+        self.region_limit.set_time(t)
         if self.acceleration_limit is not None:
             # The kept copy itself (a contiguous float64 array, never written).
-            limit.previous_velocity = self.acceleration_limit._qdot_prev
-        # The rows hold the prediction corrected by the last step's error (drift correction);
-        # no correction (a first step, after a jump) is set_prediction_error(None)'s.
-        if correction is None:
-            limit.prediction_error = None
-        else:
-            limit.set_prediction_error(correction)
-        if task is not None:
-            task.t = t  # set_time's
-            if correction is None:
-                task.prediction_error = None
-            else:
-                task.set_prediction_error(correction)
+            self.region_limit.previous_velocity = self.acceleration_limit._qdot_prev
+        # The rows hold the prediction corrected by the last step's error (drift correction).
+        self.region_limit.set_prediction_error(correction)
+        if self.tracking_task is not None:
+            self.tracking_task.set_time(t)
+            self.tracking_task.set_prediction_error(correction)
 
     def _finished_info(self, state: _StepState) -> dict[str, Any]:
         """The ``info`` of ``state``'s last solve (active constraints computed when read).
